@@ -1,0 +1,73 @@
+"""The recognition core: DTW 1-NN with per-template thresholds and online learning.
+
+This subpackage imports only numpy and numba (and the standard library), so it can be
+installed and used on a robot's computer alone; a test enforces it.
+
+Public names
+------------
+dtw_distance, dtw_path, band_limits
+    The paper's DTW (docs/recognition.md).
+movement, threshold, normalised_cost
+    Eqs. 4, 3 and 5 of the paper.
+Recognizer, Recognition, Example, ExampleRef, Gesture
+    The one-shot recogniser and its values.
+AcceptanceRule, Decision, PaperRule, make_rule, register_rule, available_rules
+    Pluggable acceptance rules; ``"paper"`` is the default.
+GestureLibrary, LibraryError
+    The recogniser's memory in SQLite.
+"""
+
+from .dtw import band_limits, dtw_distance, dtw_path
+from .library import APPLICATION_ID, SCHEMA_VERSION, GestureLibrary, LibraryError
+from .recognizer import (
+    DEFAULT_BAND,
+    DEFAULT_MAX_EXAMPLES,
+    DEFAULT_MAX_FRAMES,
+    DEFAULT_MIN_FRAMES,
+    Example,
+    ExampleRef,
+    Gesture,
+    Recognition,
+    Recognizer,
+)
+from .replacement import REPLACEMENT_POLICIES
+from .rules import (
+    AcceptanceRule,
+    Decision,
+    PaperRule,
+    available_rules,
+    make_rule,
+    register_rule,
+)
+from .thresholds import PAPER_OFFSET, PAPER_SLOPE, movement, normalised_cost, threshold
+
+__all__ = [
+    "APPLICATION_ID",
+    "DEFAULT_BAND",
+    "DEFAULT_MAX_EXAMPLES",
+    "DEFAULT_MAX_FRAMES",
+    "DEFAULT_MIN_FRAMES",
+    "PAPER_OFFSET",
+    "PAPER_SLOPE",
+    "REPLACEMENT_POLICIES",
+    "SCHEMA_VERSION",
+    "AcceptanceRule",
+    "Decision",
+    "Example",
+    "ExampleRef",
+    "Gesture",
+    "GestureLibrary",
+    "LibraryError",
+    "PaperRule",
+    "Recognition",
+    "Recognizer",
+    "available_rules",
+    "band_limits",
+    "dtw_distance",
+    "dtw_path",
+    "make_rule",
+    "movement",
+    "normalised_cost",
+    "register_rule",
+    "threshold",
+]

@@ -1,0 +1,553 @@
+"""The one-shot, online-learning 1-NN DTW recogniser of the paper (§III).
+
+A gesture is known once it has been demonstrated once (:meth:`Recognizer.teach`). An input
+is compared with every stored example of every gesture; the cost against an example is
+``J = DTW(input, example) / threshold(example)`` (eqs. 3–5); each gesture's cost is its
+best example's; an acceptance rule (the paper's by default: lowest J, accepted iff J < 1)
+makes the decision. :meth:`Recognizer.recognize` keeps an accepted input as a new example
+of its gesture (online learning), up to ``max_examples`` per gesture.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field, replace
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ._validate import as_band, as_sequence, finite_float, positive_int
+from .dtw import _dtw_kernel
+from .replacement import REPLACEMENT_POLICIES, choose_replaced
+from .rules import AcceptanceRule, make_rule
+from .thresholds import PAPER_OFFSET, PAPER_SLOPE
+
+if TYPE_CHECKING:
+    from .library import GestureLibrary
+
+__all__ = [
+    "DEFAULT_BAND",
+    "DEFAULT_MAX_EXAMPLES",
+    "DEFAULT_MAX_FRAMES",
+    "Example",
+    "ExampleRef",
+    "Gesture",
+    "Recognition",
+    "Recognizer",
+]
+
+#: Default half-width R of the Sakoe-Chiba band, in frames (1 s at 10 Hz).
+#: The paper uses a band but gives no R. Our choice: the band is slanted (it joins the
+#: corners), so a uniform change of tempo costs no band width at all; R only has to
+#: absorb *non-uniform* timing within one execution. Novices speed up and slow down by a
+#: good part of a second inside a 2–4 s gesture, so R is 1 s = 10 frames. That is also
+#: Sakoe and Chiba's classic ~10 % of the longest sequence (100 frames, paper §II), and
+#: it always leaves a path between gestures of 1–10 s (a path needs R ≳ M / 2N = 5).
+#: A later issue tunes R by simulation; change it there, not here.
+DEFAULT_BAND = 10
+#: Default cap on examples per gesture, demonstration included (paper §V.B: "four or five").
+DEFAULT_MAX_EXAMPLES = 5
+#: Default longest accepted sequence: 10 s at 10 Hz (paper §II/§III).
+DEFAULT_MAX_FRAMES = 100
+#: Shortest sequence the recogniser takes; a single frame is a pose, not a gesture.
+DEFAULT_MIN_FRAMES = 2
+
+SOURCES = ("demonstration", "learned")
+_MAX_LABEL = 200
+
+
+@dataclass(frozen=True, eq=False, slots=True)
+class Example:
+    """One stored example of a gesture.
+
+    Attributes
+    ----------
+    id : int
+        Unique and increasing within a recogniser (and its library); later is larger.
+    label : str
+        The gesture it belongs to.
+    sequence : float64 array (N, D), read-only
+        The frames, in the units of the features (metres for the paper's).
+    source : str
+        ``"demonstration"`` (the take that taught the gesture) or ``"learned"``.
+    created : float
+        When it was stored, in seconds since the Unix epoch (from the recogniser's clock).
+    accepted_cost : float or None
+        The J at which it was accepted; None for the demonstration.
+    """
+
+    id: int
+    label: str
+    sequence: np.ndarray
+    source: str
+    created: float
+    accepted_cost: float | None = None
+    movement: float = field(init=False)
+
+    def __post_init__(self) -> None:
+        if self.source not in SOURCES:
+            raise ValueError(f"source must be one of {SOURCES}, got {self.source!r}")
+        seq = np.ascontiguousarray(self.sequence, dtype=np.float64)
+        if seq is self.sequence and seq.flags.writeable:
+            seq = seq.copy()  # never alias the caller's buffer
+        seq.flags.writeable = False
+        object.__setattr__(self, "sequence", seq)
+        object.__setattr__(self, "movement", float(np.abs(np.diff(seq, axis=0)).sum()))
+
+    @property
+    def frames(self) -> int:
+        """Number of frames N."""
+        return int(self.sequence.shape[0])
+
+    def __repr__(self) -> str:
+        cost = "" if self.accepted_cost is None else f", accepted_cost={self.accepted_cost:.3f}"
+        return (
+            f"Example(id={self.id}, label={self.label!r}, source={self.source!r}, "
+            f"shape={self.sequence.shape}{cost})"
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class ExampleRef:
+    """Which stored example: its gesture, its id, and its index among the gesture's examples."""
+
+    label: str
+    example_id: int
+    index: int
+
+
+@dataclass(frozen=True, slots=True)
+class Gesture:
+    """A known gesture: its label and its examples (the demonstration first, then by age)."""
+
+    label: str
+    examples: tuple[Example, ...]
+
+    @property
+    def demonstration(self) -> Example:
+        """The example that taught the gesture (never dropped)."""
+        return self.examples[0]
+
+
+@dataclass(frozen=True, slots=True)
+class Recognition:
+    """The outcome of classifying one input.
+
+    Attributes
+    ----------
+    label : str or None
+        The recognised gesture; None when the input is rejected.
+    accepted : bool
+        Whether the acceptance rule took the candidate.
+    cost : float
+        The best normalised cost J over all examples (``inf`` when nothing is known).
+    costs : Mapping[str, float]
+        Best J per known gesture, in teaching order.
+    candidate : str or None
+        The gesture the rule considered (the lowest J for the paper's rule), even when
+        rejected; None when nothing is known.
+    nearest : ExampleRef or None
+        The stored example of ``candidate`` with the lowest J.
+    distance : float
+        DTW distance to ``nearest`` (units of the features).
+    threshold : float
+        Threshold of ``nearest`` (eq. 3), so ``cost == distance / threshold``.
+    reason : str
+        One sentence saying why it was accepted or rejected.
+    learned : ExampleRef or None
+        Set by :meth:`Recognizer.recognize` when the input was kept as a new example.
+    """
+
+    label: str | None
+    accepted: bool
+    cost: float
+    costs: Mapping[str, float]
+    candidate: str | None
+    nearest: ExampleRef | None
+    distance: float
+    threshold: float
+    reason: str
+    learned: ExampleRef | None = None
+
+
+def _check_label(label: object) -> str:
+    if not isinstance(label, str):
+        raise ValueError(f"a gesture label must be a string, got {type(label).__name__}")
+    if not label.strip():
+        raise ValueError("a gesture label must not be empty")
+    if len(label) > _MAX_LABEL:
+        raise ValueError(f"a gesture label must be at most {_MAX_LABEL} characters")
+    if any(not ch.isprintable() for ch in label):
+        raise ValueError(f"a gesture label must be printable text, got {label!r}")
+    return label
+
+
+class Recognizer:
+    """One-shot 1-NN DTW gesture recogniser with online learning (paper §III).
+
+    Parameters
+    ----------
+    band : int or None
+        Sakoe-Chiba half-width R in frames (see :data:`DEFAULT_BAND`); None for no band.
+    max_examples : int
+        Cap on stored examples per gesture, demonstration included. 1 means the
+        recogniser never learns.
+    rule : str or AcceptanceRule
+        The acceptance rule, by registered name (``"paper"``) or as an object.
+    rule_params : dict, optional
+        Parameters for a rule given by name (e.g. ``{"bound": 1.0}``).
+    slope, offset : float
+        Threshold line of eq. 3: ``threshold = slope · movement + offset``.
+    replacement : str
+        Which learned example makes room when a gesture is full: ``"oldest"`` or
+        ``"nearest"`` (see :mod:`gesturebot.recognition.replacement`).
+    min_frames, max_frames : int
+        Shortest and longest sequence accepted (defaults: 2 and 100 = 10 s at 10 Hz).
+    clock : callable returning float, optional
+        Source of time stamps (seconds since the epoch); simulations pass their own clock
+        so that runs replay exactly.
+
+    Sequences are float arrays of shape (N, D): N frames of D features. The first taught
+    gesture fixes D. Thread safety: one recogniser is used from one thread at a time.
+    """
+
+    def __init__(
+        self,
+        band: int | None = DEFAULT_BAND,
+        max_examples: int = DEFAULT_MAX_EXAMPLES,
+        rule: str | AcceptanceRule = "paper",
+        rule_params: Mapping[str, Any] | None = None,
+        *,
+        slope: float = PAPER_SLOPE,
+        offset: float = PAPER_OFFSET,
+        replacement: str = "oldest",
+        min_frames: int = DEFAULT_MIN_FRAMES,
+        max_frames: int = DEFAULT_MAX_FRAMES,
+        clock: Callable[[], float] = time.time,
+    ) -> None:
+        as_band(band)
+        self._band = band if band is None else int(band)
+        self._max_examples = positive_int(max_examples, "max_examples")
+        self._rule = make_rule(rule, **dict(rule_params or {}))
+        self._slope = finite_float(slope, "slope", minimum=0.0)
+        self._offset = finite_float(offset, "offset", minimum=0.0, strict=True)
+        if replacement not in REPLACEMENT_POLICIES:
+            raise ValueError(
+                f"unknown replacement policy {replacement!r}; "
+                f"known: {', '.join(sorted(REPLACEMENT_POLICIES))}"
+            )
+        self._replacement = replacement
+        self._min_frames = positive_int(min_frames, "min_frames", minimum=2)
+        self._max_frames = positive_int(max_frames, "max_frames", minimum=self._min_frames)
+        if not callable(clock):
+            raise ValueError("clock must be callable")
+        self._clock = clock
+        self._memory: dict[str, list[Example]] = {}
+        # example id of a learned example -> the example it set aside (for undo)
+        self._set_aside: dict[int, Example] = {}
+        self._thresholds: dict[int, float] = {}
+        self._next_id = 1
+        self._library: GestureLibrary | None = None
+
+    # ------------------------------------------------------------------ settings
+    @property
+    def band(self) -> int | None:
+        """Sakoe-Chiba half-width R in frames, or None."""
+        return self._band
+
+    @property
+    def max_examples(self) -> int:
+        """Cap on examples per gesture, demonstration included."""
+        return self._max_examples
+
+    @property
+    def rule(self) -> AcceptanceRule:
+        """The acceptance rule."""
+        return self._rule
+
+    @property
+    def dims(self) -> int | None:
+        """D, the number of features per frame of the known gestures (None if none known)."""
+        for examples in self._memory.values():
+            return examples[0].sequence.shape[1]
+        return None
+
+    @property
+    def library(self) -> GestureLibrary | None:
+        """The library every change is written to, if the recogniser is bound to one."""
+        return self._library
+
+    def settings(self) -> dict[str, Any]:
+        """The settings as a JSON-serialisable dict; ``Recognizer(**settings)`` rebuilds them."""
+        return {
+            "band": self._band,
+            "max_examples": self._max_examples,
+            "rule": self._rule.name,
+            "rule_params": dict(self._rule.params()),
+            "slope": self._slope,
+            "offset": self._offset,
+            "replacement": self._replacement,
+            "min_frames": self._min_frames,
+            "max_frames": self._max_frames,
+        }
+
+    # ------------------------------------------------------------------ read access
+    @property
+    def gestures(self) -> tuple[str, ...]:
+        """Labels of the known gestures, in teaching order."""
+        return tuple(self._memory)
+
+    def __contains__(self, label: object) -> bool:
+        return label in self._memory
+
+    def __len__(self) -> int:
+        return len(self._memory)
+
+    def __iter__(self) -> Iterator[Gesture]:
+        for label in self._memory:
+            yield self.gesture(label)
+
+    def gesture(self, label: str) -> Gesture:
+        """The gesture called ``label``; ``KeyError`` naming it when unknown."""
+        return Gesture(label, tuple(self._examples_of(label)))
+
+    def examples(self, label: str) -> tuple[Example, ...]:
+        """The stored examples of ``label``, the demonstration first, then oldest first."""
+        return tuple(self._examples_of(label))
+
+    def threshold_of(self, example: Example) -> float:
+        """Threshold (eq. 3) of a stored example, in the units of the DTW distance."""
+        return self._slope * example.movement + self._offset
+
+    def __repr__(self) -> str:
+        counts = ", ".join(f"{k!r}: {len(v)}" for k, v in self._memory.items())
+        bound = f", library={str(self._library.path)!r}" if self._library is not None else ""
+        return f"Recognizer(band={self._band}, rule={self._rule.name!r}, gestures={{{counts}}}{bound})"
+
+    # ------------------------------------------------------------------ changes
+    def teach(self, label: str, sequence: np.typing.ArrayLike) -> Example:
+        """Make ``label`` known from one demonstration, shape (N, D); returns the stored example.
+
+        Raises ``ValueError`` if the label is already known (``forget`` it first), or if
+        the sequence is malformed (see :meth:`classify`). Nothing is stored on error.
+        """
+        label = _check_label(label)
+        seq = self._check_sequence(sequence, "the demonstration")
+        if label in self._memory:
+            raise ValueError(
+                f"gesture {label!r} is already known; forget({label!r}) first to teach it anew"
+            )
+        example = Example(self._next_id, label, seq, "demonstration", float(self._clock()))
+        if self._library is not None:
+            self._library._write_teach(example, position=len(self._memory), next_id=self._next_id + 1)
+        self._memory[label] = [example]
+        self._thresholds[example.id] = self.threshold_of(example)
+        self._next_id += 1
+        return example
+
+    def forget(self, label: str) -> Gesture:
+        """Remove gesture ``label`` and all its examples; returns what was removed.
+
+        Raises ``KeyError`` naming the label when it is not known.
+        """
+        gesture = self.gesture(label)
+        if self._library is not None:
+            self._library._write_forget(label)
+        for example in self._memory.pop(label):
+            self._thresholds.pop(example.id, None)
+            self._set_aside.pop(example.id, None)
+        return gesture
+
+    def undo_last_learned(self) -> Example | None:
+        """Remove the most recently learned example still in memory; returns it.
+
+        If learning it had set an older example aside (the gesture was full), that one is
+        restored. Repeated calls walk further back. Returns None when no learned example
+        is left; demonstrations are never removed by undo.
+        """
+        learned = [e for exs in self._memory.values() for e in exs if e.source == "learned"]
+        if not learned:
+            return None
+        last = max(learned, key=lambda e: e.id)
+        restored = self._set_aside.get(last.id)
+        if self._library is not None:
+            self._library._write_undo(last.id, None if restored is None else restored.id)
+        examples = self._memory[last.label]
+        examples.remove(last)
+        self._thresholds.pop(last.id, None)
+        self._set_aside.pop(last.id, None)
+        if restored is not None:
+            examples.append(restored)
+            examples.sort(key=lambda e: e.id)
+            self._thresholds[restored.id] = self.threshold_of(restored)
+        return last
+
+    # ------------------------------------------------------------------ decisions
+    def classify(self, sequence: np.typing.ArrayLike) -> Recognition:
+        """Compare ``sequence`` (N, D) with every stored example; decide; learn nothing.
+
+        Raises ``ValueError`` naming the problem when the sequence is not 2-D, has a D
+        other than the known gestures', has fewer than ``min_frames`` or more than
+        ``max_frames`` frames, or holds NaN or inf. With no gesture known it returns a
+        rejection (``cost == inf``) rather than raising.
+        """
+        seq = self._check_sequence(sequence, "the input")
+        costs: dict[str, float] = {}
+        nearest: dict[str, tuple[int, Example, float]] = {}
+        band = as_band(self._band)
+        for label, examples in self._memory.items():
+            best_j = math.inf
+            best: tuple[int, Example, float] | None = None
+            for index, example in enumerate(examples):
+                distance = float(_dtw_kernel(seq, example.sequence, band))
+                j = distance / self._thresholds[example.id]
+                if best is None or j < best_j:
+                    best_j, best = j, (index, example, distance)
+            costs[label] = best_j
+            assert best is not None  # every gesture has its demonstration
+            nearest[label] = best
+        decision = self._rule.decide(MappingProxyType(costs))
+        cost = min(costs.values(), default=math.inf)
+        if decision.candidate is None:
+            return Recognition(
+                None, False, cost, MappingProxyType(costs), None, None, math.inf, math.nan,
+                decision.reason,
+            )  # fmt: skip
+        if decision.candidate not in costs:
+            raise RuntimeError(
+                f"acceptance rule {self._rule.name!r} chose unknown gesture {decision.candidate!r}"
+            )
+        index, example, distance = nearest[decision.candidate]
+        return Recognition(
+            label=decision.candidate if decision.accepted else None,
+            accepted=bool(decision.accepted),
+            cost=cost,
+            costs=MappingProxyType(costs),
+            candidate=decision.candidate,
+            nearest=ExampleRef(decision.candidate, example.id, index),
+            distance=distance,
+            threshold=self._thresholds[example.id],
+            reason=decision.reason,
+        )
+
+    def recognize(self, sequence: np.typing.ArrayLike, learn: bool = True) -> Recognition:
+        """Classify ``sequence``; if accepted and ``learn``, keep it as a new example.
+
+        When the gesture already holds ``max_examples`` examples, one learned example is
+        set aside by the replacement policy to make room (the demonstration never is);
+        with ``max_examples == 1`` nothing is learned. ``Recognition.learned`` says which
+        example was added. Raises as :meth:`classify`; if the bound library cannot be
+        written, raises :class:`~gesturebot.recognition.LibraryError` and memory is
+        unchanged.
+        """
+        seq = self._check_sequence(sequence, "the input")
+        result = self.classify(seq)
+        if not (learn and result.accepted and result.label is not None):
+            return result
+        label = result.label
+        examples = self._memory[label]
+        new = Example(self._next_id, label, seq, "learned", float(self._clock()), result.cost)
+        set_aside: Example | None = None
+        if len(examples) >= self._max_examples:
+            candidates = [e for e in examples if e.source == "learned"]
+            if not candidates:  # max_examples == 1: only the demonstration fits
+                return result
+            set_aside = choose_replaced(self._replacement, candidates, new, as_band(self._band))
+        if self._library is not None:
+            self._library._write_learned(
+                new, None if set_aside is None else set_aside.id, next_id=self._next_id + 1
+            )
+        if set_aside is not None:
+            examples.remove(set_aside)
+            self._thresholds.pop(set_aside.id, None)
+            self._set_aside[new.id] = set_aside
+        examples.append(new)
+        self._thresholds[new.id] = self.threshold_of(new)
+        self._next_id += 1
+        return replace(result, learned=ExampleRef(label, new.id, examples.index(new)))
+
+    # ------------------------------------------------------------------ persistence
+    @classmethod
+    def open(
+        cls, path: str | os.PathLike[str], *, readonly: bool = False, **settings: Any
+    ) -> Recognizer:
+        """A recogniser bound to the library at ``path``: every change is committed to it.
+
+        A new (or empty) file is created with ``settings``. An existing library is loaded
+        with the settings it was built with; a setting passed here that differs from the
+        stored one raises ``ValueError`` (copy the memory with
+        :meth:`GestureLibrary.load` and :meth:`GestureLibrary.save` to change it).
+        Use as a context manager, or call :meth:`close`.
+        """
+        from .library import GestureLibrary
+
+        library = GestureLibrary.open(path, readonly=readonly)
+        try:
+            if library.is_empty():
+                if readonly:
+                    raise ValueError(f"{library.path} holds no gesture library to open read-only")
+                recognizer = cls(**settings)
+                library.save(recognizer)
+            else:
+                recognizer = library.load()
+                stored = recognizer.settings()
+                wanted = cls(**{**stored, **settings}).settings() if settings else stored
+                diff = [k for k in stored if stored[k] != wanted[k]]
+                if diff:
+                    raise ValueError(
+                        f"{library.path} was built with "
+                        + ", ".join(f"{k}={stored[k]!r}" for k in diff)
+                        + "; asked for "
+                        + ", ".join(f"{k}={wanted[k]!r}" for k in diff)
+                    )
+                if "clock" in settings:
+                    recognizer._clock = settings["clock"]
+        except BaseException:
+            library.close()
+            raise
+        recognizer._library = library
+        return recognizer
+
+    def close(self) -> None:
+        """Close the bound library, if any (the recogniser stays usable in memory)."""
+        if self._library is not None:
+            self._library.close()
+            self._library = None
+
+    def __enter__(self) -> Recognizer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ internals
+    def _examples_of(self, label: str) -> list[Example]:
+        try:
+            return self._memory[label]
+        except KeyError:
+            known = ", ".join(repr(k) for k in self._memory) or "none"
+            raise KeyError(f"unknown gesture {label!r} (known: {known})") from None
+
+    def _check_sequence(self, sequence: object, name: str) -> np.ndarray:
+        return as_sequence(
+            sequence,
+            name,
+            min_frames=self._min_frames,
+            max_frames=self._max_frames,
+            dims=self.dims,
+        )
+
+    def _restore(
+        self, active: list[Example], set_aside: dict[int, Example], next_id: int
+    ) -> None:
+        """Install loaded state (used by :class:`GestureLibrary`): examples in order."""
+        self._memory = {}
+        for example in active:
+            self._memory.setdefault(example.label, []).append(example)
+            self._thresholds[example.id] = self.threshold_of(example)
+        self._set_aside = dict(set_aside)
+        self._next_id = next_id
