@@ -120,4 +120,5 @@ def _print_summary(result: DemoResult, users: int, out: TextIO) -> None:
     print("Fig. 4 (average J of the right gesture by examples held)", file=out)
     for count in sorted(result.cost_by_examples):
         costs = result.cost_by_examples[count]
-        print(f"  {count} example{'s' if count != 1 else ' '}: {np.mean(costs):5.3f}  (n={len(costs)})", file=out)
+        plural = "s" if count != 1 else " "
+        print(f"  {count} example{plural}: {np.mean(costs):5.3f}  (n={len(costs)})", file=out)

@@ -154,5 +154,7 @@ def test_accepts_any_real_dtype_and_layout():
     y = rng.normal(size=(30, 3))
     ref = dtw_distance(x, y, 5)
     assert dtw_distance(np.asfortranarray(x), y[::1], 5) == ref
-    assert dtw_distance(x.astype(np.float32), y.astype(np.float32), 5) == pytest.approx(ref, rel=1e-6)
+    assert dtw_distance(x.astype(np.float32), y.astype(np.float32), 5) == pytest.approx(
+        ref, rel=1e-6
+    )
     assert dtw_distance(np.arange(5), np.arange(5)) == 0.0  # integers

@@ -53,9 +53,7 @@ def as_sequence(
     if max_frames is not None and n > max_frames:
         raise ValueError(f"{name} has {n} frames, more than the limit of {max_frames}")
     if dims is not None and d != dims:
-        raise ValueError(
-            f"{name} has {d} dimensions per frame, but the known gestures have {dims}"
-        )
+        raise ValueError(f"{name} has {d} dimensions per frame, but the known gestures have {dims}")
     arr = np.ascontiguousarray(arr, dtype=np.float64)
     finite = np.isfinite(arr)
     if not finite.all():
@@ -74,7 +72,9 @@ def as_band(band: object) -> int:
     if band is None:
         return -1
     if isinstance(band, bool) or not isinstance(band, numbers.Integral):
-        raise ValueError(f"band must be a non-negative whole number of frames or None, got {band!r}")
+        raise ValueError(
+            f"band must be a non-negative whole number of frames or None, got {band!r}"
+        )
     if band < 0:
         raise ValueError(f"band must be a non-negative whole number of frames or None, got {band}")
     return int(band)
@@ -87,7 +87,9 @@ def positive_int(value: object, name: str, *, minimum: int = 1) -> int:
     return int(value)
 
 
-def finite_float(value: object, name: str, *, minimum: float | None = None, strict: bool = False) -> float:
+def finite_float(
+    value: object, name: str, *, minimum: float | None = None, strict: bool = False
+) -> float:
     """Return ``value`` as a finite float, optionally bounded below, or raise ``ValueError``."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ValueError(f"{name} must be a real number, got {value!r}")

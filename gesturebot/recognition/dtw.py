@@ -42,12 +42,12 @@ def _row_limits(i: int, n: int, m: int, band: int) -> tuple[int, int]:
     if band < 0:
         return 0, m - 1
     diag = (i * (m - 1)) / (n - 1) if n > 1 else 0.0
-    lo = max(0, int(math.ceil(diag - band)))
+    lo = max(0, int(math.ceil(diag - band)))  # noqa: RUF046 (int64 in numba)
     while lo > 0 and abs((lo - 1) - diag) <= band:
         lo -= 1
     while lo < m and abs(lo - diag) > band:
         lo += 1
-    hi = min(m - 1, int(math.floor(diag + band)))
+    hi = min(m - 1, int(math.floor(diag + band)))  # noqa: RUF046
     while hi < m - 1 and abs((hi + 1) - diag) <= band:
         hi += 1
     while hi >= 0 and abs(hi - diag) > band:

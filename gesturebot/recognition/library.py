@@ -58,7 +58,7 @@ CREATE TABLE examples (
     dims          INTEGER NOT NULL CHECK (dims >= 1),
     data          BLOB NOT NULL,        -- frames x dims little-endian float64, row-major
     crc32         INTEGER NOT NULL,     -- zlib.crc32 of data
-    set_aside_by  INTEGER               -- id of the learned example that replaced it, NULL while in memory
+    set_aside_by  INTEGER               -- learned example that replaced it, NULL: in memory
 );
 CREATE INDEX examples_by_label ON examples(label, id);
 """
@@ -130,7 +130,9 @@ class GestureLibrary:
                     library._create_schema()
         except sqlite3.DatabaseError as exc:
             db.close()
-            raise LibraryError(f"{path} is damaged or not a database ({exc}); it was not modified") from None
+            raise LibraryError(
+                f"{path} is damaged or not a database ({exc}); it was not modified"
+            ) from None
         except BaseException:
             db.close()
             raise
@@ -155,7 +157,9 @@ class GestureLibrary:
                 f"({SCHEMA_VERSION}); upgrade gesturebot to open it"
             )
         if version < 1:
-            raise LibraryError(f"{path} has no valid schema version ({version}); it was not modified")
+            raise LibraryError(
+                f"{path} has no valid schema version ({version}); it was not modified"
+            )
         check = db.execute("PRAGMA quick_check").fetchall()
         if check != [("ok",)]:
             problems = "; ".join(row[0] for row in check[:3])
@@ -281,7 +285,9 @@ class GestureLibrary:
                         f"gesture {label!r} holds {active} examples, cap {settings['max_examples']}"
                     )
             for ex_id, (label, _, by) in ids.items():
-                if by is not None and (by not in ids or ids[by][1] != "learned" or ids[by][0] != label):
+                if by is not None and (
+                    by not in ids or ids[by][1] != "learned" or ids[by][0] != label
+                ):
                     problems.append(f"example {ex_id}: set aside by {by}, not a learned {label!r}")
         except (sqlite3.Error, LibraryError) as exc:
             problems.append(str(exc))
@@ -289,7 +295,7 @@ class GestureLibrary:
 
     # ------------------------------------------------------------------ snapshot
     def save(self, recognizer: Recognizer) -> None:
-        """Replace the file's content with ``recognizer``'s settings and memory (one transaction)."""
+        """Replace the file's content with ``recognizer``'s settings and memory, atomically."""
         if recognizer.library is self:
             return  # a bound recogniser is already on disk
         with self._transaction() as db:
@@ -333,7 +339,9 @@ class GestureLibrary:
         pending: list[tuple[int, int]] = []
         for ex_id, label, source, created, cost, frames, dims, data, crc, by in rows:
             if len(data) != frames * dims * 8 or zlib.crc32(data) != crc:
-                raise LibraryError(f"{self.path}: example {ex_id} is damaged (size or CRC); not loaded")
+                raise LibraryError(
+                    f"{self.path}: example {ex_id} is damaged (size or CRC); not loaded"
+                )
             seq = np.frombuffer(data, dtype="<f8").reshape(frames, dims).astype(np.float64)
             example = Example(ex_id, label, seq, source, created, cost)
             by_id[ex_id] = example

@@ -326,7 +326,9 @@ class Recognizer:
     def __repr__(self) -> str:
         counts = ", ".join(f"{k!r}: {len(v)}" for k, v in self._memory.items())
         bound = f", library={str(self._library.path)!r}" if self._library is not None else ""
-        return f"Recognizer(band={self._band}, rule={self._rule.name!r}, gestures={{{counts}}}{bound})"
+        return (
+            f"Recognizer(band={self._band}, rule={self._rule.name!r}, gestures={{{counts}}}{bound})"
+        )
 
     # ------------------------------------------------------------------ changes
     def teach(self, label: str, sequence: np.typing.ArrayLike) -> Example:
@@ -343,7 +345,9 @@ class Recognizer:
             )
         example = Example(self._next_id, label, seq, "demonstration", float(self._clock()))
         if self._library is not None:
-            self._library._write_teach(example, position=len(self._memory), next_id=self._next_id + 1)
+            self._library._write_teach(
+                example, position=len(self._memory), next_id=self._next_id + 1
+            )
         self._memory[label] = [example]
         self._thresholds[example.id] = self.threshold_of(example)
         self._next_id += 1
@@ -541,9 +545,7 @@ class Recognizer:
             dims=self.dims,
         )
 
-    def _restore(
-        self, active: list[Example], set_aside: dict[int, Example], next_id: int
-    ) -> None:
+    def _restore(self, active: list[Example], set_aside: dict[int, Example], next_id: int) -> None:
         """Install loaded state (used by :class:`GestureLibrary`): examples in order."""
         self._memory = {}
         for example in active:

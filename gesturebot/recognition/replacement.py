@@ -36,7 +36,7 @@ def _nearest(candidates: Sequence[Example], new: Example, band: int) -> Example:
     return min(candidates, key=lambda e: (_dtw_kernel(new.sequence, e.sequence, band), e.id))
 
 
-REPLACEMENT_POLICIES: dict[str, Callable[[Sequence["Example"], "Example", int], "Example"]] = {
+REPLACEMENT_POLICIES: dict[str, Callable[[Sequence[Example], Example, int], Example]] = {
     "oldest": _oldest,
     "nearest": _nearest,
 }

@@ -1,0 +1,142 @@
+"""The package as a user installs it: a light core, a cached kernel, a CLI, clean code."""
+
+from __future__ import annotations
+
+import ast
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+CORE = ROOT / "gesturebot" / "recognition"
+
+BLOCKER = """
+import importlib.abc, sys
+BLOCKED = {blocked!r}
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in BLOCKED:
+            raise ImportError(f"{{name}} is made unimportable by the test")
+sys.meta_path.insert(0, Block())
+"""
+
+
+def run_python(code: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=600,
+        env={**os.environ, **(env or {})}, cwd=ROOT,
+    )  # fmt: skip
+
+
+def test_the_recognition_core_works_with_pybullet_and_gymnasium_unimportable():
+    blocked = ["pybullet", "pybullet_data", "gymnasium", "gym", "rospy", "yaml", "matplotlib",
+               "scipy", "dtw", "dtaidistance"]  # fmt: skip
+    code = (
+        BLOCKER.format(blocked=blocked)
+        + """
+import json
+import numpy as np
+from gesturebot.recognition import Recognizer, GestureLibrary, dtw_distance
+from gesturebot.synthetic import perform
+rng = np.random.default_rng(0)
+rec = Recognizer()
+rec.teach("circle", perform("rotate_in_circle", rng))
+r = rec.recognize(perform("rotate_in_circle", rng))
+try:
+    import pybullet
+    raise SystemExit("pybullet was importable")
+except ImportError:
+    pass
+top = sorted({m.split(".")[0] for m in sys.modules
+              if m.split(".")[0] not in sys.stdlib_module_names and not m.startswith("_")})
+print(json.dumps({"accepted": r.accepted, "modules": top}))
+"""
+    )
+    proc = run_python(code)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out["accepted"]
+    # numba brings llvmlite (and cython_runtime when present); nothing else third-party
+    assert set(out["modules"]) <= {"gesturebot", "numpy", "numba", "llvmlite", "cython_runtime"}
+
+
+def test_the_core_source_imports_only_numpy_numba_and_the_standard_library():
+    allowed = set(sys.stdlib_module_names) | {"numpy", "numba"}
+    for source in CORE.rglob("*.py"):
+        tree = ast.parse(source.read_text(), str(source))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                names = [node.module or ""]
+            else:
+                continue
+            for name in names:
+                assert name.split(".")[0] in allowed, f"{source.name} imports {name}"
+
+
+def test_importing_gesturebot_is_cheap():
+    proc = run_python("import sys, gesturebot; print('numpy' in sys.modules)")
+    assert proc.returncode == 0 and proc.stdout.strip() == "False"
+
+
+CACHE_PROBE = """
+import json, numpy as np
+from gesturebot.recognition import dtw_distance
+from gesturebot.recognition.dtw import _dtw_kernel
+dtw_distance(np.zeros((5, 3)), np.ones((7, 3)), 2)
+stats = _dtw_kernel.stats
+print(json.dumps({"hits": sum(stats.cache_hits.values()),
+                  "misses": sum(stats.cache_misses.values())}))
+"""
+
+
+def test_a_second_process_loads_the_compiled_kernel_from_the_cache(tmp_path):
+    env = {"NUMBA_CACHE_DIR": str(tmp_path / "numba-cache")}
+    first = run_python(CACHE_PROBE, env)
+    second = run_python(CACHE_PROBE, env)
+    assert first.returncode == 0 and second.returncode == 0, first.stderr + second.stderr
+    a = json.loads(first.stdout.strip().splitlines()[-1])
+    b = json.loads(second.stdout.strip().splitlines()[-1])
+    assert a["misses"] >= 1  # the first compiles into the empty cache
+    assert b == {"hits": 1, "misses": 0}  # the second compiles nothing
+    assert any((tmp_path / "numba-cache").rglob("*.nbi"))
+
+
+def test_the_demo_command_prints_decisions_and_the_papers_tables():
+    proc = subprocess.run(
+        [sys.executable, "-m", "gesturebot", "demo", "--users", "2", "--seed", "3"],
+        capture_output=True, text=True, timeout=600, cwd=ROOT,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
+    assert out.count("command ") == 32  # 2 users x 16 commands
+    assert "Table I" in out and "Table II" in out and "Fig. 4" in out
+    again = subprocess.run(
+        [sys.executable, "-m", "gesturebot", "demo", "--users", "2", "--seed", "3"],
+        capture_output=True, text=True, timeout=600, cwd=ROOT,
+    )  # fmt: skip
+    assert again.stdout == out  # seeded: replays exactly
+
+
+def test_the_cli_refuses_bad_arguments():
+    proc = subprocess.run(
+        [sys.executable, "-m", "gesturebot", "demo", "--users", "0"],
+        capture_output=True, text=True, timeout=600, cwd=ROOT,
+    )  # fmt: skip
+    assert proc.returncode == 2 and "--users" in proc.stderr
+
+
+@pytest.mark.parametrize("args", [["check"], ["format", "--check"]])
+def test_the_code_passes_ruff(args):
+    # ruff comes with the test extra, beside this interpreter
+    ruff = str(Path(sys.executable).parent / "ruff")
+    if not Path(ruff).exists():
+        ruff = shutil.which("ruff") or ruff
+    proc = subprocess.run([ruff, *args, "."], capture_output=True, text=True, cwd=ROOT, timeout=600)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
