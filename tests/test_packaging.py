@@ -140,3 +140,16 @@ def test_the_code_passes_ruff(args):
         ruff = shutil.which("ruff") or ruff
     proc = subprocess.run([ruff, *args, "."], capture_output=True, text=True, cwd=ROOT, timeout=600)
     assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_the_readme_example_runs(tmp_path):
+    readme = (ROOT / "README.md").read_text()
+    blocks = [b.split("```", 1)[0] for b in readme.split("```python\n")[1:]]
+    assert blocks, "README.md has a python example"
+    for code in blocks:
+        proc = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, timeout=600,
+            cwd=tmp_path,
+        )  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "robot_memory.db").exists()
