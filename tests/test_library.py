@@ -265,7 +265,7 @@ def test_a_blob_whose_crc_does_not_match_is_detected(tmp_path, rng, style):
     db.close()
     with GestureLibrary.open(path) as lib:
         assert any("example 3" in p and "CRC" in p for p in lib.check())
-        with pytest.raises(LibraryError, match="example 3 is damaged"):
+        with pytest.raises(LibraryError, match="example 3: CRC mismatch"):
             lib.load()
 
 
@@ -330,3 +330,124 @@ def test_many_users_libraries_are_independent(tmp_path):
     loaded = [GestureLibrary.open(p, readonly=True).load() for p in paths]
     seqs = [r.examples("circle")[0].sequence for r in loaded]
     assert not np.array_equal(seqs[0][:10], seqs[1][:10])
+
+
+# ---------------------------------------------------------------- history and undo on disk
+def _fill(rec: Recognizer, rng, style, n: int) -> None:
+    for _ in range(n):
+        assert rec.recognize(perform("move_right", rng, style)).learned is not None
+
+
+def test_a_reloaded_library_undoes_through_the_whole_chain_of_replacements(tmp_path, rng, style):
+    rec = Recognizer(max_examples=2, clock=lambda: 0.0)
+    rec.teach("a", perform("move_right", rng, style))
+    _fill(rec, rng, style, 3)  # each learned example displaced the one before it
+    path = tmp_path / "m.db"
+    with GestureLibrary.open(path) as lib:
+        lib.save(rec)
+        loaded = lib.load()
+    for _ in range(3):
+        assert rec.undo_last_learned().id == loaded.undo_last_learned().id
+        assert snapshot(loaded) == snapshot(rec)
+    assert [e.source for e in loaded.examples("a")] == ["demonstration"]
+
+
+def test_undo_after_reopening_keeps_the_file_sound(tmp_path, rng, style):
+    path = tmp_path / "m.db"
+    with Recognizer.open(path, max_examples=2) as rec:
+        rec.teach("a", perform("move_right", rng, style))
+        _fill(rec, rng, style, 3)
+        in_memory = snapshot(rec)
+    with Recognizer.open(path) as rec:
+        assert snapshot(rec) == in_memory
+        rec.undo_last_learned()
+        rec.undo_last_learned()
+        assert rec.library.check() == []
+        expected = snapshot(rec)
+    with GestureLibrary.open(path) as lib:
+        assert snapshot(lib.load()) == expected
+
+
+def test_forget_leaves_no_dangling_history(tmp_path, rng, style):
+    rec = Recognizer(max_examples=2)
+    rec.teach("a", perform("move_right", rng, style))
+    rec.teach("b", perform("move_left", rng, style))
+    _fill(rec, rng, style, 3)
+    rec.forget("a")
+    with GestureLibrary.open(tmp_path / "one.db") as lib:
+        lib.save(rec)
+        assert lib.check() == []
+    rec.teach("a", perform("move_right", rng, style))
+    with GestureLibrary.open(tmp_path / "two.db") as lib:
+        lib.save(rec)
+        assert lib.check() == []
+        assert snapshot(lib.load()) == snapshot(rec)
+
+
+def test_load_refuses_frames_whose_shape_breaks_the_library(tmp_path, rng, style):
+    path = tmp_path / "m.db"
+    with GestureLibrary.open(path) as lib:
+        lib.save(trained(rng, style))
+    db = sqlite3.connect(path)
+    db.execute("UPDATE examples SET frames = frames * 6, dims = 1 WHERE label = 'move_left'")
+    db.commit()
+    db.close()
+    with GestureLibrary.open(path) as lib, pytest.raises(LibraryError, match="different D"):
+        lib.load()
+
+
+def test_load_refuses_a_cap_below_what_the_library_holds(tmp_path, rng, style):
+    path = tmp_path / "m.db"
+    with GestureLibrary.open(path) as lib:
+        lib.save(trained(rng, style))  # 4 examples of each gesture
+        with pytest.raises(LibraryError, match="more than max_examples=2"):
+            lib.load(max_examples=2)
+        assert lib.load(max_examples=4).max_examples == 4
+
+
+def test_a_foreign_wal_database_is_refused_without_touching_it_or_its_wal(tmp_path):
+    path = tmp_path / "other.db"
+    writer = sqlite3.connect(path)
+    writer.execute("PRAGMA journal_mode = WAL")
+    writer.execute("PRAGMA wal_autocheckpoint = 0")
+    writer.execute("CREATE TABLE t (x)")
+    writer.executemany("INSERT INTO t VALUES (?)", [(i,) for i in range(100)])
+    writer.commit()
+    wal = path.with_name(path.name + "-wal")
+    before = (path.read_bytes(), wal.read_bytes())
+    for readonly in (False, True):
+        with pytest.raises(LibraryError, match="not a gesturebot library"):
+            GestureLibrary.open(path, readonly=readonly)
+    assert (path.read_bytes(), wal.read_bytes()) == before
+    writer.close()
+
+
+def test_a_second_writer_cannot_silently_diverge_from_the_file(tmp_path, rng, style):
+    path = tmp_path / "m.db"
+    first = Recognizer.open(path)
+    first.teach("a", perform("move_right", rng, style))
+    second = Recognizer.open(path)
+    assert first.recognize(perform("move_right", rng, style)).learned is not None
+    before = snapshot(second)
+    with pytest.raises(LibraryError, match="no longer matches"):
+        second.recognize(perform("move_right", rng, style))
+    with pytest.raises(LibraryError, match="no longer matches"):
+        second.teach("b", perform("move_left", rng, style))
+    assert snapshot(second) == before
+    first.close()
+    second.close()
+    with GestureLibrary.open(path) as lib:
+        assert lib.check() == []
+        assert len(lib.load().examples("a")) == 2
+
+
+def test_a_rule_object_can_be_passed_when_opening(tmp_path, rng, style):
+    from gesturebot.recognition import PaperRule
+
+    path = tmp_path / "m.db"
+    with Recognizer.open(path, rule=PaperRule(0.8)) as rec:
+        rec.teach("a", perform("move_right", rng, style))
+    with Recognizer.open(path, rule=PaperRule(0.8)) as rec:
+        assert rec.rule.params() == {"bound": 0.8}
+    with pytest.raises(ValueError, match="rule_params"):
+        Recognizer.open(path, rule=PaperRule(0.9))

@@ -413,3 +413,54 @@ def test_examples_are_immutable_copies(rng, style):
     assert not np.array_equal(stored.sequence, demo)
     with pytest.raises(ValueError):
         stored.sequence[0, 0] = 1.0
+
+
+# ---------------------------------------------------------------- review regressions
+def test_implausibly_large_values_are_refused_and_nan_costs_never_hide_a_match(rng, style):
+    rec = Recognizer()
+    with pytest.raises(ValueError, match="not plausible"):
+        rec.teach("big", np.full((10, 6), 1e200))
+    from gesturebot.recognition.rules import lowest
+
+    assert lowest({"a": math.nan, "b": 0.5}) == ("b", 0.5)
+    assert make_rule("paper").decide({"a": math.nan, "b": 0.5}).candidate == "b"
+
+
+def test_a_read_only_view_of_a_callers_buffer_is_copied(rng, style):
+    buf = perform("move_right", rng, style)
+    view = buf[:]
+    view.flags.writeable = False
+    stored = Recognizer().teach("a", view)
+    buf[:] = 100.0
+    assert stored.sequence.max() < 10.0
+    assert stored.movement == pytest.approx(float(np.abs(np.diff(stored.sequence, axis=0)).sum()))
+
+
+def test_the_reported_cost_is_the_chosen_gestures_under_any_rule(rng, style):
+    class Last:
+        name = "last"
+
+        def decide(self, costs):
+            label = list(costs)[-1]
+            return Decision(label, True, "always the last")
+
+        def params(self):
+            return {}
+
+    rec = Recognizer(rule=Last())
+    rec.teach("a", perform("move_right", rng, style))
+    rec.teach("b", perform("rotate_in_circle", rng, style))
+    r = rec.recognize(perform("move_right", rng, style))
+    assert r.label == "b"
+    assert r.cost == r.costs["b"] == pytest.approx(r.distance / r.threshold)
+    assert rec.examples("b")[-1].accepted_cost == r.costs["b"]
+
+
+def test_a_huge_band_is_no_band_and_does_not_hang():
+    import sys
+
+    from gesturebot.recognition import band_limits
+
+    x, y = np.zeros((5, 2)), np.ones((7, 2))
+    assert dtw_distance(x, y, band=sys.maxsize) == dtw_distance(x, y, band=None)
+    assert (band_limits(5, 7, 2**63) == [[0, 6]] * 5).all()

@@ -20,12 +20,13 @@ def as_sequence(
     min_frames: int = 1,
     max_frames: int | None = None,
     dims: int | None = None,
+    max_abs: float | None = None,
 ) -> np.ndarray:
     """Return ``x`` as a C-contiguous float64 array of shape (frames, dims).
 
     Raises ``ValueError`` naming the problem when ``x`` is not numeric, not 2-D (or 1-D
     when ``allow_1d``), has too few or too many frames, the wrong number of dimensions
-    per frame, or any non-finite value.
+    per frame, any non-finite value, or (with ``max_abs``) a value larger in magnitude.
     """
     try:
         arr = np.asarray(x)
@@ -64,11 +65,24 @@ def as_sequence(
             f"{name} has {count} non-finite value{'s' if count != 1 else ''}; "
             f"the first is {bad} at frame {frame}, dimension {dim}"
         )
+    if max_abs is not None:
+        big = np.abs(arr) > max_abs
+        if big.any():
+            frame, dim = np.argwhere(big)[0]
+            raise ValueError(
+                f"{name} has a value of {arr[frame, dim]:g} at frame {frame}, dimension {dim}; "
+                f"values beyond ±{max_abs:g} are not plausible features"
+            )
     return arr
 
 
+#: Any R at least this large allows every cell of any sequence the kernels can hold, so it
+#: is clamped here: the kernels' int64 band arithmetic then cannot overflow.
+BAND_CLAMP = 1 << 40
+
+
 def as_band(band: object) -> int:
-    """Return the band half-width R as an int, or -1 for no band (``None``)."""
+    """Return the band half-width R as an int (clamped to ``BAND_CLAMP``), or -1 for None."""
     if band is None:
         return -1
     if isinstance(band, bool) or not isinstance(band, numbers.Integral):
@@ -77,7 +91,7 @@ def as_band(band: object) -> int:
         )
     if band < 0:
         raise ValueError(f"band must be a non-negative whole number of frames or None, got {band}")
-    return int(band)
+    return min(int(band), BAND_CLAMP)
 
 
 def positive_int(value: object, name: str, *, minimum: int = 1) -> int:

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from .recognizer import Example, Recognizer
+from .recognizer import Example, Recognizer, merge_settings
 
 __all__ = ["APPLICATION_ID", "SCHEMA_VERSION", "GestureLibrary", "LibraryError"]
 
@@ -102,16 +102,7 @@ class GestureLibrary:
         if not exists and readonly:
             raise LibraryError(f"{path} does not exist")
         if exists and path.stat().st_size > 0:
-            try:
-                with path.open("rb") as fh:
-                    header = fh.read(len(_SQLITE_HEADER))
-            except OSError as exc:
-                raise LibraryError(f"cannot read {path}: {exc}") from None
-            if header != _SQLITE_HEADER:
-                raise LibraryError(
-                    f"{path} is not a gesturebot library (it is not an SQLite database); "
-                    "it was not modified"
-                )
+            cls._check_header(path)
         try:
             if readonly:
                 uri = f"{path.resolve().as_uri()}?mode=ro"
@@ -137,6 +128,38 @@ class GestureLibrary:
             db.close()
             raise
         return library
+
+    @staticmethod
+    def _check_header(path: Path) -> None:
+        """Refuse a file that is not ours from its header alone, before SQLite touches it.
+
+        Opening a database lets SQLite recover it (replay a WAL, roll back a hot journal),
+        which writes to the file: that is fine for our own library, never for another's.
+        """
+        try:
+            with path.open("rb") as fh:
+                header = fh.read(100)
+        except OSError as exc:
+            raise LibraryError(f"cannot read {path}: {exc}") from None
+        if not header.startswith(_SQLITE_HEADER):
+            raise LibraryError(
+                f"{path} is not a gesturebot library (it is not an SQLite database); "
+                "it was not modified"
+            )
+        if len(header) < 100:
+            raise LibraryError(f"{path} is damaged (truncated header); it was not modified")
+        app_id = int.from_bytes(header[68:72], "big")
+        if app_id == APPLICATION_ID:
+            return
+        sidecars = [p.name for p in (path.with_name(path.name + s) for s in ("-wal", "-journal"))
+                    if p.exists()]  # fmt: skip
+        pages = int.from_bytes(header[28:32], "big")
+        schema_cookie = int.from_bytes(header[40:44], "big")
+        if app_id != 0 or sidecars or pages > 1 or schema_cookie != 0:
+            raise LibraryError(
+                f"{path} is an SQLite database but not a gesturebot library "
+                f"(application_id {app_id:#x}); it was not modified"
+            )
 
     def _inspect(self) -> bool:
         """Check that the open file is a sound library of ours; False if it is empty (new)."""
@@ -299,17 +322,28 @@ class GestureLibrary:
         if recognizer.library is self:
             return  # a bound recogniser is already on disk
         with self._transaction() as db:
-            db.execute("DELETE FROM examples")
-            db.execute("DELETE FROM gestures")
-            db.execute("DELETE FROM meta")
-            self._put_meta(db, "settings", recognizer.settings())
-            self._put_meta(db, "next_id", recognizer._next_id)
-            for position, label in enumerate(recognizer.gestures):
-                db.execute("INSERT INTO gestures VALUES (?, ?)", (label, position))
-                for example in recognizer.examples(label):
-                    self._insert(db, example)
-            for by, example in recognizer._set_aside.items():
-                self._insert(db, example, set_aside_by=by)
+            self._write_snapshot(db, recognizer)
+
+    def _initialise(self, recognizer: Recognizer) -> bool:
+        """Save ``recognizer`` if the file holds none yet, in one transaction; True if saved."""
+        with self._transaction() as db:
+            if db.execute("SELECT 1 FROM meta WHERE key = 'settings'").fetchone() is not None:
+                return False  # another process initialised it first
+            self._write_snapshot(db, recognizer)
+            return True
+
+    def _write_snapshot(self, db: sqlite3.Connection, recognizer: Recognizer) -> None:
+        db.execute("DELETE FROM examples")
+        db.execute("DELETE FROM gestures")
+        db.execute("DELETE FROM meta")
+        self._put_meta(db, "settings", recognizer.settings())
+        self._put_meta(db, "next_id", recognizer._next_id)
+        for position, label in enumerate(recognizer.gestures):
+            db.execute("INSERT INTO gestures VALUES (?, ?)", (label, position))
+            for example in recognizer.examples(label):
+                self._insert(db, example)
+        for by, example in recognizer._set_aside.items():
+            self._insert(db, example, set_aside_by=by)
 
     def load(self, **overrides: Any) -> Recognizer:
         """Build a recogniser (not bound to the file) from the stored settings and memory.
@@ -317,13 +351,17 @@ class GestureLibrary:
         ``overrides`` replace stored settings for this recogniser only (e.g. ``rule=`` for
         a rule whose name is not registered in this process).
         """
-        settings = {**self.settings(), **overrides}
-        if "rule" in overrides and not isinstance(overrides["rule"], str):
-            settings.pop("rule_params", None)
+        settings = merge_settings(self.settings(), overrides)
         try:
             recognizer = Recognizer(**settings)
         except (KeyError, ValueError, TypeError) as exc:
             raise LibraryError(f"{self.path}: stored settings cannot be used: {exc}") from None
+        problems = self.check()
+        if problems:
+            shown = "; ".join(problems[:3]) + (
+                f" (+{len(problems) - 3} more)" if len(problems) > 3 else ""
+            )
+            raise LibraryError(f"{self.path} fails its integrity check: {shown}; not loaded")
         next_id = int(self._meta("next_id"))
         active: list[Example] = []
         set_aside: dict[int, Example] = {}
@@ -350,10 +388,11 @@ class GestureLibrary:
             else:
                 pending.append((by, ex_id))
         for by, ex_id in pending:
-            # only an example whose replacer is still in memory can come back by undo
-            if by in by_id and any(e.id == by for e in active):
-                set_aside[by] = by_id[ex_id]
-        recognizer._restore(active, set_aside, next_id)
+            set_aside[by] = by_id[ex_id]  # check() has made sure `by` exists
+        try:
+            recognizer._restore(active, set_aside, next_id)
+        except ValueError as exc:
+            raise LibraryError(f"{self.path}: {exc}") from None
         return recognizer
 
     # ------------------------------------------------------------------ write-through
@@ -373,8 +412,20 @@ class GestureLibrary:
             ),
         )  # fmt: skip
 
+    def _expect_next_id(self, db: sqlite3.Connection, expected: int) -> None:
+        row = db.execute("SELECT value FROM meta WHERE key = 'next_id'").fetchone()
+        if row is None or json.loads(row[0]) != expected:
+            raise self._diverged("its example counter")
+
+    def _diverged(self, what: str) -> LibraryError:
+        return LibraryError(
+            f"{self.path} no longer matches this recogniser's memory ({what} differs; was "
+            "it changed by another process?); nothing was changed: reopen the library"
+        )
+
     def _write_teach(self, example: Example, position: int, next_id: int) -> None:
         with self._transaction() as db:
+            self._expect_next_id(db, example.id)
             top = db.execute("SELECT coalesce(max(position) + 1, 0) FROM gestures").fetchone()[0]
             db.execute("INSERT INTO gestures VALUES (?, ?)", (example.label, max(top, position)))
             self._insert(db, example)
@@ -382,21 +433,37 @@ class GestureLibrary:
 
     def _write_learned(self, example: Example, set_aside: int | None, next_id: int) -> None:
         with self._transaction() as db:
+            self._expect_next_id(db, example.id)
             if set_aside is not None:
-                db.execute(
-                    "UPDATE examples SET set_aside_by = ? WHERE id = ?", (example.id, set_aside)
-                )
+                changed = db.execute(
+                    "UPDATE examples SET set_aside_by = ? WHERE id = ? AND label = ? "
+                    "AND source = 'learned' AND set_aside_by IS NULL",
+                    (example.id, set_aside, example.label),
+                ).rowcount
+                if changed != 1:
+                    raise self._diverged(f"example {set_aside}")
             self._insert(db, example)
             self._put_meta(db, "next_id", next_id)
 
     def _write_forget(self, label: str) -> None:
         with self._transaction() as db:
             db.execute("DELETE FROM examples WHERE label = ?", (label,))
-            db.execute("DELETE FROM gestures WHERE label = ?", (label,))
+            if db.execute("DELETE FROM gestures WHERE label = ?", (label,)).rowcount != 1:
+                raise self._diverged(f"gesture {label!r}")
 
     def _write_undo(self, example_id: int, restored: int | None) -> None:
         with self._transaction() as db:
-            # examples it had set aside earlier can no longer come back: keep them as history
-            db.execute("DELETE FROM examples WHERE id = ?", (example_id,))
-            if restored is not None:
-                db.execute("UPDATE examples SET set_aside_by = NULL WHERE id = ?", (restored,))
+            deleted = db.execute(
+                "DELETE FROM examples WHERE id = ? AND source = 'learned' AND set_aside_by IS NULL",
+                (example_id,),
+            ).rowcount
+            if deleted != 1:
+                raise self._diverged(f"example {example_id}")
+            rows = db.execute(
+                "SELECT id FROM examples WHERE set_aside_by = ?", (example_id,)
+            ).fetchall()
+            if [r[0] for r in rows] != ([] if restored is None else [restored]):
+                raise self._diverged(f"what example {example_id} had set aside")
+            db.execute(
+                "UPDATE examples SET set_aside_by = NULL WHERE set_aside_by = ?", (example_id,)
+            )

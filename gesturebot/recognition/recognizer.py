@@ -38,6 +38,7 @@ __all__ = [
     "Gesture",
     "Recognition",
     "Recognizer",
+    "merge_settings",
 ]
 
 #: Default half-width R of the Sakoe-Chiba band, in frames (1 s at 10 Hz).
@@ -55,6 +56,11 @@ DEFAULT_MAX_EXAMPLES = 5
 DEFAULT_MAX_FRAMES = 100
 #: Shortest sequence the recogniser takes; a single frame is a pose, not a gesture.
 DEFAULT_MIN_FRAMES = 2
+
+#: Largest feature magnitude the recogniser takes. Hand positions are metres from the
+#: torso; anything near this is a tracker or unit error, and far larger values would
+#: overflow the threshold (eq. 3) and make J undefined.
+MAX_ABS_VALUE = 1e6
 
 SOURCES = ("demonstration", "learned")
 _MAX_LABEL = 200
@@ -91,9 +97,8 @@ class Example:
     def __post_init__(self) -> None:
         if self.source not in SOURCES:
             raise ValueError(f"source must be one of {SOURCES}, got {self.source!r}")
-        seq = np.ascontiguousarray(self.sequence, dtype=np.float64)
-        if seq is self.sequence and seq.flags.writeable:
-            seq = seq.copy()  # never alias the caller's buffer
+        # always a private copy: a view of the caller's buffer could change under us
+        seq = np.array(self.sequence, dtype=np.float64, order="C", copy=True)
         seq.flags.writeable = False
         object.__setattr__(self, "sequence", seq)
         object.__setattr__(self, "movement", float(np.abs(np.diff(seq, axis=0)).sum()))
@@ -144,7 +149,8 @@ class Recognition:
     accepted : bool
         Whether the acceptance rule took the candidate.
     cost : float
-        The best normalised cost J over all examples (``inf`` when nothing is known).
+        The normalised cost J of ``candidate``'s nearest example: for the paper's rule the
+        lowest J over all examples (``inf`` when nothing is known).
     costs : Mapping[str, float]
         Best J per known gesture, in teaching order.
     candidate : str or None
@@ -172,6 +178,14 @@ class Recognition:
     threshold: float
     reason: str
     learned: ExampleRef | None = None
+
+
+def merge_settings(stored: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """Stored settings with ``overrides`` on top; a rule object replaces the stored params."""
+    merged = {**stored, **overrides}
+    if not isinstance(overrides.get("rule", ""), str) and "rule_params" not in overrides:
+        merged.pop("rule_params", None)
+    return merged
 
 
 def _check_label(label: object) -> str:
@@ -363,7 +377,7 @@ class Recognizer:
             self._library._write_forget(label)
         for example in self._memory.pop(label):
             self._thresholds.pop(example.id, None)
-            self._set_aside.pop(example.id, None)
+        self._set_aside = {k: v for k, v in self._set_aside.items() if v.label != label}
         return gesture
 
     def undo_last_learned(self) -> Example | None:
@@ -415,10 +429,9 @@ class Recognizer:
             assert best is not None  # every gesture has its demonstration
             nearest[label] = best
         decision = self._rule.decide(MappingProxyType(costs))
-        cost = min(costs.values(), default=math.inf)
         if decision.candidate is None:
             return Recognition(
-                None, False, cost, MappingProxyType(costs), None, None, math.inf, math.nan,
+                None, False, math.inf, MappingProxyType(costs), None, None, math.inf, math.nan,
                 decision.reason,
             )  # fmt: skip
         if decision.candidate not in costs:
@@ -429,7 +442,7 @@ class Recognizer:
         return Recognition(
             label=decision.candidate if decision.accepted else None,
             accepted=bool(decision.accepted),
-            cost=cost,
+            cost=costs[decision.candidate],
             costs=MappingProxyType(costs),
             candidate=decision.candidate,
             nearest=ExampleRef(decision.candidate, example.id, index),
@@ -491,25 +504,24 @@ class Recognizer:
 
         library = GestureLibrary.open(path, readonly=readonly)
         try:
-            if library.is_empty():
-                if readonly:
-                    raise ValueError(f"{library.path} holds no gesture library to open read-only")
-                recognizer = cls(**settings)
-                library.save(recognizer)
+            fresh = cls(**settings)  # validates the settings before anything is written
+            if readonly and library.is_empty():
+                raise ValueError(f"{library.path} holds no gesture library to open read-only")
+            if readonly or not library._initialise(fresh):
+                recognizer = library.load(clock=fresh._clock)
+                if settings:
+                    stored = recognizer.settings()
+                    wanted = cls(**merge_settings(stored, settings)).settings()
+                    diff = [k for k in stored if stored[k] != wanted[k]]
+                    if diff:
+                        raise ValueError(
+                            f"{library.path} was built with "
+                            + ", ".join(f"{k}={stored[k]!r}" for k in diff)
+                            + "; asked for "
+                            + ", ".join(f"{k}={wanted[k]!r}" for k in diff)
+                        )
             else:
-                recognizer = library.load()
-                stored = recognizer.settings()
-                wanted = cls(**{**stored, **settings}).settings() if settings else stored
-                diff = [k for k in stored if stored[k] != wanted[k]]
-                if diff:
-                    raise ValueError(
-                        f"{library.path} was built with "
-                        + ", ".join(f"{k}={stored[k]!r}" for k in diff)
-                        + "; asked for "
-                        + ", ".join(f"{k}={wanted[k]!r}" for k in diff)
-                    )
-                if "clock" in settings:
-                    recognizer._clock = settings["clock"]
+                recognizer = fresh
         except BaseException:
             library.close()
             raise
@@ -543,13 +555,22 @@ class Recognizer:
             min_frames=self._min_frames,
             max_frames=self._max_frames,
             dims=self.dims,
+            max_abs=MAX_ABS_VALUE,
         )
 
     def _restore(self, active: list[Example], set_aside: dict[int, Example], next_id: int) -> None:
         """Install loaded state (used by :class:`GestureLibrary`): examples in order."""
-        self._memory = {}
+        memory: dict[str, list[Example]] = {}
         for example in active:
-            self._memory.setdefault(example.label, []).append(example)
+            memory.setdefault(example.label, []).append(example)
+        for label, examples in memory.items():
+            if len(examples) > self._max_examples:
+                raise ValueError(
+                    f"gesture {label!r} holds {len(examples)} examples, more than "
+                    f"max_examples={self._max_examples}"
+                )
+        self._memory = memory
+        for example in active:
             self._thresholds[example.id] = self.threshold_of(example)
         self._set_aside = dict(set_aside)
         self._next_id = next_id

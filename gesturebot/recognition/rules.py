@@ -55,10 +55,14 @@ class AcceptanceRule(Protocol):
 
 
 def lowest(costs: Mapping[str, float]) -> tuple[str | None, float]:
-    """The gesture with the lowest J (first in order on ties) and that J; (None, inf) if empty."""
+    """The gesture with the lowest J (first in order on ties) and that J; (None, inf) if empty.
+
+    A NaN cost counts as ``inf``, so it can never hide a finite one.
+    """
     best_label: str | None = None
     best = math.inf
     for label, cost in costs.items():
+        cost = math.inf if math.isnan(cost) else cost
         if best_label is None or cost < best:
             best_label, best = label, cost
     return best_label, best
