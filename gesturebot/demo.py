@@ -73,7 +73,7 @@ def run_demo(
     result = DemoResult()
     for user in range(users):
         style = random_user(rng)
-        recognizer = Recognizer(band=band, clock=lambda: 0.0)
+        recognizer = Recognizer(band=band, clock=lambda: 0.0, exact_costs=True)  # Table II
         for name in PAPER_GESTURES:
             recognizer.teach(name, perform(name, rng, style))
         order = [g for g in PAPER_GESTURES for _ in range(commands_per_gesture)]

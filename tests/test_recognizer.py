@@ -367,7 +367,11 @@ def test_a_custom_rule_plugs_in_as_an_object_or_by_registered_name(taught, rng, 
     register_rule("test-margin", MarginRule)
     assert "test-margin" in available_rules()
     x = perform("move_right", rng, style)
-    r_paper = taught.classify(x)
+    exact = Recognizer(exact_costs=True)
+    for g in taught:
+        exact.teach(g.label, g.demonstration.sequence)
+    r_paper = exact.classify(x)
+    assert r_paper.exact == set(PAPER_GESTURES)
     costs = sorted(r_paper.costs.values())
     margin_needed = costs[1] - costs[0] + 0.01  # just more than this input has
     for rule in (MarginRule(margin_needed), "test-margin"):

@@ -22,6 +22,7 @@ import numpy as np
 
 from ._validate import as_band, as_sequence, finite_float, positive_int
 from .dtw import _dtw_kernel
+from .engine import SearchResult, TemplateStore
 from .replacement import REPLACEMENT_POLICIES, choose_replaced
 from .rules import AcceptanceRule, make_rule
 from .thresholds import PAPER_OFFSET, PAPER_SLOPE
@@ -166,6 +167,12 @@ class Recognition:
         One sentence saying why it was accepted or rejected.
     learned : ExampleRef or None
         Set by :meth:`Recognizer.recognize` when the input was kept as a new example.
+    exact : frozenset of str
+        The gestures whose entry in ``costs`` is their exact best J. The candidate's always
+        is. With the default pruning and the paper's rule only the lowest J is computed
+        exactly; every other gesture's entry is then a lower bound of its best J (its
+        true J is at least that, and above ``cost``). Pass ``exact_costs=True`` to the
+        recogniser to have every cost exact.
     """
 
     label: str | None
@@ -178,6 +185,7 @@ class Recognition:
     threshold: float
     reason: str
     learned: ExampleRef | None = None
+    exact: frozenset[str] = frozenset()
 
 
 def merge_settings(stored: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
@@ -241,7 +249,10 @@ class Recognizer:
         replacement: str = "oldest",
         min_frames: int = DEFAULT_MIN_FRAMES,
         max_frames: int = DEFAULT_MAX_FRAMES,
+        storage: str = "float64",
         clock: Callable[[], float] = time.time,
+        exact_costs: bool = False,
+        pruning: bool = True,
     ) -> None:
         as_band(band)
         self._band = band if band is None else int(band)
@@ -259,7 +270,15 @@ class Recognizer:
         self._max_frames = positive_int(max_frames, "max_frames", minimum=self._min_frames)
         if not callable(clock):
             raise ValueError("clock must be callable")
+        if storage not in ("float64", "float32"):
+            raise ValueError(f"storage must be 'float64' or 'float32', got {storage!r}")
+        self._storage = storage
         self._clock = clock
+        self._exact_costs = bool(exact_costs)
+        self._pruning = bool(pruning)
+        self._store: tuple[TemplateStore, list[tuple[int, Example]]] | None = None
+        #: Diagnostics of the last pruned search (a :class:`SearchResult`), or None.
+        self.last_search: SearchResult | None = None
         self._memory: dict[str, list[Example]] = {}
         # example id of a learned example -> the example it set aside (for undo)
         self._set_aside: dict[int, Example] = {}
@@ -307,6 +326,7 @@ class Recognizer:
             "replacement": self._replacement,
             "min_frames": self._min_frames,
             "max_frames": self._max_frames,
+            "storage": self._storage,
         }
 
     # ------------------------------------------------------------------ read access
@@ -363,6 +383,7 @@ class Recognizer:
                 example, position=len(self._memory), next_id=self._next_id + 1
             )
         self._memory[label] = [example]
+        self._store = None
         self._thresholds[example.id] = self.threshold_of(example)
         self._next_id += 1
         return example
@@ -375,6 +396,7 @@ class Recognizer:
         gesture = self.gesture(label)
         if self._library is not None:
             self._library._write_forget(label)
+        self._store = None
         for example in self._memory.pop(label):
             self._thresholds.pop(example.id, None)
         self._set_aside = {k: v for k, v in self._set_aside.items() if v.label != label}
@@ -396,6 +418,7 @@ class Recognizer:
             self._library._write_undo(last.id, None if restored is None else restored.id)
         examples = self._memory[last.label]
         examples.remove(last)
+        self._store = None
         self._thresholds.pop(last.id, None)
         self._set_aside.pop(last.id, None)
         if restored is not None:
@@ -414,31 +437,33 @@ class Recognizer:
         rejection (``cost == inf``) rather than raising.
         """
         seq = self._check_sequence(sequence, "the input")
-        costs: dict[str, float] = {}
-        nearest: dict[str, tuple[int, Example, float]] = {}
         band = as_band(self._band)
-        for label, examples in self._memory.items():
-            best_j = math.inf
-            best: tuple[int, Example, float] | None = None
-            for index, example in enumerate(examples):
-                distance = float(_dtw_kernel(seq, example.sequence, band))
-                j = distance / self._thresholds[example.id]
-                if best is None or j < best_j:
-                    best_j, best = j, (index, example, distance)
-            costs[label] = best_j
-            assert best is not None  # every gesture has its demonstration
-            nearest[label] = best
+        if not self._memory:
+            costs: dict[str, float] = {}
+            nearest: dict[str, tuple[int, Example]] = {}
+            exact: frozenset[str] = frozenset()
+        elif self._pruning:
+            costs, nearest, exact = self._search_pruned(seq, band)
+        else:
+            costs, nearest, exact = self._search_plain(seq, band)
         decision = self._rule.decide(MappingProxyType(costs))
         if decision.candidate is None:
             return Recognition(
                 None, False, math.inf, MappingProxyType(costs), None, None, math.inf, math.nan,
-                decision.reason,
+                decision.reason, exact=exact,
             )  # fmt: skip
         if decision.candidate not in costs:
             raise RuntimeError(
                 f"acceptance rule {self._rule.name!r} chose unknown gesture {decision.candidate!r}"
             )
-        index, example, distance = nearest[decision.candidate]
+        if decision.candidate not in exact:
+            raise RuntimeError(
+                f"acceptance rule {self._rule.name!r} chose {decision.candidate!r}, whose cost "
+                "was pruned; give the rule needs_all_costs = True"
+            )
+        index, example = nearest[decision.candidate]
+        # one plain DTW: the same additions as the search, so cost == distance / threshold
+        distance = float(_dtw_kernel(seq, example.sequence, band))
         return Recognition(
             label=decision.candidate if decision.accepted else None,
             accepted=bool(decision.accepted),
@@ -449,7 +474,73 @@ class Recognizer:
             distance=distance,
             threshold=self._thresholds[example.id],
             reason=decision.reason,
+            exact=exact,
         )
+
+    def _search_plain(
+        self, seq: np.ndarray, band: int
+    ) -> tuple[dict[str, float], dict[str, tuple[int, Example]], frozenset[str]]:
+        """Reference path: every example's full DTW, one call each; every cost exact."""
+        costs: dict[str, float] = {}
+        nearest: dict[str, tuple[int, Example]] = {}
+        for label, examples in self._memory.items():
+            best_j = math.inf
+            best: tuple[int, Example] | None = None
+            for index, example in enumerate(examples):
+                j = float(_dtw_kernel(seq, example.sequence, band)) / self._thresholds[example.id]
+                if best is None or j < best_j:
+                    best_j, best = j, (index, example)
+            assert best is not None  # every gesture has its demonstration
+            costs[label], nearest[label] = best_j, best
+        self.last_search = None
+        return costs, nearest, frozenset(costs)
+
+    def _search_pruned(
+        self, seq: np.ndarray, band: int
+    ) -> tuple[dict[str, float], dict[str, tuple[int, Example]], frozenset[str]]:
+        """The batch engine: exact best J (per gesture, or overall when the rule allows)."""
+        store, refs = self._template_store()
+        per_gesture = self._exact_costs or getattr(self._rule, "needs_all_costs", True)
+        result = store.search(seq, band, per_slot=per_gesture)
+        self.last_search = result
+        labels = list(self._memory)
+        costs: dict[str, float] = {}
+        nearest: dict[str, tuple[int, Example]] = {}
+        if per_gesture:
+            for g, label in enumerate(labels):
+                k, j = result.best(store.slots, g)
+                costs[label] = j
+                nearest[label] = refs[k]
+            return costs, nearest, frozenset(labels)
+        k, best = result.best(store._zeros, 0)
+        winner = store.slots[k]
+        for g, label in enumerate(labels):
+            if g == winner:
+                costs[label] = best
+                nearest[label] = refs[k]
+                continue
+            # Not computed exactly: report a lower bound of its true best J that keeps the
+            # winner first. A gesture taught before the winner lost the tie-break, so its J
+            # is strictly above the best; one taught after may equal it.
+            bound = float(result.bounds[store.slots == g].min())
+            floor = best if g > winner else math.nextafter(best, math.inf)
+            costs[label] = max(bound, floor)
+        return costs, nearest, frozenset((labels[winner],))
+
+    def _template_store(self) -> tuple[TemplateStore, list[tuple[int, Example]]]:
+        """The examples as one contiguous store, rebuilt after any change of memory."""
+        if self._store is None:
+            sequences, thresholds, slots, refs = [], [], [], []
+            for g, examples in enumerate(self._memory.values()):
+                for index, example in enumerate(examples):
+                    sequences.append(example.sequence)
+                    thresholds.append(self._thresholds[example.id])
+                    slots.append(g)
+                    refs.append((index, example))
+            store = TemplateStore(sequences, np.array(thresholds), np.array(slots),
+                                  dtype=self._storage)  # fmt: skip
+            self._store = (store, refs)
+        return self._store
 
     def recognize(self, sequence: np.typing.ArrayLike, learn: bool = True) -> Recognition:
         """Classify ``sequence``; if accepted and ``learn``, keep it as a new example.
@@ -483,6 +574,7 @@ class Recognizer:
             self._thresholds.pop(set_aside.id, None)
             self._set_aside[new.id] = set_aside
         examples.append(new)
+        self._store = None
         self._thresholds[new.id] = self.threshold_of(new)
         self._next_id += 1
         return replace(result, learned=ExampleRef(label, new.id, examples.index(new)))
@@ -570,6 +662,7 @@ class Recognizer:
                     f"max_examples={self._max_examples}"
                 )
         self._memory = memory
+        self._store = None
         for example in active:
             self._thresholds[example.id] = self.threshold_of(example)
         self._set_aside = dict(set_aside)

@@ -7,6 +7,11 @@ stored libraries can refer to them; the paper's rule is the default.
 
 ``costs`` maps every known gesture, in teaching order, to its best (lowest) normalised
 cost J over its examples. Ties in J are broken by that order.
+
+A rule that looks only at the lowest J sets ``needs_all_costs = False``: the recogniser
+then computes only the lowest J exactly and gives every other gesture a lower bound of
+its J (always above the lowest), which lets the search skip most of the work. A rule
+without that attribute is given every gesture's exact J.
 """
 
 from __future__ import annotations
@@ -77,6 +82,8 @@ class PaperRule:
 
     bound: float = 1.0
     name: str = "paper"
+    #: It looks at the lowest J only (see the module docstring).
+    needs_all_costs: bool = False
 
     def __post_init__(self) -> None:
         finite_float(self.bound, "bound", minimum=0.0, strict=True)

@@ -1,0 +1,220 @@
+"""The batch engine: pruning changes no decision and no reported best J (issue: DTW engine)."""
+
+from __future__ import annotations
+
+import math
+import threading
+
+import numpy as np
+import pytest
+
+from gesturebot.recognition import Recognizer, band_limits
+from gesturebot.recognition.dtw import _dtw_kernel
+from gesturebot.recognition.engine import EXACT, TemplateStore, _col_limits
+from gesturebot.synthetic import PAPER_GESTURES, perform, random_user
+
+
+def plain_twin(rec: Recognizer) -> Recognizer:
+    """The same memory and settings, classified by the plain per-example loop."""
+    twin = Recognizer(**rec.settings(), pruning=False)
+    twin._restore([e for g in rec for e in g.examples], {}, rec._next_id)
+    return twin
+
+
+def random_library(rng, dims, band, storage="float64"):
+    rec = Recognizer(band=band, max_examples=5, storage=storage, max_frames=120)
+    gestures = int(rng.integers(1, 6))
+    for g in range(gestures):
+        walk = np.cumsum(rng.normal(0, 0.05, size=(int(rng.integers(2, 101)), dims)), axis=0)
+        rec.teach(f"g{g}", walk)
+    # fill with learned examples straight into memory (the rule would reject random walks)
+    examples = [e for g in rec for e in g.examples]
+    extra = int(rng.integers(0, 4 * gestures + 1))
+    from gesturebot.recognition import Example
+
+    next_id = rec._next_id
+    for _ in range(extra):
+        label = f"g{int(rng.integers(gestures))}"
+        if sum(e.label == label for e in examples) >= 5:
+            continue
+        seq = np.cumsum(rng.normal(0, 0.05, size=(int(rng.integers(2, 101)), dims)), axis=0)
+        examples.append(Example(next_id, label, seq, "learned", 0.0, 0.5))
+        next_id += 1
+    examples.sort(key=lambda e: (int(e.label[1:]), e.id))
+    rec._restore(examples, {}, next_id)
+    return rec
+
+
+def query(rng, rec, dims):
+    """Half the queries are perturbed copies of a stored example: accepted, close calls."""
+    if rng.random() < 0.5:
+        ex = rng.choice([e for g in rec for e in g.examples])
+        return ex.sequence + rng.normal(0, 0.01, size=ex.sequence.shape)
+    return np.cumsum(rng.normal(0, 0.05, size=(int(rng.integers(2, 101)), dims)), axis=0)
+
+
+@pytest.mark.parametrize("chunk", range(4))
+def test_pruned_and_plain_paths_agree_on_1200_random_libraries(chunk):
+    rng = np.random.default_rng(1000 + chunk)
+    accepted = one_example = unequal = no_band = 0
+    for _ in range(300):
+        dims = int(rng.choice([1, 3, 6]))
+        band = [None, 0, 1, 3, 5, 10, 30][int(rng.integers(7))]
+        rec = random_library(rng, dims, band)
+        twin = plain_twin(rec)
+        x = query(rng, rec, dims)
+        for exact_costs in (False, True):
+            rec._exact_costs = exact_costs
+            a, b = rec.classify(x), twin.classify(x)
+            assert (a.label, a.accepted, a.candidate, a.nearest) == (
+                b.label, b.accepted, b.candidate, b.nearest,
+            )  # fmt: skip
+            assert a.cost == b.cost  # bit-for-bit
+            assert (a.distance, a.threshold) == (b.distance, b.threshold)
+            for label, cost in a.costs.items():
+                if label in a.exact:
+                    assert cost == b.costs[label]
+                else:  # a lower bound of the true J, above the best
+                    assert a.cost <= cost <= b.costs[label]
+            if exact_costs:
+                assert a.exact == set(rec.gestures)
+                assert dict(a.costs) == dict(b.costs)
+        accepted += a.accepted
+        one_example += sum(len(g.examples) for g in rec) == 1
+        unequal += any(len(e.sequence) != len(x) for g in rec for e in g.examples)
+        no_band += band is None
+    assert accepted > 50 and one_example > 5 and unequal > 250 and no_band > 20
+
+
+def test_parallel_and_serial_searches_agree():
+    rng = np.random.default_rng(5)
+    seqs = [np.cumsum(rng.normal(0, 0.05, (int(rng.integers(20, 101)), 6)), 0) for _ in range(600)]
+    thresholds = rng.uniform(5, 15, 600)
+    slots = np.arange(600) // 5
+    store = TemplateStore(seqs, thresholds, slots)
+    for _ in range(10):
+        x = np.cumsum(rng.normal(0, 0.05, (int(rng.integers(20, 101)), 6)), 0)
+        for per_slot in (False, True):
+            a = store.search(x, 10, per_slot, parallel=True)
+            b = store.search(x, 10, per_slot, parallel=False)
+            use = slots if per_slot else np.zeros(600, np.int64)
+            for s in range(int(use.max()) + 1):
+                assert a.best(use, s) == b.best(use, s)
+            exact = a.states == EXACT
+            full = np.array([_dtw_kernel(x, q, 10) for q in seqs]) / thresholds
+            assert np.array_equal(a.costs[exact], full[exact])
+            assert (a.costs[~exact] <= full[~exact]).all()
+
+
+def test_band_columns_are_exactly_the_band_rows_transposed():
+    for n in range(1, 25):
+        for m in range(1, 25):
+            for band in (-1, 0, 1, 2, 3, 7, 30):
+                rows = band_limits(n, m, None if band < 0 else band)
+                cells_by_rows = {
+                    (i, j) for i in range(n) for j in range(rows[i, 0], rows[i, 1] + 1)
+                }
+                cells_by_cols = set()
+                for j in range(m):
+                    lo, hi = _col_limits(j, n, m, band)
+                    cells_by_cols |= {(i, j) for i in range(lo, hi + 1)}
+                assert cells_by_rows == cells_by_cols, (n, m, band)
+
+
+def synthetic_library(users: int, seed: int, storage: str = "float64") -> tuple[Recognizer, list]:
+    """Many users' memories side by side: each user taught the paper's four gestures and
+    used them until they held 5 examples; labels are "<gesture>/user<k>". Returns the
+    merged recogniser and one fresh execution per user."""
+    from gesturebot.recognition import Example
+
+    rng = np.random.default_rng(seed)
+    merged, probes, next_id = [], [], 1
+    for u in range(users):
+        style = random_user(rng)
+        own = Recognizer()
+        for name in PAPER_GESTURES:
+            own.teach(name, perform(name, rng, style))
+        for _ in range(12):
+            own.recognize(perform(PAPER_GESTURES[int(rng.integers(4))], rng, style))
+        for g in own:
+            for e in g.examples:
+                merged.append(Example(next_id, f"{g.label}/user{u}", e.sequence, e.source,
+                                      e.created, e.accepted_cost))  # fmt: skip
+                next_id += 1
+        probes.append(perform(PAPER_GESTURES[u % 4], rng, style))
+    rec = Recognizer(storage=storage)
+    rec._restore(merged, {}, next_id)
+    return rec, probes
+
+
+def test_float32_storage_changes_no_decision():
+    rec64, probes = synthetic_library(12, seed=3)
+    rec32 = Recognizer(**{**rec64.settings(), "storage": "float32"})
+    rec32._restore([e for g in rec64 for e in g.examples], {}, rec64._next_id)
+    assert rec32._template_store()[0].frames.dtype == np.float32
+    rng = np.random.default_rng(4)
+    probes += [rng.normal(0, 0.3, (40, 6)) for _ in range(10)]
+    for x in probes:
+        a, b = rec64.classify(x), rec32.classify(x)
+        assert (a.label, a.accepted, a.candidate, a.nearest) == (
+            b.label,
+            b.accepted,
+            b.candidate,
+            b.nearest,
+        )
+        assert b.cost == pytest.approx(a.cost, rel=1e-5)
+
+
+def test_on_a_realistic_library_pruning_skips_most_full_evaluations():
+    rec, probes = synthetic_library(30, seed=8)  # 30 users x 4 gestures x up to 5 examples
+    assert sum(len(g.examples) for g in rec) >= 400
+    fractions = []
+    for x in probes:
+        rec.classify(x)
+        result = rec.last_search
+        fractions.append(result.evaluated / len(result.states))
+        assert result.cells < result.full_cells
+    assert np.mean(fractions) <= 0.2
+
+
+def test_the_store_follows_every_change_of_memory(rng, style):
+    rec = Recognizer(max_examples=3, exact_costs=True)
+    x = perform("move_right", rng, style)
+    assert rec.classify(x).candidate is None
+    rec.teach("a", perform("move_right", rng, style))
+    first = rec.classify(x)
+    rec.teach("b", perform("move_left", rng, style))
+    for _ in range(4):
+        rec.recognize(perform("move_right", rng, style))
+    assert rec.classify(x) == plain_twin(rec).classify(x)
+    rec.undo_last_learned()
+    assert rec.classify(x) == plain_twin(rec).classify(x)
+    rec.forget("b")
+    while rec.undo_last_learned():
+        pass
+    assert rec.classify(x) == first
+
+
+def test_no_path_anywhere_is_a_rejection_with_infinite_cost():
+    rec = Recognizer(band=0, min_frames=2)
+    rec.teach("long", np.cumsum(np.ones((90, 2)), axis=0))
+    r = rec.classify(np.zeros((3, 2)))
+    assert not r.accepted and math.isinf(r.cost) and r.candidate == "long"
+
+
+def test_concurrent_callers_get_the_same_answers():
+    rec, probes = synthetic_library(20, seed=11)
+    expected = [rec.classify(x) for x in probes]
+    twin = Recognizer(**rec.settings())
+    twin._restore([e for g in rec for e in g.examples], {}, rec._next_id)
+    results: dict[int, list] = {}
+
+    def work(k, r):
+        results[k] = [r.classify(x) for x in probes]
+
+    threads = [threading.Thread(target=work, args=(k, r)) for k, r in enumerate((rec, twin))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert results[0] == expected and results[1] == expected
