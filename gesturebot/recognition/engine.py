@@ -53,6 +53,8 @@ __all__ = ["ABANDONED", "EXACT", "PRUNED_BY_KEOGH", "PRUNED_BY_KIM", "TemplateSt
 EXACT, PRUNED_BY_KIM, PRUNED_BY_KEOGH, ABANDONED = 0, 1, 2, 3
 #: Relative margin by which a lower bound must exceed a cutoff before a template is dropped.
 _SAFETY = 1e-9
+#: Stage 1 bounds every template with every _STRIDE-th frame of LB_Keogh (see _bounds_of).
+_STRIDE = 4
 #: Below this many band cells in all, one thread answers faster than two.
 _PARALLEL_MIN_CELLS = 200_000
 # One parallel search at a time: numba's threading layers differ in what they allow
@@ -255,7 +257,9 @@ def _bounds_of(
     hi2 = upper[e]
     d = frames.shape[1]
     box = 0.0
-    for j in range(m):  # inlined _box_distance: this loop is the engine's hottest
+    # Every _STRIDE-th frame only: a sum over a subset of the terms is still a lower bound,
+    # at a fraction of the cost; the full bound is computed later, for the survivors only.
+    for j in range(0, m, _STRIDE):  # inlined _box_distance: the engine's hottest loop
         acc = 0.0
         for c in range(d):
             v = frames[a + j, c]
@@ -298,6 +302,7 @@ def _visit(
     every row, so workers share cutoffs without write races.
     """
     n = x.shape[0]
+    d = x.shape[1]
     prev = np.empty(n)
     curr = np.empty(n)
     suffix = np.empty(max_m + 1)
@@ -322,10 +327,29 @@ def _visit(
         y = frames[a:b]
         m = b - a
         e = index[m]
-        suffix[m] = 0.0
-        for j in range(m - 1, -1, -1):
-            suffix[j] = suffix[j + 1] + _box_distance(y, j, lower, upper, e)
         limit = margin * thresholds[k] * (1.0 + _SAFETY)
+        # the full LB_Keogh, term by term, abandoned as soon as it passes the limit
+        lo2 = lower[e]
+        hi2 = upper[e]
+        running = 0.0
+        for j in range(m):
+            acc = 0.0
+            for c in range(d):
+                v = frames[a + j, c]
+                diff = max(lo2[j, c] - v, 0.0) + max(v - hi2[j, c], 0.0)
+                acc += diff * diff
+            term = math.sqrt(acc)
+            suffix[j] = term
+            running += term
+            if running > limit:
+                break
+        if running > limit:
+            costs[k] = running / thresholds[k]
+            states[k] = PRUNED_BY_KEOGH
+            continue
+        suffix[m] = 0.0
+        for j in range(m - 1, -1, -1):  # terms -> suffix sums, for early abandoning
+            suffix[j] += suffix[j + 1]
         dist, exact, used = _dtw_columns(x, y, col_lo[e], col_hi[e], limit, suffix, prev, curr)
         done += used
         j_cost = dist / thresholds[k]
@@ -339,27 +363,37 @@ def _visit(
     cells[t] += done
 
 
-@nb.njit(cache=True, nogil=True)
-def _order(kim: np.ndarray, keogh: np.ndarray) -> np.ndarray:
-    return np.argsort(np.maximum(kim, keogh), kind="mergesort")
-
-
 @nb.njit(cache=True, nogil=True, parallel=True)
-def _search_parallel(x, frames, offsets, thresholds, slots, n_slots, band, unique_lengths,
-                     workers, seed):  # fmt: skip
-    """Both cores: bounds in parallel, a short serial seed, then round-robin workers."""
+def _bounds_parallel(x, frames, offsets, thresholds, unique_lengths, band):
+    """Stage 1 on both cores: envelopes, then both lower bounds of every template."""
     K = offsets.shape[0] - 1
     index, lower, upper, col_lo, col_hi, ok, per_length = _prepare(x, unique_lengths, band)
     kim = np.empty(K)
     keogh = np.empty(K)
     for k in nb.prange(K):
         _bounds_of(k, x, frames, offsets, thresholds, index, lower, upper, ok, kim, keogh)
-    order = _order(kim, keogh)
-    bests = np.full((workers, n_slots), np.inf)
-    costs = np.empty(K)
-    states = np.empty(K, dtype=np.int8)
-    cells = np.zeros(workers, dtype=np.int64)
-    max_m = unique_lengths[unique_lengths.shape[0] - 1]
+    return index, lower, upper, col_lo, col_hi, per_length, kim, keogh
+
+
+@nb.njit(cache=True, nogil=True)
+def _bounds_serial(x, frames, offsets, thresholds, unique_lengths, band):
+    """Stage 1 on one thread."""
+    K = offsets.shape[0] - 1
+    index, lower, upper, col_lo, col_hi, ok, per_length = _prepare(x, unique_lengths, band)
+    kim = np.empty(K)
+    keogh = np.empty(K)
+    for k in range(K):
+        _bounds_of(k, x, frames, offsets, thresholds, index, lower, upper, ok, kim, keogh)
+    return index, lower, upper, col_lo, col_hi, per_length, kim, keogh
+
+
+@nb.njit(cache=True, nogil=True, parallel=True)
+def _visit_parallel(x, frames, offsets, thresholds, slots, band, order, kim, keogh, index,
+                    lower, upper, col_lo, col_hi, bests, costs, states, cells, max_m,
+                    seed):  # fmt: skip
+    """Stage 2 on both cores: a short serial seed sets the cutoffs, then round-robin."""
+    K = order.shape[0]
+    workers = bests.shape[0]
     head = min(seed, K)
     _visit(0, 1, 0, head, x, frames, offsets, thresholds, slots, band, order, kim, keogh,
            index, lower, upper, col_lo, col_hi, bests, costs, states, cells, max_m)  # fmt: skip
@@ -367,27 +401,15 @@ def _search_parallel(x, frames, offsets, thresholds, slots, n_slots, band, uniqu
         _visit(t, workers, head, K, x, frames, offsets, thresholds, slots, band, order, kim,
                keogh, index, lower, upper, col_lo, col_hi, bests, costs, states, cells,
                max_m)  # fmt: skip
-    return costs, states, cells.sum(), kim, keogh, per_length
 
 
 @nb.njit(cache=True, nogil=True)
-def _search_serial(x, frames, offsets, thresholds, slots, n_slots, band, unique_lengths):
-    """One thread: the same search, for small libraries where threads cost more than they give."""
-    K = offsets.shape[0] - 1
-    index, lower, upper, col_lo, col_hi, ok, per_length = _prepare(x, unique_lengths, band)
-    kim = np.empty(K)
-    keogh = np.empty(K)
-    for k in range(K):
-        _bounds_of(k, x, frames, offsets, thresholds, index, lower, upper, ok, kim, keogh)
-    order = _order(kim, keogh)
-    bests = np.full((1, n_slots), np.inf)
-    costs = np.empty(K)
-    states = np.empty(K, dtype=np.int8)
-    cells = np.zeros(1, dtype=np.int64)
-    max_m = unique_lengths[unique_lengths.shape[0] - 1]
-    _visit(0, 1, 0, K, x, frames, offsets, thresholds, slots, band, order, kim, keogh,
-           index, lower, upper, col_lo, col_hi, bests, costs, states, cells, max_m)  # fmt: skip
-    return costs, states, cells.sum(), kim, keogh, per_length
+def _visit_serial(x, frames, offsets, thresholds, slots, band, order, kim, keogh, index,
+                  lower, upper, col_lo, col_hi, bests, costs, states, cells, max_m):  # fmt: skip
+    """Stage 2 on one thread."""
+    _visit(0, 1, 0, order.shape[0], x, frames, offsets, thresholds, slots, band, order, kim,
+           keogh, index, lower, upper, col_lo, col_hi, bests, costs, states, cells,
+           max_m)  # fmt: skip
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
@@ -481,20 +503,37 @@ class TemplateStore:
         if parallel is None:
             approx_cells = x.shape[0] * (2 * band + 1 if band >= 0 else 60) * self.count
             parallel = approx_cells >= _PARALLEL_MIN_CELLS
-        if parallel and os.getpid() == _IMPORT_PID and _PARALLEL_LOCK.acquire(blocking=False):
-            try:
-                workers = nb.get_num_threads()
-                out = _search_parallel(x, self.frames, self.offsets, self.thresholds, slots,
-                                       n_slots, band, self.unique_lengths, workers,
-                                       2 * workers)  # fmt: skip
-            finally:
+        use_threads = (
+            parallel and os.getpid() == _IMPORT_PID and _PARALLEL_LOCK.acquire(blocking=False)
+        )
+        try:
+            return self._search(x, band, slots, n_slots, use_threads)
+        finally:
+            if use_threads:
                 _PARALLEL_LOCK.release()
+
+    def _search(self, x, band, slots, n_slots, use_threads) -> SearchResult:
+        args = (x, self.frames, self.offsets, self.thresholds, self.unique_lengths, band)
+        stage1 = _bounds_parallel(*args) if use_threads else _bounds_serial(*args)
+        index, lower, upper, col_lo, col_hi, per_length, kim, keogh = stage1
+        bounds = np.maximum(kim, keogh)
+        # the order only steers how fast cutoffs fall, never what is found; numpy sorts it
+        # so that numba need not compile a sort (seconds of first-use compilation)
+        order = np.argsort(bounds, kind="stable")
+        workers = nb.get_num_threads() if use_threads else 1
+        bests = np.full((workers, n_slots), np.inf)
+        costs = np.empty(self.count)
+        states = np.empty(self.count, dtype=np.int8)
+        cells = np.zeros(workers, dtype=np.int64)
+        rest = (x, self.frames, self.offsets, self.thresholds, slots, band, order, kim, keogh,
+                index, lower, upper, col_lo, col_hi, bests, costs, states, cells,
+                int(self.unique_lengths[-1]))  # fmt: skip
+        if use_threads:
+            _visit_parallel(*rest, 2 * workers)
         else:
-            out = _search_serial(x, self.frames, self.offsets, self.thresholds, slots,
-                                 n_slots, band, self.unique_lengths)  # fmt: skip
-        costs, states, cells, kim, keogh, per_length = out
+            _visit_serial(*rest)
         full = int((per_length * self._length_counts).sum())
-        return SearchResult(costs, states, cells, full, np.maximum(kim, keogh))
+        return SearchResult(costs, states, cells.sum(), full, bounds)
 
     def distances(self, x: np.ndarray, band: int) -> np.ndarray:
         """Every template's full DTW distance to ``x`` (no pruning), in parallel: (K,)."""
