@@ -5,6 +5,9 @@ Subcommands:
 ``gesturebot demo``
     The recogniser on synthetic trajectories, following the paper's protocol (§V.A);
     prints every decision and the analogues of Table I, Table II and Fig. 4.
+``gesturebot bench``
+    The DTW engine against dtaidistance, dtw-python and the plain kernel, on the same
+    inputs (see :mod:`gesturebot.bench`).
 """
 
 from __future__ import annotations
@@ -22,6 +25,14 @@ def _demo(args: argparse.Namespace) -> int:
     band = None if args.band < 0 else args.band
     result = run_demo(users=args.users, seed=args.seed, band=band, verbose=not args.quiet)
     return 0 if result.commands else 1
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from .bench import main_bench
+
+    if args.queries < 1 or args.band < 0 or args.users < 1:
+        raise SystemExit("gesturebot bench: --queries and --users must be ≥ 1, --band ≥ 0")
+    return main_bench(args)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -47,6 +58,27 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--quiet", action="store_true", help="print only the summary")
     demo.set_defaults(func=_demo)
+
+    bench = sub.add_parser(
+        "bench",
+        help="time the DTW engine against its peers on the same inputs",
+        description="Times this engine, dtaidistance, dtw-python and the plain kernel per "
+        "library size; checks they agree on the nearest template; prints pruning, cells/s "
+        "and startup figures.",
+    )
+    bench.add_argument(
+        "--sizes", default="10,100,1000,10000", help="library sizes, comma-separated"
+    )
+    bench.add_argument("--queries", type=int, default=20, help="queries per case (default 20)")
+    bench.add_argument("--band", type=int, default=10, help="Sakoe-Chiba R (default 10)")
+    bench.add_argument("--seed", type=int, default=0)
+    bench.add_argument("--users", type=int, default=200,
+                       help="simulated users in the realistic library (default 200)")  # fmt: skip
+    bench.add_argument("--dtw-python-max", type=int, default=100,
+                       help="time dtw-python on at most this many templates, scale up")  # fmt: skip
+    bench.add_argument("--no-startup", action="store_true", help="skip the startup timing")
+    bench.add_argument("--json", help="also write the figures to this JSON file")
+    bench.set_defaults(func=_bench)
     return parser
 
 

@@ -151,7 +151,7 @@ def test_float32_storage_changes_no_decision():
     rec64, probes = synthetic_library(12, seed=3)
     rec32 = Recognizer(**{**rec64.settings(), "storage": "float32"})
     rec32._restore([e for g in rec64 for e in g.examples], {}, rec64._next_id)
-    assert rec32._template_store()[0].frames.dtype == np.float32
+    assert rec32._template_store()[0].frames_t.dtype == np.float32
     rng = np.random.default_rng(4)
     probes += [rng.normal(0, 0.3, (40, 6)) for _ in range(10)]
     for x in probes:

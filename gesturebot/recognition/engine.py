@@ -4,9 +4,10 @@ The recogniser's question is narrow: which stored example has the lowest normali
 ``J = DTW / threshold``, and is it below the acceptance bound? This engine answers it
 exactly while computing as few DTW cells as it can:
 
-1. **Storage.** All examples live in one C-contiguous array (frames stacked, with offsets
-   and lengths), so the kernels read memory in order. Optional float32 storage halves the
-   bytes read; the input stays float64 and costs are summed in float64.
+1. **Storage.** All examples live in one C-contiguous array, dimension-major (D, T): the
+   frames of all templates stacked along T, with offsets and lengths, so the kernels read
+   memory in order and the bounds' inner loops vectorise. Optional float32 storage halves
+   the bytes read; the input stays float64 and costs are summed in float64.
 2. **Lower bounds, cheapest first.** For every template, in parallel:
    *LB_Kim* — the first and last cells are on every path, so
    ``DTW ≥ d(x₀, y₀) + d(x_{N−1}, y_{M−1})``, O(D);
@@ -45,7 +46,7 @@ import threading
 import numba as nb
 import numpy as np
 
-from .dtw import _dtw_kernel, _local_cost, _row_limits
+from .dtw import _row_limits
 
 __all__ = ["ABANDONED", "EXACT", "PRUNED_BY_KEOGH", "PRUNED_BY_KIM", "TemplateStore"]
 
@@ -53,8 +54,6 @@ __all__ = ["ABANDONED", "EXACT", "PRUNED_BY_KEOGH", "PRUNED_BY_KIM", "TemplateSt
 EXACT, PRUNED_BY_KIM, PRUNED_BY_KEOGH, ABANDONED = 0, 1, 2, 3
 #: Relative margin by which a lower bound must exceed a cutoff before a template is dropped.
 _SAFETY = 1e-9
-#: Stage 1 bounds every template with every _STRIDE-th frame of LB_Keogh (see _bounds_of).
-_STRIDE = 4
 #: Below this many band cells in all, one thread answers faster than two.
 _PARALLEL_MIN_CELLS = 200_000
 # One parallel search at a time: numba's threading layers differ in what they allow
@@ -104,7 +103,7 @@ def _envelope(
     col_hi: np.ndarray,
 ) -> bool:
     """Per template frame j < m: the band column's input rows, and the input's min and max
-    over them. Fills ``col_lo``/``col_hi`` (m,) and ``lower``/``upper`` (m, D); returns
+    over them. Fills ``col_lo``/``col_hi`` (m,) and ``lower``/``upper`` (D, m); returns
     False when some column is empty (then no path exists).
     """
     n, d = x.shape
@@ -119,50 +118,70 @@ def _envelope(
             mx = mn
             for i in range(lo + 1, hi + 1):
                 v = x[i, k]
-                if v < mn:
-                    mn = v
-                if v > mx:
-                    mx = v
-            lower[j, k] = mn
-            upper[j, k] = mx
+                mn = v if v < mn else mn
+                mx = v if v > mx else mx
+            lower[k, j] = mn
+            upper[k, j] = mx
     return True
 
 
 @nb.njit(cache=True, nogil=True)
-def _box_distance(y: np.ndarray, j: int, lower: np.ndarray, upper: np.ndarray, e: int) -> float:
-    """Euclidean distance from template frame y[j] to the box of envelope e at frame j."""
-    acc = 0.0
-    for k in range(y.shape[1]):
-        v = y[j, k]
-        # branch-free: random data would mispredict an if/elif on every element
-        diff = max(lower[e, j, k] - v, 0.0) + max(v - upper[e, j, k], 0.0)
-        acc += diff * diff
-    return math.sqrt(acc)
+def _keogh_terms(
+    frames_t: np.ndarray, a: int, m: int, lower: np.ndarray, upper: np.ndarray, out: np.ndarray
+) -> None:
+    """out[j] = distance from template frame j to the input's box j, for j < m.
+
+    Templates are stored dimension-major (D, T), so the inner loop runs over contiguous
+    frames and vectorises; the comparisons are selects (branch-free), since on random
+    data an if/elif mispredicts on every element.
+    """
+    d = frames_t.shape[0]
+    for j in range(m):
+        out[j] = 0.0
+    for c in range(d):
+        # a slice, indexed from 0: numba must guard ``row[a + j]`` against negative
+        # indices (a is not known to be >= 0), which keeps the loop from vectorising
+        # (2x slower, measured)
+        row = frames_t[c, a : a + m]
+        lo = lower[c]
+        hi = upper[c]
+        for j in range(m):
+            v = row[j]
+            # lo <= hi, so at most one of these is positive: max(lo - v, v - hi, 0)
+            below = lo[j] - v
+            above = v - hi[j]
+            diff = below if below > above else above
+            diff = diff if diff > 0.0 else 0.0
+            out[j] += diff * diff
+    for j in range(m):
+        out[j] = math.sqrt(out[j])
 
 
 @nb.njit(cache=True, nogil=True)
 def _dtw_columns(
     x: np.ndarray,
-    y: np.ndarray,
+    frames_t: np.ndarray,
+    a: int,
+    m: int,
     col_lo: np.ndarray,
     col_hi: np.ndarray,
     limit: float,
     suffix: np.ndarray,
     prev: np.ndarray,
     curr: np.ndarray,
+    ycol: np.ndarray,
 ) -> tuple[float, bool, int]:
-    """Column-major banded DTW of x (N, D) and y (M, D) with early abandoning.
+    """Column-major banded DTW of x (N, D) and template frames a..a+m of ``frames_t``.
 
     ``col_lo``/``col_hi`` are the band's input rows per template frame (from
     :func:`_envelope`); ``suffix[j]`` is a lower bound of the cost of columns j..M−1
-    (``suffix[M] = 0``);
-    ``prev``/``curr`` are scratch of length ≥ N. Returns (distance, True, cells) when done,
-    or (a lower bound of the distance, False, cells) as soon as that bound exceeds
-    ``limit`` (a distance). The additions are those of the row-major kernel, so a
-    finished distance is bit-for-bit :func:`~gesturebot.recognition.dtw_distance`.
+    (``suffix[M] = 0``); ``prev``/``curr`` (≥ N) and ``ycol`` (D) are scratch. Returns
+    (distance, True, cells) when done, or (a lower bound of the distance, False, cells)
+    as soon as that bound exceeds ``limit`` (a distance). The additions are those of the
+    row-major kernel, so a finished distance is bit-for-bit
+    :func:`~gesturebot.recognition.dtw_distance`.
     """
     n = x.shape[0]
-    m = y.shape[0]
     d = x.shape[1]
     inf = np.inf
     prev_lo, prev_hi = 0, -1
@@ -172,20 +191,22 @@ def _dtw_columns(
         hi = col_hi[j]
         if lo > hi:
             return inf, True, cells
+        for k in range(d):
+            ycol[k] = frames_t[k, a + j]
         colmin = inf
         left = inf  # accumulated cost of (i-1, j)
         for i in range(lo, hi + 1):
             # Selects, not branches: which predecessor is cheapest is data-dependent and
             # would be mispredicted about half the time (2.4x slower, measured).
-            a = prev[i] if (i >= prev_lo and i <= prev_hi) else inf  # from (i, j-1)
-            b = prev[i - 1] if (i - 1 >= prev_lo and i - 1 <= prev_hi) else inf  # (i-1, j-1)
-            best = a if a < b else b
+            p = prev[i] if (i >= prev_lo and i <= prev_hi) else inf  # from (i, j-1)
+            q = prev[i - 1] if (i - 1 >= prev_lo and i - 1 <= prev_hi) else inf  # (i-1, j-1)
+            best = p if p < q else q
             best = best if best < left else left
             if i == 0 and j == 0:
                 best = 0.0
             acc = 0.0
             for k in range(d):
-                diff = x[i, k] - y[j, k]
+                diff = x[i, k] - ycol[k]
                 acc += diff * diff
             v = best + math.sqrt(acc)
             curr[i] = v
@@ -207,10 +228,10 @@ def _prepare(x: np.ndarray, unique_lengths: np.ndarray, band: int) -> tuple[np.n
     """Per template length present: band columns, input envelopes, and band cells."""
     n, d = x.shape
     count = unique_lengths.shape[0]
-    max_m = unique_lengths[count - 1] if count else 1
+    max_m = unique_lengths[count - 1]
     index = np.full(max_m + 1, -1, dtype=np.int64)
-    lower = np.empty((count, max_m, d))
-    upper = np.empty((count, max_m, d))
+    lower = np.empty((count, d, max_m))
+    upper = np.empty((count, d, max_m))
     col_lo = np.ones((count, max_m), dtype=np.int64)
     col_hi = np.zeros((count, max_m), dtype=np.int64)
     ok = np.empty(count, dtype=np.bool_)
@@ -227,10 +248,11 @@ def _prepare(x: np.ndarray, unique_lengths: np.ndarray, band: int) -> tuple[np.n
 
 
 @nb.njit(cache=True, nogil=True)
-def _bounds_of(
-    k: int,
+def _bounds_range(
+    first: int,
+    stop: int,
     x: np.ndarray,
-    frames: np.ndarray,
+    frames_t: np.ndarray,
     offsets: np.ndarray,
     thresholds: np.ndarray,
     index: np.ndarray,
@@ -239,35 +261,35 @@ def _bounds_of(
     ok: np.ndarray,
     kim: np.ndarray,
     keogh: np.ndarray,
+    max_m: int,
 ) -> None:
-    """LB_Kim and LB_Keogh of template k, divided by its threshold, into kim[k], keogh[k]."""
-    a, b = offsets[k], offsets[k + 1]
-    m = b - a
-    n = x.shape[0]
-    e = index[m]
-    if not ok[e]:  # the band leaves no path: the distance is inf, and so are its bounds
-        kim[k] = np.inf
-        keogh[k] = np.inf
-        return
-    y = frames[a:b]
-    lb = _local_cost(x, 0, y, 0)
-    if n > 1 or m > 1:
-        lb += _local_cost(x, n - 1, y, m - 1)
-    lo2 = lower[e]
-    hi2 = upper[e]
-    d = frames.shape[1]
-    box = 0.0
-    # Every _STRIDE-th frame only: a sum over a subset of the terms is still a lower bound,
-    # at a fraction of the cost; the full bound is computed later, for the survivors only.
-    for j in range(0, m, _STRIDE):  # inlined _box_distance: the engine's hottest loop
-        acc = 0.0
+    """LB_Kim and LB_Keogh, divided by the threshold, of templates first..stop-1."""
+    n, d = x.shape
+    terms = np.empty(max_m)
+    for k in range(first, stop):
+        a = offsets[k]
+        m = offsets[k + 1] - a
+        e = index[m]
+        if not ok[e]:  # the band leaves no path: the distance is inf, and so are its bounds
+            kim[k] = np.inf
+            keogh[k] = np.inf
+            continue
+        acc0 = 0.0
+        acc1 = 0.0
         for c in range(d):
-            v = frames[a + j, c]
-            diff = max(lo2[j, c] - v, 0.0) + max(v - hi2[j, c], 0.0)
-            acc += diff * diff
-        box += math.sqrt(acc)
-    kim[k] = lb / thresholds[k]
-    keogh[k] = box / thresholds[k]
+            diff0 = x[0, c] - frames_t[c, a]
+            diff1 = x[n - 1, c] - frames_t[c, a + m - 1]
+            acc0 += diff0 * diff0
+            acc1 += diff1 * diff1
+        lb = math.sqrt(acc0)
+        if n > 1 or m > 1:
+            lb += math.sqrt(acc1)
+        _keogh_terms(frames_t, a, m, lower[e], upper[e], terms)
+        box = 0.0
+        for j in range(m):
+            box += terms[j]
+        kim[k] = lb / thresholds[k]
+        keogh[k] = box / thresholds[k]
 
 
 @nb.njit(cache=True, nogil=True)
@@ -277,11 +299,10 @@ def _visit(
     start: int,
     stop: int,
     x: np.ndarray,
-    frames: np.ndarray,
+    frames_t: np.ndarray,
     offsets: np.ndarray,
     thresholds: np.ndarray,
     slots: np.ndarray,
-    band: int,
     order: np.ndarray,
     kim: np.ndarray,
     keogh: np.ndarray,
@@ -301,10 +322,10 @@ def _visit(
     It writes only row t of ``bests`` (per slot: the lowest exact J it has found) and reads
     every row, so workers share cutoffs without write races.
     """
-    n = x.shape[0]
-    d = x.shape[1]
+    n, d = x.shape
     prev = np.empty(n)
     curr = np.empty(n)
+    ycol = np.empty(d)
     suffix = np.empty(max_m + 1)
     done = 0
     for idx in range(start + t, stop, workers):
@@ -312,8 +333,7 @@ def _visit(
         s = slots[k]
         cutoff = bests[0, s]
         for w in range(1, bests.shape[0]):
-            if bests[w, s] < cutoff:
-                cutoff = bests[w, s]
+            cutoff = bests[w, s] if bests[w, s] < cutoff else cutoff
         margin = cutoff * (1.0 + _SAFETY)
         if kim[k] > margin:
             costs[k] = kim[k]
@@ -323,34 +343,17 @@ def _visit(
             costs[k] = keogh[k]
             states[k] = PRUNED_BY_KEOGH
             continue
-        a, b = offsets[k], offsets[k + 1]
-        y = frames[a:b]
-        m = b - a
+        a = offsets[k]
+        m = offsets[k + 1] - a
         e = index[m]
-        limit = margin * thresholds[k] * (1.0 + _SAFETY)
-        # the full LB_Keogh, term by term, abandoned as soon as it passes the limit
-        lo2 = lower[e]
-        hi2 = upper[e]
-        running = 0.0
-        for j in range(m):
-            acc = 0.0
-            for c in range(d):
-                v = frames[a + j, c]
-                diff = max(lo2[j, c] - v, 0.0) + max(v - hi2[j, c], 0.0)
-                acc += diff * diff
-            term = math.sqrt(acc)
-            suffix[j] = term
-            running += term
-            if running > limit:
-                break
-        if running > limit:
-            costs[k] = running / thresholds[k]
-            states[k] = PRUNED_BY_KEOGH
-            continue
+        _keogh_terms(frames_t, a, m, lower[e], upper[e], suffix)
         suffix[m] = 0.0
         for j in range(m - 1, -1, -1):  # terms -> suffix sums, for early abandoning
             suffix[j] += suffix[j + 1]
-        dist, exact, used = _dtw_columns(x, y, col_lo[e], col_hi[e], limit, suffix, prev, curr)
+        limit = margin * thresholds[k] * (1.0 + _SAFETY)
+        dist, exact, used = _dtw_columns(
+            x, frames_t, a, m, col_lo[e], col_hi[e], limit, suffix, prev, curr, ycol
+        )
         done += used
         j_cost = dist / thresholds[k]
         costs[k] = j_cost
@@ -364,61 +367,74 @@ def _visit(
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
-def _bounds_parallel(x, frames, offsets, thresholds, unique_lengths, band):
+def _bounds_parallel(x, frames_t, offsets, thresholds, unique_lengths, band, chunks):
     """Stage 1 on both cores: envelopes, then both lower bounds of every template."""
     K = offsets.shape[0] - 1
     index, lower, upper, col_lo, col_hi, ok, per_length = _prepare(x, unique_lengths, band)
     kim = np.empty(K)
     keogh = np.empty(K)
-    for k in nb.prange(K):
-        _bounds_of(k, x, frames, offsets, thresholds, index, lower, upper, ok, kim, keogh)
+    max_m = unique_lengths[unique_lengths.shape[0] - 1]
+    size = (K + chunks - 1) // chunks
+    for c in nb.prange(chunks):
+        _bounds_range(c * size, min(K, (c + 1) * size), x, frames_t, offsets, thresholds,
+                      index, lower, upper, ok, kim, keogh, max_m)  # fmt: skip
     return index, lower, upper, col_lo, col_hi, per_length, kim, keogh
 
 
 @nb.njit(cache=True, nogil=True)
-def _bounds_serial(x, frames, offsets, thresholds, unique_lengths, band):
+def _bounds_serial(x, frames_t, offsets, thresholds, unique_lengths, band):
     """Stage 1 on one thread."""
     K = offsets.shape[0] - 1
     index, lower, upper, col_lo, col_hi, ok, per_length = _prepare(x, unique_lengths, band)
     kim = np.empty(K)
     keogh = np.empty(K)
-    for k in range(K):
-        _bounds_of(k, x, frames, offsets, thresholds, index, lower, upper, ok, kim, keogh)
+    max_m = unique_lengths[unique_lengths.shape[0] - 1]
+    _bounds_range(0, K, x, frames_t, offsets, thresholds, index, lower, upper, ok, kim, keogh,
+                  max_m)  # fmt: skip
     return index, lower, upper, col_lo, col_hi, per_length, kim, keogh
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
-def _visit_parallel(x, frames, offsets, thresholds, slots, band, order, kim, keogh, index,
-                    lower, upper, col_lo, col_hi, bests, costs, states, cells, max_m,
+def _visit_parallel(x, frames_t, offsets, thresholds, slots, order, kim, keogh, index, lower,
+                    upper, col_lo, col_hi, bests, costs, states, cells, max_m,
                     seed):  # fmt: skip
     """Stage 2 on both cores: a short serial seed sets the cutoffs, then round-robin."""
     K = order.shape[0]
     workers = bests.shape[0]
     head = min(seed, K)
-    _visit(0, 1, 0, head, x, frames, offsets, thresholds, slots, band, order, kim, keogh,
-           index, lower, upper, col_lo, col_hi, bests, costs, states, cells, max_m)  # fmt: skip
+    _visit(0, 1, 0, head, x, frames_t, offsets, thresholds, slots, order, kim, keogh, index,
+           lower, upper, col_lo, col_hi, bests, costs, states, cells, max_m)  # fmt: skip
     for t in nb.prange(workers):
-        _visit(t, workers, head, K, x, frames, offsets, thresholds, slots, band, order, kim,
+        _visit(t, workers, head, K, x, frames_t, offsets, thresholds, slots, order, kim,
                keogh, index, lower, upper, col_lo, col_hi, bests, costs, states, cells,
                max_m)  # fmt: skip
 
 
 @nb.njit(cache=True, nogil=True)
-def _visit_serial(x, frames, offsets, thresholds, slots, band, order, kim, keogh, index,
-                  lower, upper, col_lo, col_hi, bests, costs, states, cells, max_m):  # fmt: skip
+def _visit_serial(x, frames_t, offsets, thresholds, slots, order, kim, keogh, index, lower,
+                  upper, col_lo, col_hi, bests, costs, states, cells, max_m):  # fmt: skip
     """Stage 2 on one thread."""
-    _visit(0, 1, 0, order.shape[0], x, frames, offsets, thresholds, slots, band, order, kim,
+    _visit(0, 1, 0, order.shape[0], x, frames_t, offsets, thresholds, slots, order, kim,
            keogh, index, lower, upper, col_lo, col_hi, bests, costs, states, cells,
            max_m)  # fmt: skip
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
-def _all_distances(x, frames, offsets, band):
+def _all_distances(x, frames_t, offsets, unique_lengths, band):
     """Plain batch: every template's full DTW distance, in parallel, no pruning."""
     K = offsets.shape[0] - 1
+    n, d = x.shape
+    index, _, _, col_lo, col_hi, _, _ = _prepare(x, unique_lengths, band)
+    max_m = unique_lengths[unique_lengths.shape[0] - 1]
     out = np.empty(K)
     for k in nb.prange(K):
-        out[k] = _dtw_kernel(x, frames[offsets[k] : offsets[k + 1]], band)
+        a = offsets[k]
+        m = offsets[k + 1] - a
+        e = index[m]
+        zeros = np.zeros(max_m + 1)
+        dist, _, _ = _dtw_columns(x, frames_t, a, m, col_lo[e], col_hi[e], np.inf, zeros,
+                                  np.empty(n), np.empty(n), np.empty(d))  # fmt: skip
+        out[k] = dist
     return out
 
 
@@ -480,9 +496,11 @@ class TemplateStore:
         self.lengths = np.array([len(s) for s in sequences], dtype=np.int64)
         self.offsets = np.zeros(self.count + 1, dtype=np.int64)
         np.cumsum(self.lengths, out=self.offsets[1:])
-        self.frames = np.empty((int(self.offsets[-1]), sequences[0].shape[1]), dtype=dtype)
+        # dimension-major (D, T): the bounds' inner loops then run over contiguous frames
+        dims = sequences[0].shape[1]
+        self.frames_t = np.empty((dims, int(self.offsets[-1])), dtype=dtype)
         for k, seq in enumerate(sequences):
-            self.frames[self.offsets[k] : self.offsets[k + 1]] = seq
+            self.frames_t[:, self.offsets[k] : self.offsets[k + 1]] = np.asarray(seq).T
         self.thresholds = np.ascontiguousarray(thresholds, dtype=np.float64)
         self.slots = np.ascontiguousarray(slots, dtype=np.int64)
         self.n_slots = int(self.slots.max()) + 1
@@ -513,19 +531,19 @@ class TemplateStore:
                 _PARALLEL_LOCK.release()
 
     def _search(self, x, band, slots, n_slots, use_threads) -> SearchResult:
-        args = (x, self.frames, self.offsets, self.thresholds, self.unique_lengths, band)
-        stage1 = _bounds_parallel(*args) if use_threads else _bounds_serial(*args)
+        args = (x, self.frames_t, self.offsets, self.thresholds, self.unique_lengths, band)
+        workers = nb.get_num_threads() if use_threads else 1
+        stage1 = _bounds_parallel(*args, 4 * workers) if use_threads else _bounds_serial(*args)
         index, lower, upper, col_lo, col_hi, per_length, kim, keogh = stage1
         bounds = np.maximum(kim, keogh)
         # the order only steers how fast cutoffs fall, never what is found; numpy sorts it
         # so that numba need not compile a sort (seconds of first-use compilation)
         order = np.argsort(bounds, kind="stable")
-        workers = nb.get_num_threads() if use_threads else 1
         bests = np.full((workers, n_slots), np.inf)
         costs = np.empty(self.count)
         states = np.empty(self.count, dtype=np.int8)
         cells = np.zeros(workers, dtype=np.int64)
-        rest = (x, self.frames, self.offsets, self.thresholds, slots, band, order, kim, keogh,
+        rest = (x, self.frames_t, self.offsets, self.thresholds, slots, order, kim, keogh,
                 index, lower, upper, col_lo, col_hi, bests, costs, states, cells,
                 int(self.unique_lengths[-1]))  # fmt: skip
         if use_threads:
@@ -538,4 +556,4 @@ class TemplateStore:
     def distances(self, x: np.ndarray, band: int) -> np.ndarray:
         """Every template's full DTW distance to ``x`` (no pruning), in parallel: (K,)."""
         with _PARALLEL_LOCK:
-            return _all_distances(x, self.frames, self.offsets, band)
+            return _all_distances(x, self.frames_t, self.offsets, self.unique_lengths, band)

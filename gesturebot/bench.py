@@ -1,0 +1,355 @@
+"""``gesturebot bench``: the DTW engine against its peers, on the same inputs, in one run.
+
+What it measures (all on this machine, all printed):
+
+1. **Acceptance case** — 1000 templates of 100 × 6 random-walk frames, R = 10, queries of
+   100 frames: the median time per query of this engine (pruned, float64 and float32), the
+   same engine without pruning, the project's plain kernel called in a Python loop,
+   dtaidistance (``dtw_ndim.distance_fast`` in a loop, and ``distance_matrix_fast`` with
+   ``block`` and ``parallel=True``, ``inner_dist='euclidean'``, ``window = R + 1``) and
+   dtw-python; the ratio of each to this engine; and whether every method found the same
+   nearest template (lowest ``J = DTW / threshold``) for every query.
+2. **Library sizes** 10, 100, 1000, 10000 of 30–100-frame templates: the same, with
+   unequal lengths. dtaidistance's band is then wider than ours by the length difference
+   (its ``window`` is measured from both diagonals), so its nearest template may
+   legitimately differ; agreement is reported, not required, for it.
+3. **Cells per second** against the machine's limit: the limit is the rate at which both
+   cores evaluate band cells' local costs with no dynamic programming at all (the
+   arithmetic every DTW cell needs, fully parallel); the engine's computed and effective
+   (full-evaluation-equivalent) rates are printed beside it.
+4. **A realistic library** — many simulated users' executions of the paper's gestures
+   (:mod:`gesturebot.synthetic`), where most templates are far from any input: the share
+   of full DTW evaluations and of DTW cells that pruning skips.
+5. **Startup** — import to first answer in a new process, cold (empty numba cache) and
+   warm (cache filled by the cold run).
+
+dtw-python is slow (~1 ms per pair); above ``--dtw-python-max`` templates it is timed on
+that many templates and scaled up, and the line says "est.". Peers that are not
+installed are skipped with a note (``pip install -e '.[bench]'`` installs them).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import TextIO
+
+import numba as nb
+import numpy as np
+
+from .recognition import Recognizer
+from .recognition.dtw import _dtw_kernel
+from .recognition.engine import TemplateStore, _col_limits
+from .synthetic import PAPER_GESTURES, perform, random_user
+
+
+@dataclass
+class MethodTiming:
+    name: str
+    median_ms: float
+    agree: float  # share of queries whose nearest template equals the engine's
+    estimated: bool = False
+    note: str = ""
+
+
+@dataclass
+class CaseResult:
+    title: str
+    templates: int
+    queries: int
+    methods: list[MethodTiming] = field(default_factory=list)
+    pruned_share: float = float("nan")  # share of templates without a full DTW
+    cells_share: float = float("nan")  # share of band cells computed
+    computed_cells_per_s: float = float("nan")
+    effective_cells_per_s: float = float("nan")
+
+
+def _walk(rng: np.random.Generator, frames: int, dims: int = 6) -> np.ndarray:
+    """A random walk, 5 cm steps: gesture-like smoothness without gesture structure."""
+    return np.cumsum(rng.normal(0.0, 0.05, size=(frames, dims)), axis=0)
+
+
+def _thresholds(templates: list[np.ndarray]) -> np.ndarray:
+    return np.array([0.47 * np.abs(np.diff(t, axis=0)).sum() + 11.0 for t in templates])
+
+
+def _median_ms(
+    fn: Callable[[np.ndarray], int], queries: list[np.ndarray]
+) -> tuple[float, list[int]]:
+    fn(queries[0])  # warm-up: compilation and caches are not what is measured
+    times, answers = [], []
+    for q in queries:
+        t0 = time.perf_counter()
+        answers.append(int(fn(q)))
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times) * 1e3), answers
+
+
+def _peers() -> dict[str, object]:
+    found: dict[str, object] = {}
+    try:
+        from dtaidistance import dtw_ndim
+
+        found["dtaidistance"] = dtw_ndim
+    except ImportError:
+        pass
+    try:
+        from dtw import dtw as dtw_python
+
+        found["dtw-python"] = dtw_python
+    except ImportError:
+        pass
+    return found
+
+
+def machine_cell_limit(templates: list[np.ndarray], query: np.ndarray, band: int) -> float:
+    """Band cells per second at which both cores evaluate local costs, without DTW's DP."""
+    store = TemplateStore(templates, np.ones(len(templates)), np.zeros(len(templates), int))
+    _local_costs_only(query, store.frames_t, store.offsets, band)
+    runs = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        cells = _local_costs_only(query, store.frames_t, store.offsets, band)[1]
+        runs.append(time.perf_counter() - t0)
+    return cells / min(runs)
+
+
+@nb.njit(cache=True, parallel=True)
+def _local_costs_only(x, frames_t, offsets, band):
+    K = offsets.shape[0] - 1
+    sums = np.zeros(K)
+    counts = np.zeros(K, dtype=np.int64)
+    n, d = x.shape
+    for k in nb.prange(K):
+        a, b = offsets[k], offsets[k + 1]
+        m = b - a
+        acc = 0.0
+        cells = 0
+        for j in range(m):
+            lo, hi = _col_limits(j, n, m, band)
+            for i in range(lo, hi + 1):
+                s = 0.0
+                for c in range(d):
+                    diff = x[i, c] - frames_t[c, a + j]
+                    s += diff * diff
+                acc += np.sqrt(s)
+            cells += hi - lo + 1
+        sums[k] = acc
+        counts[k] = cells
+    return sums.sum(), counts.sum()
+
+
+def run_case(
+    title: str,
+    templates: list[np.ndarray],
+    queries: list[np.ndarray],
+    band: int,
+    peers: dict[str, object],
+    dtw_python_max: int,
+    require_agreement: set[str],
+) -> CaseResult:
+    """Time every method on the same templates and queries."""
+    K = len(templates)
+    thr = _thresholds(templates)
+    slots = np.zeros(K, dtype=np.int64)
+    result = CaseResult(title, K, len(queries))
+    store64 = TemplateStore(templates, thr, slots, "float64")
+    store32 = TemplateStore(templates, thr, slots, "float32")
+
+    def engine(store):
+        def fn(q):
+            return store.search(q, band, per_slot=False).best(slots, 0)[0]
+
+        return fn
+
+    methods: list[tuple[str, Callable[[np.ndarray], int], bool, str]] = [
+        ("gesturebot engine", engine(store64), False, ""),
+        ("gesturebot engine, float32", engine(store32), False, ""),
+        ("gesturebot, no pruning", lambda q: np.argmin(store64.distances(q, band) / thr), False,
+         "parallel batch, every DTW in full"),
+        ("plain kernel in a loop", lambda q: np.argmin(
+            [_dtw_kernel(q, t, band) for t in templates] / thr), False,
+         "the reference kernel, one call per template"),
+    ]  # fmt: skip
+    if "dtaidistance" in peers:
+        dtw_ndim = peers["dtaidistance"]
+        window = band + 1
+
+        def dtai_loop(q):
+            d = [
+                dtw_ndim.distance_fast(q, t, window=window, inner_dist="euclidean")
+                for t in templates
+            ]
+            return np.argmin(np.array(d) / thr)
+
+        def dtai_matrix(q):
+            series = [q, *templates]
+            d = dtw_ndim.distance_matrix_fast(
+                series, window=window, inner_dist="euclidean", block=((0, 1), (1, K + 1)),
+                parallel=True, compact=True,
+            )  # fmt: skip
+            return np.argmin(np.asarray(d).ravel() / thr)
+
+        methods += [
+            ("dtaidistance distance_fast loop", dtai_loop, False, ""),
+            ("dtaidistance distance_matrix_fast", dtai_matrix, False, "block, parallel=True"),
+        ]
+    if "dtw-python" in peers:
+        dtw_python = peers["dtw-python"]
+        subset = min(K, dtw_python_max)
+
+        def dtwpy(q):
+            d = [dtw_python(q, t, step_pattern="symmetric1", window_type="slantedband",
+                            window_args={"window_size": band}, distance_only=True).distance
+                 for t in templates[:subset]]  # fmt: skip
+            return np.argmin(np.array(d) / thr[:subset])
+
+        methods.append(("dtw-python", dtwpy, subset < K,
+                        f"timed on {subset} templates, scaled" if subset < K else ""))  # fmt: skip
+
+    reference: list[int] | None = None
+    for name, fn, estimated, note in methods:
+        ms, answers = _median_ms(fn, queries)
+        if estimated:
+            ms *= K / dtw_python_max
+        if reference is None:
+            reference = answers
+        if estimated:  # it saw only a subset: compare with our nearest within that subset
+            sub = [int(np.argmin([_dtw_kernel(q, t, band) for t in templates[:dtw_python_max]]
+                                 / thr[:dtw_python_max])) for q in queries]  # fmt: skip
+            agree = float(np.mean([a == b for a, b in zip(answers, sub, strict=True)]))
+        else:
+            agree = float(np.mean([a == b for a, b in zip(answers, reference, strict=True)]))
+        if name in require_agreement and agree < 1.0:
+            note = (note + "; " if note else "") + "DISAGREES on the nearest template"
+        result.methods.append(MethodTiming(name, ms, agree, estimated, note))
+
+    stats = [store64.search(q, band, per_slot=False) for q in queries]
+    result.pruned_share = float(np.mean([1 - s.evaluated / K for s in stats]))
+    result.cells_share = float(np.mean([s.cells / s.full_cells for s in stats]))
+    engine_s = result.methods[0].median_ms / 1e3
+    result.computed_cells_per_s = float(np.median([s.cells for s in stats])) / engine_s
+    result.effective_cells_per_s = float(np.median([s.full_cells for s in stats])) / engine_s
+    return result
+
+
+def _startup(cache_dir: str) -> float:
+    code = (
+        "import time; t0 = time.perf_counter()\n"
+        "import numpy as np\n"
+        "from gesturebot.recognition import Recognizer\n"
+        "from gesturebot.synthetic import PAPER_GESTURES, perform\n"
+        "rng = np.random.default_rng(0); rec = Recognizer()\n"
+        "for g in PAPER_GESTURES: rec.teach(g, perform(g, rng))\n"
+        "rec.recognize(perform('move_left', rng))\n"
+        "print(time.perf_counter() - t0)\n"
+    )
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, check=True, timeout=600)  # fmt: skip
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def realistic_library(users: int, seed: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Templates from many simulated users (each taught the four gestures and used them
+    until they held 5 examples), and one fresh execution per user as the queries."""
+    rng = np.random.default_rng(seed)
+    templates, queries = [], []
+    for u in range(users):
+        style = random_user(rng)
+        own = Recognizer(clock=lambda: 0.0)
+        for name in PAPER_GESTURES:
+            own.teach(name, perform(name, rng, style))
+        for _ in range(16):
+            own.recognize(perform(PAPER_GESTURES[int(rng.integers(4))], rng, style))
+        templates += [np.array(e.sequence) for g in own for e in g.examples]  # writable copies
+        queries.append(perform(PAPER_GESTURES[u % 4], rng, style))
+    return templates, queries
+
+
+def run_bench(
+    sizes: tuple[int, ...] = (10, 100, 1000, 10000),
+    queries: int = 20,
+    band: int = 10,
+    seed: int = 0,
+    dtw_python_max: int = 100,
+    realistic_users: int = 200,
+    startup: bool = True,
+    out: TextIO | None = None,
+) -> dict:
+    """Run everything, print the tables to ``out``, return the figures as a dict."""
+    out = sys.stdout if out is None else out
+    rng = np.random.default_rng(seed)
+    peers = _peers()
+    say = lambda *a: print(*a, file=out, flush=True)  # noqa: E731
+    say(f"gesturebot bench: R = {band}, {queries} queries per case, "
+        f"{nb.get_num_threads()} numba threads")  # fmt: skip
+    missing = [p for p in ("dtaidistance", "dtw-python") if p not in peers]
+    if missing:
+        say(f"  peers not installed, skipped: {', '.join(missing)} (pip install -e '.[bench]')")
+    report: dict = {"band": band, "queries": queries, "cases": []}
+
+    cases = []
+    fixed = [_walk(rng, 100) for _ in range(1000)]
+    cases.append(("acceptance: 1000 templates of 100 x 6, queries of 100 frames", fixed,
+                  [_walk(rng, 100) for _ in range(queries)], True))  # fmt: skip
+    for k in sizes:
+        templates = [_walk(rng, int(rng.integers(30, 101))) for _ in range(k)]
+        qs = [_walk(rng, int(rng.integers(30, 101))) for _ in range(queries)]
+        cases.append((f"{k} templates of 30-100 x 6 frames", templates, qs, False))
+    real_t, real_q = realistic_library(realistic_users, seed + 1)
+    cases.append((f"realistic: {len(real_t)} gesture executions of {realistic_users} "
+                  "simulated users", real_t, real_q[:queries], False))  # fmt: skip
+
+    limit = machine_cell_limit(fixed[:200], cases[0][2][0], band)
+    say(f"  machine limit: {limit / 1e6:,.0f} M band cells/s (local costs only, both cores)")
+    for title, templates, qs, equal in cases:
+        say(f"\n== {title}")
+        exact_peers = {"gesturebot engine, float32", "gesturebot, no pruning",
+                       "plain kernel in a loop", "dtw-python"}  # fmt: skip
+        if equal:
+            exact_peers |= {"dtaidistance distance_fast loop", "dtaidistance distance_matrix_fast"}
+        case = run_case(title, templates, qs, band, peers, dtw_python_max, exact_peers)
+        engine_ms = case.methods[0].median_ms
+        say(f"  {'method':<36} {'median ms/query':>16} {'x engine':>9} {'same nearest':>13}")
+        for m in case.methods:
+            est = " est." if m.estimated else ""
+            ratio = m.median_ms / engine_ms
+            say(f"  {m.name:<36} {m.median_ms:>12.3f}{est:<4} {ratio:>9.1f} {m.agree:>12.0%}"
+                f"{'  (' + m.note + ')' if m.note else ''}")  # fmt: skip
+        say(f"  pruning: {case.pruned_share:.1%} of templates without a full DTW, "
+            f"{case.cells_share:.1%} of band cells computed")  # fmt: skip
+        say(f"  cells/s: {case.computed_cells_per_s / 1e6:,.0f} M computed, "
+            f"{case.effective_cells_per_s / 1e6:,.0f} M effective "
+            f"({case.effective_cells_per_s / limit:.1f}x the machine limit)")  # fmt: skip
+        row = asdict(case)
+        row["equal_lengths"] = equal
+        report["cases"].append(row)
+    report["machine_limit_cells_per_s"] = limit
+
+    if startup:
+        with tempfile.TemporaryDirectory() as tmp:
+            cold = _startup(tmp)
+            warm = _startup(tmp)
+        say(f"\nstartup, import to first answer in a new process: cold {cold:.2f} s "
+            f"(compiles into an empty numba cache), warm {warm:.2f} s")  # fmt: skip
+        report["startup_s"] = {"cold": cold, "warm": warm}
+    return report
+
+
+def main_bench(args) -> int:
+    """CLI glue: ``gesturebot bench``."""
+    sizes = tuple(int(s) for s in args.sizes.split(",") if s)
+    report = run_bench(sizes=sizes, queries=args.queries, band=args.band, seed=args.seed,
+                       dtw_python_max=args.dtw_python_max, realistic_users=args.users,
+                       startup=not args.no_startup)  # fmt: skip
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(report, fh, indent=2)
+    return 0

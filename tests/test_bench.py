@@ -1,0 +1,49 @@
+"""`gesturebot bench` runs end to end and every exact method agrees with the engine.
+
+Only agreement and the report's shape are asserted: times are figures for people to read,
+never test conditions (the suite must pass on a slow, noisy machine).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import subprocess
+import sys
+
+from gesturebot.bench import run_bench
+
+
+def test_a_small_bench_reports_every_method_and_they_agree_on_the_nearest():
+    out = io.StringIO()
+    report = run_bench(sizes=(10, 60), queries=3, band=10, realistic_users=5, startup=False,
+                       out=out)  # fmt: skip
+    text = out.getvalue()
+    names = {m["name"] for case in report["cases"] for m in case["methods"]}
+    assert {"gesturebot engine", "gesturebot engine, float32", "gesturebot, no pruning",
+            "plain kernel in a loop", "dtaidistance distance_fast loop",
+            "dtaidistance distance_matrix_fast", "dtw-python"} <= names  # fmt: skip
+    assert "DISAGREES" not in text
+    for case in report["cases"]:
+        for m in case["methods"]:
+            exact_band = not m["name"].startswith("dtaidistance") or case["equal_lengths"]
+            if exact_band:
+                assert m["agree"] == 1.0, (case["title"], m["name"])
+            assert m["median_ms"] > 0
+        assert 0.0 <= case["pruned_share"] <= 1.0
+        assert 0.0 < case["cells_share"] <= 1.0
+    assert report["machine_limit_cells_per_s"] > 0
+    assert "acceptance: 1000 templates of 100 x 6" in text
+
+
+def test_the_bench_command_line_writes_json(tmp_path):
+    path = tmp_path / "bench.json"
+    proc = subprocess.run(
+        [sys.executable, "-m", "gesturebot", "bench", "--sizes", "10", "--queries", "2",
+         "--users", "3", "--no-startup", "--json", str(path)],
+        capture_output=True, text=True, timeout=900,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(path.read_text())
+    assert [c["templates"] for c in report["cases"]][:2] == [1000, 10]
+    assert "median ms/query" in proc.stdout
