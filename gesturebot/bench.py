@@ -110,7 +110,8 @@ def _peers() -> dict[str, object]:
 
 def machine_cell_limit(templates: list[np.ndarray], query: np.ndarray, band: int) -> float:
     """Band cells per second at which both cores evaluate local costs, without DTW's DP."""
-    store = TemplateStore(templates, np.ones(len(templates)), np.zeros(len(templates), int))
+    store = TemplateStore(templates, np.ones(len(templates)), np.zeros(len(templates), int),
+                          band=band)  # fmt: skip
     _local_costs_only(query, store.frames_t, store.offsets, band)
     runs = []
     for _ in range(5):
@@ -159,8 +160,8 @@ def run_case(
     thr = _thresholds(templates)
     slots = np.zeros(K, dtype=np.int64)
     result = CaseResult(title, K, len(queries))
-    store64 = TemplateStore(templates, thr, slots, "float64")
-    store32 = TemplateStore(templates, thr, slots, "float32")
+    store64 = TemplateStore(templates, thr, slots, "float64", band=band)
+    store32 = TemplateStore(templates, thr, slots, "float32", band=band)
 
     def engine(store):
         def fn(q):

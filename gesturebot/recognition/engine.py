@@ -48,10 +48,17 @@ import numpy as np
 
 from .dtw import _row_limits
 
-__all__ = ["ABANDONED", "EXACT", "PRUNED_BY_KEOGH", "PRUNED_BY_KIM", "TemplateStore"]
+__all__ = [
+    "ABANDONED",
+    "EXACT",
+    "PRUNED_BY_KEOGH",
+    "PRUNED_BY_KIM",
+    "PRUNED_BY_REVERSE",
+    "TemplateStore",
+]
 
 #: States of a template after a search.
-EXACT, PRUNED_BY_KIM, PRUNED_BY_KEOGH, ABANDONED = 0, 1, 2, 3
+EXACT, PRUNED_BY_KIM, PRUNED_BY_KEOGH, ABANDONED, PRUNED_BY_REVERSE = 0, 1, 2, 3, 4
 #: Relative margin by which a lower bound must exceed a cutoff before a template is dropped.
 _SAFETY = 1e-9
 #: Below this many band cells in all, one thread answers faster than two.
@@ -158,6 +165,89 @@ def _keogh_terms(
 
 
 @nb.njit(cache=True, nogil=True)
+def _template_envelopes(
+    frames_t: np.ndarray, offsets: np.ndarray, radius: int, lower: np.ndarray, upper: np.ndarray
+) -> None:
+    """Per template frame j: min and max of the template over frames j−radius..j+radius.
+
+    Fills ``lower``/``upper`` (D, T) like ``frames_t``. Row i of the band allows template
+    frames ``|j − diag_i| ≤ R``, a subset of the window centred on round(diag_i), so these
+    boxes bound what any input frame can be matched with (see :func:`_reverse_terms`).
+    """
+    d = frames_t.shape[0]
+    for k in range(offsets.shape[0] - 1):
+        a = offsets[k]
+        m = offsets[k + 1] - a
+        for c in range(d):
+            row = frames_t[c, a : a + m]
+            for j in range(m):
+                lo = max(0, j - radius)
+                hi = min(m - 1, j + radius)
+                mn = row[lo]
+                mx = mn
+                for q in range(lo + 1, hi + 1):
+                    v = row[q]
+                    mn = v if v < mn else mn
+                    mx = v if v > mx else mx
+                lower[c, a + j] = mn
+                upper[c, a + j] = mx
+
+
+@nb.njit(cache=True, nogil=True)
+def _reverse_terms(
+    x: np.ndarray,
+    env_lo: np.ndarray,
+    env_hi: np.ndarray,
+    a: int,
+    centre: np.ndarray,
+    out: np.ndarray,
+) -> float:
+    """out[i] = distance from input frame i to the template's box around frame centre[i];
+    returns their sum, a lower bound of the DTW (every input frame is matched at least
+    once, with a template frame inside that box)."""
+    n, d = x.shape
+    total = 0.0
+    for i in range(n):
+        q = a + centre[i]
+        acc = 0.0
+        for c in range(d):
+            v = x[i, c]
+            below = env_lo[c, q] - v
+            above = v - env_hi[c, q]
+            diff = below if below > above else above
+            diff = diff if diff > 0.0 else 0.0
+            acc += diff * diff
+        out[i] = math.sqrt(acc)
+        total += out[i]
+    return total
+
+
+@nb.njit(cache=True, nogil=True)
+def _end_terms(x: np.ndarray, frames_t: np.ndarray, a: int, m: int, terms: np.ndarray) -> float:
+    """Replace the first and last LB_Keogh terms by the exact end cells; return LB_Kim.
+
+    Every path holds (0, 0) in column 0 and (N−1, M−1) in column M−1, and both costs are
+    at least their column's box term, so the sum stays a lower bound and gets tighter.
+    """
+    n, d = x.shape
+    acc0 = 0.0
+    acc1 = 0.0
+    for c in range(d):
+        diff0 = x[0, c] - frames_t[c, a]
+        diff1 = x[n - 1, c] - frames_t[c, a + m - 1]
+        acc0 += diff0 * diff0
+        acc1 += diff1 * diff1
+    first = math.sqrt(acc0)
+    last = math.sqrt(acc1) if (n > 1 or m > 1) else 0.0
+    if m > 1:
+        terms[0] = first
+        terms[m - 1] = last
+    else:  # one column holds both end cells
+        terms[0] = first + last
+    return first + last
+
+
+@nb.njit(cache=True, nogil=True)
 def _dtw_columns(
     x: np.ndarray,
     frames_t: np.ndarray,
@@ -167,6 +257,7 @@ def _dtw_columns(
     col_hi: np.ndarray,
     limit: float,
     suffix: np.ndarray,
+    rows_after: np.ndarray,
     prev: np.ndarray,
     curr: np.ndarray,
     ycol: np.ndarray,
@@ -175,7 +266,10 @@ def _dtw_columns(
 
     ``col_lo``/``col_hi`` are the band's input rows per template frame (from
     :func:`_envelope`); ``suffix[j]`` is a lower bound of the cost of columns j..M−1
-    (``suffix[M] = 0``); ``prev``/``curr`` (≥ N) and ``ycol`` (D) are scratch. Returns
+    (``suffix[M] = 0``) and ``rows_after[i]`` one of the cost of input rows i..N−1
+    (``rows_after[N] = 0``): once column j is done, every row below its last cell is still
+    to be visited, so either bound may be added to the column's minimum. ``prev``/``curr``
+    (≥ N) and ``ycol`` (D) are scratch. Returns
     (distance, True, cells) when done, or (a lower bound of the distance, False, cells)
     as soon as that bound exceeds ``limit`` (a distance). The additions are those of the
     row-major kernel, so a finished distance is bit-for-bit
@@ -213,7 +307,9 @@ def _dtw_columns(
             left = v
             colmin = colmin if colmin < v else v
         cells += hi - lo + 1
-        bound = colmin + suffix[j + 1]
+        rest = suffix[j + 1]
+        rest = rest if rest > rows_after[hi + 1] else rows_after[hi + 1]
+        bound = colmin + rest
         if bound > limit:
             return bound, False, cells
         prev, curr = curr, prev
@@ -224,8 +320,11 @@ def _dtw_columns(
 
 
 @nb.njit(cache=True, nogil=True)
-def _prepare(x: np.ndarray, unique_lengths: np.ndarray, band: int) -> tuple[np.ndarray, ...]:
-    """Per template length present: band columns, input envelopes, and band cells."""
+def _prepare(
+    x: np.ndarray, unique_lengths: np.ndarray, band: int, radius: int
+) -> tuple[np.ndarray, ...]:
+    """Per template length present: band columns, input envelopes, band cells, and the
+    template frame each input row's band is centred on (for :func:`_reverse_terms`)."""
     n, d = x.shape
     count = unique_lengths.shape[0]
     max_m = unique_lengths[count - 1]
@@ -236,6 +335,8 @@ def _prepare(x: np.ndarray, unique_lengths: np.ndarray, band: int) -> tuple[np.n
     col_hi = np.zeros((count, max_m), dtype=np.int64)
     ok = np.empty(count, dtype=np.bool_)
     cells = np.zeros(count, dtype=np.int64)
+    centre = np.zeros((count, n), dtype=np.int64)
+    rev_ok = np.ones(count, dtype=np.bool_)
     for e in range(count):
         m = unique_lengths[e]
         index[m] = e
@@ -244,7 +345,12 @@ def _prepare(x: np.ndarray, unique_lengths: np.ndarray, band: int) -> tuple[np.n
             lo, hi = _row_limits(i, n, m, band)
             if hi >= lo:
                 cells[e] += hi - lo + 1
-    return index, lower, upper, col_lo, col_hi, ok, cells
+            diag = (i * (m - 1)) / (n - 1) if n > 1 else 0.0
+            c = min(m - 1, max(0, int(math.floor(diag + 0.5))))  # noqa: RUF046
+            centre[e, i] = c
+            if hi >= lo and (lo < c - radius or hi > c + radius):
+                rev_ok[e] = False  # should not happen; never use a bound that might not hold
+    return index, lower, upper, col_lo, col_hi, ok, cells, centre, rev_ok
 
 
 @nb.njit(cache=True, nogil=True)
@@ -264,7 +370,6 @@ def _bounds_range(
     max_m: int,
 ) -> None:
     """LB_Kim and LB_Keogh, divided by the threshold, of templates first..stop-1."""
-    n, d = x.shape
     terms = np.empty(max_m)
     for k in range(first, stop):
         a = offsets[k]
@@ -274,17 +379,8 @@ def _bounds_range(
             kim[k] = np.inf
             keogh[k] = np.inf
             continue
-        acc0 = 0.0
-        acc1 = 0.0
-        for c in range(d):
-            diff0 = x[0, c] - frames_t[c, a]
-            diff1 = x[n - 1, c] - frames_t[c, a + m - 1]
-            acc0 += diff0 * diff0
-            acc1 += diff1 * diff1
-        lb = math.sqrt(acc0)
-        if n > 1 or m > 1:
-            lb += math.sqrt(acc1)
         _keogh_terms(frames_t, a, m, lower[e], upper[e], terms)
+        lb = _end_terms(x, frames_t, a, m, terms)
         box = 0.0
         for j in range(m):
             box += terms[j]
@@ -311,6 +407,10 @@ def _visit(
     upper: np.ndarray,
     col_lo: np.ndarray,
     col_hi: np.ndarray,
+    env_lo: np.ndarray,
+    env_hi: np.ndarray,
+    centre: np.ndarray,
+    rev_ok: np.ndarray,
     bests: np.ndarray,
     costs: np.ndarray,
     states: np.ndarray,
@@ -327,6 +427,7 @@ def _visit(
     curr = np.empty(n)
     ycol = np.empty(d)
     suffix = np.empty(max_m + 1)
+    rows_after = np.zeros(n + 1)
     done = 0
     for idx in range(start + t, stop, workers):
         k = order[idx]
@@ -347,12 +448,24 @@ def _visit(
         m = offsets[k + 1] - a
         e = index[m]
         _keogh_terms(frames_t, a, m, lower[e], upper[e], suffix)
+        _end_terms(x, frames_t, a, m, suffix)
         suffix[m] = 0.0
         for j in range(m - 1, -1, -1):  # terms -> suffix sums, for early abandoning
             suffix[j] += suffix[j + 1]
         limit = margin * thresholds[k] * (1.0 + _SAFETY)
+        if rev_ok[e]:  # the reverse bound: input frames against the template's boxes
+            total = _reverse_terms(x, env_lo, env_hi, a, centre[e], rows_after)
+            rows_after[n] = 0.0
+            for i in range(n - 1, -1, -1):
+                rows_after[i] += rows_after[i + 1]
+            if total > limit:
+                costs[k] = total / thresholds[k]
+                states[k] = PRUNED_BY_REVERSE
+                continue
+        else:
+            rows_after[:] = 0.0
         dist, exact, used = _dtw_columns(
-            x, frames_t, a, m, col_lo[e], col_hi[e], limit, suffix, prev, curr, ycol
+            x, frames_t, a, m, col_lo[e], col_hi[e], limit, suffix, rows_after, prev, curr, ycol
         )
         done += used
         j_cost = dist / thresholds[k]
@@ -367,10 +480,12 @@ def _visit(
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
-def _bounds_parallel(x, frames_t, offsets, thresholds, unique_lengths, band, chunks):
+def _bounds_parallel(x, frames_t, offsets, thresholds, unique_lengths, band, radius, chunks):
     """Stage 1 on both cores: envelopes, then both lower bounds of every template."""
     K = offsets.shape[0] - 1
-    index, lower, upper, col_lo, col_hi, ok, per_length = _prepare(x, unique_lengths, band)
+    index, lower, upper, col_lo, col_hi, ok, per_length, centre, rev_ok = _prepare(
+        x, unique_lengths, band, radius
+    )
     kim = np.empty(K)
     keogh = np.empty(K)
     max_m = unique_lengths[unique_lengths.shape[0] - 1]
@@ -378,45 +493,49 @@ def _bounds_parallel(x, frames_t, offsets, thresholds, unique_lengths, band, chu
     for c in nb.prange(chunks):
         _bounds_range(c * size, min(K, (c + 1) * size), x, frames_t, offsets, thresholds,
                       index, lower, upper, ok, kim, keogh, max_m)  # fmt: skip
-    return index, lower, upper, col_lo, col_hi, per_length, kim, keogh
+    return index, lower, upper, col_lo, col_hi, per_length, kim, keogh, centre, rev_ok
 
 
 @nb.njit(cache=True, nogil=True)
-def _bounds_serial(x, frames_t, offsets, thresholds, unique_lengths, band):
+def _bounds_serial(x, frames_t, offsets, thresholds, unique_lengths, band, radius):
     """Stage 1 on one thread."""
     K = offsets.shape[0] - 1
-    index, lower, upper, col_lo, col_hi, ok, per_length = _prepare(x, unique_lengths, band)
+    index, lower, upper, col_lo, col_hi, ok, per_length, centre, rev_ok = _prepare(
+        x, unique_lengths, band, radius
+    )
     kim = np.empty(K)
     keogh = np.empty(K)
     max_m = unique_lengths[unique_lengths.shape[0] - 1]
     _bounds_range(0, K, x, frames_t, offsets, thresholds, index, lower, upper, ok, kim, keogh,
                   max_m)  # fmt: skip
-    return index, lower, upper, col_lo, col_hi, per_length, kim, keogh
+    return index, lower, upper, col_lo, col_hi, per_length, kim, keogh, centre, rev_ok
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
 def _visit_parallel(x, frames_t, offsets, thresholds, slots, order, kim, keogh, index, lower,
-                    upper, col_lo, col_hi, bests, costs, states, cells, max_m,
-                    seed):  # fmt: skip
+                    upper, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests, costs,
+                    states, cells, max_m, seed):  # fmt: skip
     """Stage 2 on both cores: a short serial seed sets the cutoffs, then round-robin."""
     K = order.shape[0]
     workers = bests.shape[0]
     head = min(seed, K)
     _visit(0, 1, 0, head, x, frames_t, offsets, thresholds, slots, order, kim, keogh, index,
-           lower, upper, col_lo, col_hi, bests, costs, states, cells, max_m)  # fmt: skip
+           lower, upper, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests, costs, states,
+           cells, max_m)  # fmt: skip
     for t in nb.prange(workers):
         _visit(t, workers, head, K, x, frames_t, offsets, thresholds, slots, order, kim,
-               keogh, index, lower, upper, col_lo, col_hi, bests, costs, states, cells,
-               max_m)  # fmt: skip
+               keogh, index, lower, upper, col_lo, col_hi, env_lo, env_hi, centre, rev_ok,
+               bests, costs, states, cells, max_m)  # fmt: skip
 
 
 @nb.njit(cache=True, nogil=True)
 def _visit_serial(x, frames_t, offsets, thresholds, slots, order, kim, keogh, index, lower,
-                  upper, col_lo, col_hi, bests, costs, states, cells, max_m):  # fmt: skip
+                  upper, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests, costs, states,
+                  cells, max_m):  # fmt: skip
     """Stage 2 on one thread."""
     _visit(0, 1, 0, order.shape[0], x, frames_t, offsets, thresholds, slots, order, kim,
-           keogh, index, lower, upper, col_lo, col_hi, bests, costs, states, cells,
-           max_m)  # fmt: skip
+           keogh, index, lower, upper, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests,
+           costs, states, cells, max_m)  # fmt: skip
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
@@ -424,16 +543,16 @@ def _all_distances(x, frames_t, offsets, unique_lengths, band):
     """Plain batch: every template's full DTW distance, in parallel, no pruning."""
     K = offsets.shape[0] - 1
     n, d = x.shape
-    index, _, _, col_lo, col_hi, _, _ = _prepare(x, unique_lengths, band)
+    index, _, _, col_lo, col_hi, _, _, _, _ = _prepare(x, unique_lengths, band, 0)
     max_m = unique_lengths[unique_lengths.shape[0] - 1]
     out = np.empty(K)
     for k in nb.prange(K):
         a = offsets[k]
         m = offsets[k + 1] - a
         e = index[m]
-        zeros = np.zeros(max_m + 1)
+        zeros = np.zeros(max_m + n + 2)
         dist, _, _ = _dtw_columns(x, frames_t, a, m, col_lo[e], col_hi[e], np.inf, zeros,
-                                  np.empty(n), np.empty(n), np.empty(d))  # fmt: skip
+                                  zeros, np.empty(n), np.empty(n), np.empty(d))  # fmt: skip
         out[k] = dist
     return out
 
@@ -487,7 +606,9 @@ class TemplateStore:
         Storage of the frames; distances are summed in float64 either way.
     """
 
-    def __init__(self, sequences, thresholds, slots, dtype: str = "float64") -> None:
+    def __init__(
+        self, sequences, thresholds, slots, dtype: str = "float64", band: int = 10
+    ) -> None:
         if dtype not in ("float64", "float32"):
             raise ValueError(f"storage must be 'float64' or 'float32', got {dtype!r}")
         if not sequences:
@@ -501,6 +622,12 @@ class TemplateStore:
         self.frames_t = np.empty((dims, int(self.offsets[-1])), dtype=dtype)
         for k, seq in enumerate(sequences):
             self.frames_t[:, self.offsets[k] : self.offsets[k + 1]] = np.asarray(seq).T
+        # the templates' own boxes for the reverse bound, for this band (None: everything)
+        self.band = band
+        self.radius = int(self.lengths.max()) if band < 0 else int(band)
+        self.env_lo_t = np.empty_like(self.frames_t)
+        self.env_hi_t = np.empty_like(self.frames_t)
+        _template_envelopes(self.frames_t, self.offsets, self.radius, self.env_lo_t, self.env_hi_t)
         self.thresholds = np.ascontiguousarray(thresholds, dtype=np.float64)
         self.slots = np.ascontiguousarray(slots, dtype=np.int64)
         self.n_slots = int(self.slots.max()) + 1
@@ -516,6 +643,8 @@ class TemplateStore:
         ``band`` is R (−1: none). ``parallel=None`` uses both cores when the library is big
         enough to gain from them.
         """
+        if band != self.band:
+            raise ValueError(f"this store was built for band {self.band}, not {band}")
         slots = self.slots if per_slot else self._zeros
         n_slots = self.n_slots if per_slot else 1
         if parallel is None:
@@ -531,10 +660,11 @@ class TemplateStore:
                 _PARALLEL_LOCK.release()
 
     def _search(self, x, band, slots, n_slots, use_threads) -> SearchResult:
-        args = (x, self.frames_t, self.offsets, self.thresholds, self.unique_lengths, band)
+        args = (x, self.frames_t, self.offsets, self.thresholds, self.unique_lengths, band,
+                self.radius)  # fmt: skip
         workers = nb.get_num_threads() if use_threads else 1
         stage1 = _bounds_parallel(*args, 4 * workers) if use_threads else _bounds_serial(*args)
-        index, lower, upper, col_lo, col_hi, per_length, kim, keogh = stage1
+        index, lower, upper, col_lo, col_hi, per_length, kim, keogh, centre, rev_ok = stage1
         bounds = np.maximum(kim, keogh)
         # the order only steers how fast cutoffs fall, never what is found; numpy sorts it
         # so that numba need not compile a sort (seconds of first-use compilation)
@@ -544,8 +674,8 @@ class TemplateStore:
         states = np.empty(self.count, dtype=np.int8)
         cells = np.zeros(workers, dtype=np.int64)
         rest = (x, self.frames_t, self.offsets, self.thresholds, slots, order, kim, keogh,
-                index, lower, upper, col_lo, col_hi, bests, costs, states, cells,
-                int(self.unique_lengths[-1]))  # fmt: skip
+                index, lower, upper, col_lo, col_hi, self.env_lo_t, self.env_hi_t, centre,
+                rev_ok, bests, costs, states, cells, int(self.unique_lengths[-1]))  # fmt: skip
         if use_threads:
             _visit_parallel(*rest, 2 * workers)
         else:

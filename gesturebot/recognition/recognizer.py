@@ -538,7 +538,7 @@ class Recognizer:
                     slots.append(g)
                     refs.append((index, example))
             store = TemplateStore(sequences, np.array(thresholds), np.array(slots),
-                                  dtype=self._storage)  # fmt: skip
+                                  dtype=self._storage, band=as_band(self._band))  # fmt: skip
             self._store = (store, refs)
         return self._store
 
