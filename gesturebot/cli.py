@@ -5,6 +5,8 @@ Subcommands:
 ``gesturebot demo``
     The recogniser on synthetic trajectories, following the paper's protocol (§V.A);
     prints every decision and the analogues of Table I, Table II and Fig. 4.
+``gesturebot warmup``
+    Compile the numba kernels into their cache, so later processes start at once.
 ``gesturebot bench``
     The DTW engine against dtaidistance, dtw-python and the plain kernel, on the same
     inputs (see :mod:`gesturebot.bench`).
@@ -25,6 +27,24 @@ def _demo(args: argparse.Namespace) -> int:
     band = None if args.band < 0 else args.band
     result = run_demo(users=args.users, seed=args.seed, band=band, verbose=not args.quiet)
     return 0 if result.commands else 1
+
+
+def _warmup(args: argparse.Namespace) -> int:
+    import time
+
+    from .recognition.engine import warm_up
+
+    storages = ("float64", "float32") if args.all else ("float64",)
+    start = time.perf_counter()
+
+    def progress(step: str) -> None:
+        if not args.quiet:
+            print(f"  compiling (or loading from cache): {step}", flush=True)
+
+    warm_up(storages, progress)
+    if not args.quiet:
+        print(f"kernels ready in {time.perf_counter() - start:.1f} s", flush=True)
+    return 0
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -58,6 +78,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--quiet", action="store_true", help="print only the summary")
     demo.set_defaults(func=_demo)
+
+    warm = sub.add_parser(
+        "warmup",
+        help="compile the DTW kernels into numba's cache (a few seconds, once)",
+        description="Compiles every kernel a search can use, so that later processes load "
+        "machine code instead of compiling it.",
+    )
+    warm.add_argument("--all", action="store_true", help="also the float32-storage kernels")
+    warm.add_argument("--quiet", action="store_true")
+    warm.set_defaults(func=_warmup)
 
     bench = sub.add_parser(
         "bench",

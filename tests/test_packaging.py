@@ -87,12 +87,16 @@ def test_importing_gesturebot_is_cheap():
 
 CACHE_PROBE = """
 import json, numpy as np
-from gesturebot.recognition import dtw_distance
+from gesturebot.recognition import Recognizer, dtw_distance
+from gesturebot.recognition import engine
 from gesturebot.recognition.dtw import _dtw_kernel
 dtw_distance(np.zeros((5, 3)), np.ones((7, 3)), 2)
-stats = _dtw_kernel.stats
-print(json.dumps({"hits": sum(stats.cache_hits.values()),
-                  "misses": sum(stats.cache_misses.values())}))
+rec = Recognizer()
+rec.teach("a", np.cumsum(np.ones((20, 6)), axis=0) * 0.01)
+rec.classify(np.cumsum(np.ones((25, 6)), axis=0) * 0.01)
+kernels = [_dtw_kernel, engine._prepare, engine._bounds_range, engine._visit]
+print(json.dumps({"hits": sum(sum(k.stats.cache_hits.values()) for k in kernels),
+                  "misses": sum(sum(k.stats.cache_misses.values()) for k in kernels)}))
 """
 
 
@@ -104,7 +108,7 @@ def test_a_second_process_loads_the_compiled_kernel_from_the_cache(tmp_path):
     a = json.loads(first.stdout.strip().splitlines()[-1])
     b = json.loads(second.stdout.strip().splitlines()[-1])
     assert a["misses"] >= 1  # the first compiles into the empty cache
-    assert b == {"hits": 1, "misses": 0}  # the second compiles nothing
+    assert b == {"hits": 4, "misses": 0}  # the second compiles nothing
     assert any((tmp_path / "numba-cache").rglob("*.nbi"))
 
 
@@ -122,6 +126,19 @@ def test_the_demo_command_prints_decisions_and_the_papers_tables():
         capture_output=True, text=True, timeout=600, cwd=ROOT,
     )  # fmt: skip
     assert again.stdout == out  # seeded: replays exactly
+
+
+def test_warmup_fills_the_cache_so_the_first_answer_compiles_nothing(tmp_path):
+    env = {"NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    warm = subprocess.run(
+        [sys.executable, "-m", "gesturebot", "warmup"], capture_output=True, text=True,
+        timeout=900, cwd=ROOT, env={**os.environ, **env},
+    )  # fmt: skip
+    assert warm.returncode == 0, warm.stderr
+    assert "kernels ready" in warm.stdout
+    after = run_python(CACHE_PROBE, env)
+    assert after.returncode == 0, after.stderr
+    assert json.loads(after.stdout.strip().splitlines()[-1])["misses"] == 0
 
 
 def test_the_cli_refuses_bad_arguments():

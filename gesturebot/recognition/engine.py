@@ -23,9 +23,10 @@ exactly while computing as few DTW cells as it can:
    each column, the column's minimum accumulated cost plus the LB_Keogh terms of the
    columns still to come is a lower bound of the final distance. Once it, divided by the
    threshold, is above the best J so far, the template is abandoned.
-5. **Both cores.** The sorted templates are dealt round-robin to the threads; each thread
-   writes only its own best-so-far and reads the others', so there are no write races and
-   a stale read only prunes less.
+5. **Both cores.** The kernels release the GIL and run in a small pool of Python threads
+   (one per core). Stage 1 splits the templates into ranges; in stage 2 the sorted
+   templates are dealt round-robin; each thread writes only its own best-so-far and reads
+   the others', so there are no write races and a stale read only prunes less.
 
 Pruning is exact: a template is skipped only when its bound exceeds the cutoff by more
 than a 1e-9 relative margin that covers floating-point rounding, so a template that could
@@ -41,7 +42,7 @@ from __future__ import annotations
 
 import math
 import os
-import threading
+from concurrent.futures import ThreadPoolExecutor
 
 import numba as nb
 import numpy as np
@@ -63,11 +64,7 @@ EXACT, PRUNED_BY_KIM, PRUNED_BY_KEOGH, ABANDONED, PRUNED_BY_REVERSE = 0, 1, 2, 3
 _SAFETY = 1e-9
 #: Below this many band cells in all, one thread answers faster than two.
 _PARALLEL_MIN_CELLS = 200_000
-# One parallel search at a time: numba's threading layers differ in what they allow
-# (workqueue aborts on concurrent launches, GNU OpenMP hangs in a forked child), so a
-# second caller, or a forked child, runs the serial kernel instead (it releases the GIL).
-_PARALLEL_LOCK = threading.Lock()
-_IMPORT_PID = os.getpid()
+_IMPORT_PID = os.getpid()  # a forked child does not inherit the pool's threads
 
 
 @nb.njit(cache=True, nogil=True)
@@ -413,6 +410,7 @@ def _visit(
     rev_ok: np.ndarray,
     bests: np.ndarray,
     costs: np.ndarray,
+    distances: np.ndarray,
     states: np.ndarray,
     cells: np.ndarray,
     max_m: int,
@@ -470,6 +468,7 @@ def _visit(
         done += used
         j_cost = dist / thresholds[k]
         costs[k] = j_cost
+        distances[k] = dist
         if exact:
             states[k] = EXACT
             if j_cost < bests[t, s]:
@@ -479,98 +478,101 @@ def _visit(
     cells[t] += done
 
 
-@nb.njit(cache=True, nogil=True, parallel=True)
-def _bounds_parallel(x, frames_t, offsets, thresholds, unique_lengths, band, radius, chunks):
-    """Stage 1 on both cores: envelopes, then both lower bounds of every template."""
-    K = offsets.shape[0] - 1
-    index, lower, upper, col_lo, col_hi, ok, per_length, centre, rev_ok = _prepare(
-        x, unique_lengths, band, radius
-    )
-    kim = np.empty(K)
-    keogh = np.empty(K)
-    max_m = unique_lengths[unique_lengths.shape[0] - 1]
-    size = (K + chunks - 1) // chunks
-    for c in nb.prange(chunks):
-        _bounds_range(c * size, min(K, (c + 1) * size), x, frames_t, offsets, thresholds,
-                      index, lower, upper, ok, kim, keogh, max_m)  # fmt: skip
-    return index, lower, upper, col_lo, col_hi, per_length, kim, keogh, centre, rev_ok
-
-
 @nb.njit(cache=True, nogil=True)
-def _bounds_serial(x, frames_t, offsets, thresholds, unique_lengths, band, radius):
-    """Stage 1 on one thread."""
-    K = offsets.shape[0] - 1
-    index, lower, upper, col_lo, col_hi, ok, per_length, centre, rev_ok = _prepare(
-        x, unique_lengths, band, radius
-    )
-    kim = np.empty(K)
-    keogh = np.empty(K)
-    max_m = unique_lengths[unique_lengths.shape[0] - 1]
-    _bounds_range(0, K, x, frames_t, offsets, thresholds, index, lower, upper, ok, kim, keogh,
-                  max_m)  # fmt: skip
-    return index, lower, upper, col_lo, col_hi, per_length, kim, keogh, centre, rev_ok
-
-
-@nb.njit(cache=True, nogil=True, parallel=True)
-def _visit_parallel(x, frames_t, offsets, thresholds, slots, order, kim, keogh, index, lower,
-                    upper, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests, costs,
-                    states, cells, max_m, seed):  # fmt: skip
-    """Stage 2 on both cores: a short serial seed sets the cutoffs, then round-robin."""
-    K = order.shape[0]
-    workers = bests.shape[0]
-    head = min(seed, K)
-    _visit(0, 1, 0, head, x, frames_t, offsets, thresholds, slots, order, kim, keogh, index,
-           lower, upper, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests, costs, states,
-           cells, max_m)  # fmt: skip
-    for t in nb.prange(workers):
-        _visit(t, workers, head, K, x, frames_t, offsets, thresholds, slots, order, kim,
-               keogh, index, lower, upper, col_lo, col_hi, env_lo, env_hi, centre, rev_ok,
-               bests, costs, states, cells, max_m)  # fmt: skip
-
-
-@nb.njit(cache=True, nogil=True)
-def _visit_serial(x, frames_t, offsets, thresholds, slots, order, kim, keogh, index, lower,
-                  upper, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests, costs, states,
-                  cells, max_m):  # fmt: skip
-    """Stage 2 on one thread."""
-    _visit(0, 1, 0, order.shape[0], x, frames_t, offsets, thresholds, slots, order, kim,
-           keogh, index, lower, upper, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests,
-           costs, states, cells, max_m)  # fmt: skip
-
-
-@nb.njit(cache=True, nogil=True, parallel=True)
-def _all_distances(x, frames_t, offsets, unique_lengths, band):
-    """Plain batch: every template's full DTW distance, in parallel, no pruning."""
-    K = offsets.shape[0] - 1
+def _distances_range(first, stop, x, frames_t, offsets, index, col_lo, col_hi, out, max_m):
+    """Plain batch: the full DTW distance of templates first..stop-1, no pruning."""
     n, d = x.shape
-    index, _, _, col_lo, col_hi, _, _, _, _ = _prepare(x, unique_lengths, band, 0)
-    max_m = unique_lengths[unique_lengths.shape[0] - 1]
-    out = np.empty(K)
-    for k in nb.prange(K):
+    zeros = np.zeros(max_m + n + 2)
+    prev = np.empty(n)
+    curr = np.empty(n)
+    ycol = np.empty(d)
+    for k in range(first, stop):
         a = offsets[k]
         m = offsets[k + 1] - a
         e = index[m]
-        zeros = np.zeros(max_m + n + 2)
         dist, _, _ = _dtw_columns(x, frames_t, a, m, col_lo[e], col_hi[e], np.inf, zeros,
-                                  zeros, np.empty(n), np.empty(n), np.empty(d))  # fmt: skip
+                                  zeros, prev, curr, ycol)  # fmt: skip
         out[k] = dist
-    return out
+
+
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _workers() -> int:
+    """How many threads a search may use: the cores this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max_workers=_workers(), thread_name_prefix="gesturebot-dtw")
+    return _POOL
+
+
+def _run_split(fn, count: int, workers: int, *args) -> None:
+    """fn(first, stop, *args) over ``workers`` contiguous ranges of 0..count, in threads.
+
+    The kernels release the GIL (``nogil=True``), so the threads run on all cores; plain
+    Python threads rather than numba's ``parallel=True`` because they need no threading
+    layer (fork-safe, re-entrant from several Python threads) and compile in a fraction
+    of the time.
+    """
+    if workers <= 1:
+        fn(0, count, *args)
+        return
+    size = (count + workers - 1) // workers
+    futures = [_pool().submit(fn, w * size, min(count, (w + 1) * size), *args)
+               for w in range(1, workers) if w * size < count]  # fmt: skip
+    fn(0, min(count, size), *args)
+    for f in futures:
+        f.result()
+
+
+def warm_up(storages: tuple[str, ...] = ("float64",), progress=None) -> None:
+    """Compile (or load from numba's cache) every kernel a search can use.
+
+    The first search in a fresh install otherwise pays a few seconds of compilation; after
+    this, each later process only loads the cached machine code. ``progress`` is called with
+    a short description before each step.
+    """
+    from .dtw import _dtw_kernel
+
+    rng = np.random.default_rng(0)
+    x = np.cumsum(rng.normal(0.0, 0.05, size=(12, 3)), axis=0)
+    seqs = [np.cumsum(rng.normal(0.0, 0.05, size=(10 + k, 3)), axis=0) for k in range(4)]
+    if progress:
+        progress("reference kernel")
+    _dtw_kernel(x, seqs[0], 3)
+    for storage in storages:
+        store = TemplateStore(seqs, np.ones(4), np.array([0, 0, 1, 1]), storage, band=3)
+        for parallel in (False, True):
+            if progress:
+                progress(f"{storage} search, {'both cores' if parallel else 'one thread'}")
+            store.search(x, 3, per_slot=False, parallel=parallel)
+        store.distances(x, 3)
 
 
 class SearchResult:
     """Outcome of :meth:`TemplateStore.search`.
 
-    ``costs[k]`` is template k's exact J where ``states[k] == EXACT``; otherwise it is a
-    lower bound of it that is above its slot's best J. ``bounds[k]`` is the larger of the
-    two lower bounds of template k (computed for every template, so deterministic).
+    ``costs[k]`` is template k's exact J where ``states[k] == EXACT`` (and
+    ``distances[k]`` its DTW distance, bit-for-bit that of the reference kernel);
+    otherwise it is a lower bound of it that is above its slot's best J. ``bounds[k]`` is
+    the larger of the two stage-1 bounds of template k (computed for every template, so
+    deterministic).
     ``cells`` counts the DTW cells computed; ``full_cells`` those a full evaluation of
     every template would compute.
     """
 
-    __slots__ = ("bounds", "cells", "costs", "full_cells", "states")
+    __slots__ = ("bounds", "cells", "costs", "distances", "full_cells", "states")
 
-    def __init__(self, costs, states, cells, full_cells, bounds):
+    def __init__(self, costs, distances, states, cells, full_cells, bounds):
         self.costs = costs
+        self.distances = distances
         self.states = states
         self.cells = int(cells)
         self.full_cells = int(full_cells)
@@ -650,40 +652,50 @@ class TemplateStore:
         if parallel is None:
             approx_cells = x.shape[0] * (2 * band + 1 if band >= 0 else 60) * self.count
             parallel = approx_cells >= _PARALLEL_MIN_CELLS
-        use_threads = (
-            parallel and os.getpid() == _IMPORT_PID and _PARALLEL_LOCK.acquire(blocking=False)
-        )
-        try:
-            return self._search(x, band, slots, n_slots, use_threads)
-        finally:
-            if use_threads:
-                _PARALLEL_LOCK.release()
+        workers = _workers() if parallel and os.getpid() == _IMPORT_PID else 1
+        return self._search(x, band, slots, n_slots, workers)
 
-    def _search(self, x, band, slots, n_slots, use_threads) -> SearchResult:
-        args = (x, self.frames_t, self.offsets, self.thresholds, self.unique_lengths, band,
-                self.radius)  # fmt: skip
-        workers = nb.get_num_threads() if use_threads else 1
-        stage1 = _bounds_parallel(*args, 4 * workers) if use_threads else _bounds_serial(*args)
-        index, lower, upper, col_lo, col_hi, per_length, kim, keogh, centre, rev_ok = stage1
+    def _search(self, x, band, slots, n_slots, workers) -> SearchResult:
+        index, lower, upper, col_lo, col_hi, ok, per_length, centre, rev_ok = _prepare(
+            x, self.unique_lengths, band, self.radius
+        )
+        K = self.count
+        max_m = int(self.unique_lengths[-1])
+        kim = np.empty(K)
+        keogh = np.empty(K)
+        _run_split(_bounds_range, K, workers, x, self.frames_t, self.offsets, self.thresholds,
+                   index, lower, upper, ok, kim, keogh, max_m)  # fmt: skip
         bounds = np.maximum(kim, keogh)
         # the order only steers how fast cutoffs fall, never what is found; numpy sorts it
         # so that numba need not compile a sort (seconds of first-use compilation)
         order = np.argsort(bounds, kind="stable")
         bests = np.full((workers, n_slots), np.inf)
-        costs = np.empty(self.count)
-        states = np.empty(self.count, dtype=np.int8)
+        costs = np.empty(K)
+        distances = np.full(K, np.nan)
+        states = np.empty(K, dtype=np.int8)
         cells = np.zeros(workers, dtype=np.int64)
         rest = (x, self.frames_t, self.offsets, self.thresholds, slots, order, kim, keogh,
                 index, lower, upper, col_lo, col_hi, self.env_lo_t, self.env_hi_t, centre,
-                rev_ok, bests, costs, states, cells, int(self.unique_lengths[-1]))  # fmt: skip
-        if use_threads:
-            _visit_parallel(*rest, 2 * workers)
+                rev_ok, bests, costs, distances, states, cells, max_m)  # fmt: skip
+        if workers == 1:
+            _visit(0, 1, 0, K, *rest)
         else:
-            _visit_serial(*rest)
+            # a short serial seed sets the cutoffs, then the workers share the rest
+            head = min(2 * workers, K)
+            _visit(0, 1, 0, head, *rest)
+            futures = [_pool().submit(_visit, t, workers, head, K, *rest)
+                       for t in range(1, workers)]  # fmt: skip
+            _visit(0, workers, head, K, *rest)
+            for f in futures:
+                f.result()
         full = int((per_length * self._length_counts).sum())
-        return SearchResult(costs, states, cells.sum(), full, bounds)
+        return SearchResult(costs, distances, states, cells.sum(), full, bounds)
 
     def distances(self, x: np.ndarray, band: int) -> np.ndarray:
-        """Every template's full DTW distance to ``x`` (no pruning), in parallel: (K,)."""
-        with _PARALLEL_LOCK:
-            return _all_distances(x, self.frames_t, self.offsets, self.unique_lengths, band)
+        """Every template's full DTW distance to ``x`` (no pruning), on all cores: (K,)."""
+        index, _, _, col_lo, col_hi, _, _, _, _ = _prepare(x, self.unique_lengths, band, 0)
+        out = np.empty(self.count)
+        workers = _workers() if os.getpid() == _IMPORT_PID else 1
+        _run_split(_distances_range, self.count, workers, x, self.frames_t, self.offsets,
+                   index, col_lo, col_hi, out, int(self.unique_lengths[-1]))  # fmt: skip
+        return out

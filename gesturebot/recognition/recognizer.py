@@ -440,7 +440,7 @@ class Recognizer:
         band = as_band(self._band)
         if not self._memory:
             costs: dict[str, float] = {}
-            nearest: dict[str, tuple[int, Example]] = {}
+            nearest: dict[str, tuple[int, Example, float]] = {}
             exact: frozenset[str] = frozenset()
         elif self._pruning:
             costs, nearest, exact = self._search_pruned(seq, band)
@@ -461,9 +461,7 @@ class Recognizer:
                 f"acceptance rule {self._rule.name!r} chose {decision.candidate!r}, whose cost "
                 "was pruned; give the rule needs_all_costs = True"
             )
-        index, example = nearest[decision.candidate]
-        # one plain DTW: the same additions as the search, so cost == distance / threshold
-        distance = float(_dtw_kernel(seq, example.sequence, band))
+        index, example, distance = nearest[decision.candidate]
         return Recognition(
             label=decision.candidate if decision.accepted else None,
             accepted=bool(decision.accepted),
@@ -479,17 +477,18 @@ class Recognizer:
 
     def _search_plain(
         self, seq: np.ndarray, band: int
-    ) -> tuple[dict[str, float], dict[str, tuple[int, Example]], frozenset[str]]:
+    ) -> tuple[dict[str, float], dict[str, tuple[int, Example, float]], frozenset[str]]:
         """Reference path: every example's full DTW, one call each; every cost exact."""
         costs: dict[str, float] = {}
-        nearest: dict[str, tuple[int, Example]] = {}
+        nearest: dict[str, tuple[int, Example, float]] = {}
         for label, examples in self._memory.items():
             best_j = math.inf
-            best: tuple[int, Example] | None = None
+            best: tuple[int, Example, float] | None = None
             for index, example in enumerate(examples):
-                j = float(_dtw_kernel(seq, example.sequence, band)) / self._thresholds[example.id]
+                distance = float(_dtw_kernel(seq, example.sequence, band))
+                j = distance / self._thresholds[example.id]
                 if best is None or j < best_j:
-                    best_j, best = j, (index, example)
+                    best_j, best = j, (index, example, distance)
             assert best is not None  # every gesture has its demonstration
             costs[label], nearest[label] = best_j, best
         self.last_search = None
@@ -497,7 +496,7 @@ class Recognizer:
 
     def _search_pruned(
         self, seq: np.ndarray, band: int
-    ) -> tuple[dict[str, float], dict[str, tuple[int, Example]], frozenset[str]]:
+    ) -> tuple[dict[str, float], dict[str, tuple[int, Example, float]], frozenset[str]]:
         """The batch engine: exact best J (per gesture, or overall when the rule allows)."""
         store, refs = self._template_store()
         per_gesture = self._exact_costs or getattr(self._rule, "needs_all_costs", True)
@@ -505,19 +504,19 @@ class Recognizer:
         self.last_search = result
         labels = list(self._memory)
         costs: dict[str, float] = {}
-        nearest: dict[str, tuple[int, Example]] = {}
+        nearest: dict[str, tuple[int, Example, float]] = {}
         if per_gesture:
             for g, label in enumerate(labels):
                 k, j = result.best(store.slots, g)
                 costs[label] = j
-                nearest[label] = refs[k]
+                nearest[label] = (*refs[k], float(result.distances[k]))
             return costs, nearest, frozenset(labels)
         k, best = result.best(store._zeros, 0)
         winner = store.slots[k]
         for g, label in enumerate(labels):
             if g == winner:
                 costs[label] = best
-                nearest[label] = refs[k]
+                nearest[label] = (*refs[k], float(result.distances[k]))
                 continue
             # Not computed exactly: report a lower bound of its true best J that keeps the
             # winner first. A gesture taught before the winner lost the tie-break, so its J
