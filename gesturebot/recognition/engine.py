@@ -246,7 +246,7 @@ def _end_terms(x: np.ndarray, frames_t: np.ndarray, a: int, m: int, terms: np.nd
 
 @nb.njit(cache=True, nogil=True)
 def _dtw_columns(
-    x: np.ndarray,
+    x_t: np.ndarray,
     frames_t: np.ndarray,
     a: int,
     m: int,
@@ -257,23 +257,21 @@ def _dtw_columns(
     rows_after: np.ndarray,
     prev: np.ndarray,
     curr: np.ndarray,
-    ycol: np.ndarray,
+    cost: np.ndarray,
 ) -> tuple[float, bool, int]:
-    """Column-major banded DTW of x (N, D) and template frames a..a+m of ``frames_t``.
+    """Column-major banded DTW of the input (``x_t``, D × N) and template frames a..a+m.
 
     ``col_lo``/``col_hi`` are the band's input rows per template frame (from
     :func:`_envelope`); ``suffix[j]`` is a lower bound of the cost of columns j..M−1
     (``suffix[M] = 0``) and ``rows_after[i]`` one of the cost of input rows i..N−1
     (``rows_after[N] = 0``): once column j is done, every row below its last cell is still
-    to be visited, so either bound may be added to the column's minimum. ``prev``/``curr``
-    (≥ N) and ``ycol`` (D) are scratch. Returns
-    (distance, True, cells) when done, or (a lower bound of the distance, False, cells)
-    as soon as that bound exceeds ``limit`` (a distance). The additions are those of the
-    row-major kernel, so a finished distance is bit-for-bit
-    :func:`~gesturebot.recognition.dtw_distance`.
+    to be visited, so either bound may be added to the column's minimum. ``prev``,
+    ``curr`` and ``cost`` (≥ N) are scratch. Returns (distance, True, cells) when done,
+    or (a lower bound of the distance, False, cells) as soon as that bound exceeds
+    ``limit`` (a distance). The additions are those of the row-major kernel, so a
+    finished distance is bit-for-bit :func:`~gesturebot.recognition.dtw_distance`.
     """
-    n = x.shape[0]
-    d = x.shape[1]
+    d, n = x_t.shape
     inf = np.inf
     prev_lo, prev_hi = 0, -1
     cells = 0
@@ -282,8 +280,19 @@ def _dtw_columns(
         hi = col_hi[j]
         if lo > hi:
             return inf, True, cells
+        w = hi - lo + 1
+        # the column's local costs first: independent, so they vectorise (sqrt included),
+        # and the dependent chain below is left with one add and two selects per cell
+        for ii in range(w):
+            cost[ii] = 0.0
         for k in range(d):
-            ycol[k] = frames_t[k, a + j]
+            yk = frames_t[k, a + j]
+            xr = x_t[k, lo : hi + 1]
+            for ii in range(w):
+                diff = xr[ii] - yk
+                cost[ii] += diff * diff
+        for ii in range(w):
+            cost[ii] = math.sqrt(cost[ii])
         colmin = inf
         left = inf  # accumulated cost of (i-1, j)
         for i in range(lo, hi + 1):
@@ -295,15 +304,11 @@ def _dtw_columns(
             best = best if best < left else left
             if i == 0 and j == 0:
                 best = 0.0
-            acc = 0.0
-            for k in range(d):
-                diff = x[i, k] - ycol[k]
-                acc += diff * diff
-            v = best + math.sqrt(acc)
+            v = best + cost[i - lo]
             curr[i] = v
             left = v
             colmin = colmin if colmin < v else v
-        cells += hi - lo + 1
+        cells += w
         rest = suffix[j + 1]
         rest = rest if rest > rows_after[hi + 1] else rows_after[hi + 1]
         bound = colmin + rest
@@ -392,6 +397,7 @@ def _visit(
     start: int,
     stop: int,
     x: np.ndarray,
+    x_t: np.ndarray,
     frames_t: np.ndarray,
     offsets: np.ndarray,
     thresholds: np.ndarray,
@@ -420,10 +426,10 @@ def _visit(
     It writes only row t of ``bests`` (per slot: the lowest exact J it has found) and reads
     every row, so workers share cutoffs without write races.
     """
-    n, d = x.shape
+    n = x.shape[0]
     prev = np.empty(n)
     curr = np.empty(n)
-    ycol = np.empty(d)
+    scratch = np.empty(n)
     suffix = np.empty(max_m + 1)
     rows_after = np.zeros(n + 1)
     done = 0
@@ -463,7 +469,18 @@ def _visit(
         else:
             rows_after[:] = 0.0
         dist, exact, used = _dtw_columns(
-            x, frames_t, a, m, col_lo[e], col_hi[e], limit, suffix, rows_after, prev, curr, ycol
+            x_t,
+            frames_t,
+            a,
+            m,
+            col_lo[e],
+            col_hi[e],
+            limit,
+            suffix,
+            rows_after,
+            prev,
+            curr,
+            scratch,
         )
         done += used
         j_cost = dist / thresholds[k]
@@ -479,19 +496,19 @@ def _visit(
 
 
 @nb.njit(cache=True, nogil=True)
-def _distances_range(first, stop, x, frames_t, offsets, index, col_lo, col_hi, out, max_m):
+def _distances_range(first, stop, x_t, frames_t, offsets, index, col_lo, col_hi, out, max_m):
     """Plain batch: the full DTW distance of templates first..stop-1, no pruning."""
-    n, d = x.shape
+    n = x_t.shape[1]
     zeros = np.zeros(max_m + n + 2)
     prev = np.empty(n)
     curr = np.empty(n)
-    ycol = np.empty(d)
+    scratch = np.empty(n)
     for k in range(first, stop):
         a = offsets[k]
         m = offsets[k + 1] - a
         e = index[m]
-        dist, _, _ = _dtw_columns(x, frames_t, a, m, col_lo[e], col_hi[e], np.inf, zeros,
-                                  zeros, prev, curr, ycol)  # fmt: skip
+        dist, _, _ = _dtw_columns(x_t, frames_t, a, m, col_lo[e], col_hi[e], np.inf, zeros,
+                                  zeros, prev, curr, scratch)  # fmt: skip
         out[k] = dist
 
 
@@ -674,7 +691,8 @@ class TemplateStore:
         distances = np.full(K, np.nan)
         states = np.empty(K, dtype=np.int8)
         cells = np.zeros(workers, dtype=np.int64)
-        rest = (x, self.frames_t, self.offsets, self.thresholds, slots, order, kim, keogh,
+        x_t = np.ascontiguousarray(x.T)
+        rest = (x, x_t, self.frames_t, self.offsets, self.thresholds, slots, order, kim, keogh,
                 index, lower, upper, col_lo, col_hi, self.env_lo_t, self.env_hi_t, centre,
                 rev_ok, bests, costs, distances, states, cells, max_m)  # fmt: skip
         if workers == 1:
@@ -696,6 +714,7 @@ class TemplateStore:
         index, _, _, col_lo, col_hi, _, _, _, _ = _prepare(x, self.unique_lengths, band, 0)
         out = np.empty(self.count)
         workers = _workers() if os.getpid() == _IMPORT_PID else 1
-        _run_split(_distances_range, self.count, workers, x, self.frames_t, self.offsets,
+        x_t = np.ascontiguousarray(x.T)
+        _run_split(_distances_range, self.count, workers, x_t, self.frames_t, self.offsets,
                    index, col_lo, col_hi, out, int(self.unique_lengths[-1]))  # fmt: skip
         return out
