@@ -218,3 +218,21 @@ def test_concurrent_callers_get_the_same_answers():
     for t in threads:
         t.join()
     assert results[0] == expected and results[1] == expected
+
+
+def _classify_in_child(queue, rec, x):
+    queue.put(rec.classify(x).candidate)
+
+
+def test_a_forked_child_searches_without_the_parents_threads():
+    import multiprocessing
+
+    rec, probes = synthetic_library(25, seed=12)  # large enough for the threaded search
+    expected = rec.classify(probes[0]).candidate  # the parent's pool is running now
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.Queue()
+    child = ctx.Process(target=_classify_in_child, args=(queue, rec, probes[0]))
+    child.start()
+    child.join(timeout=300)
+    assert child.exitcode == 0
+    assert queue.get(timeout=10) == expected
