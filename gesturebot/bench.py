@@ -240,13 +240,14 @@ def run_case(
     return result
 
 
-def _startup(cache_dir: str) -> float:
+def _startup(cache_dir: str, engine: bool) -> float:
+    """Seconds from the start of a new process to its first recognition (4 gestures)."""
     code = (
         "import time; t0 = time.perf_counter()\n"
         "import numpy as np\n"
         "from gesturebot.recognition import Recognizer\n"
         "from gesturebot.synthetic import PAPER_GESTURES, perform\n"
-        "rng = np.random.default_rng(0); rec = Recognizer()\n"
+        f"rng = np.random.default_rng(0); rec = Recognizer(pruning={engine})\n"
         "for g in PAPER_GESTURES: rec.teach(g, perform(g, rng))\n"
         "rec.recognize(perform('move_left', rng))\n"
         "print(time.perf_counter() - t0)\n"
@@ -335,12 +336,18 @@ def run_bench(
     report["machine_limit_cells_per_s"] = limit
 
     if startup:
-        with tempfile.TemporaryDirectory() as tmp:
-            cold = _startup(tmp)
-            warm = _startup(tmp)
-        say(f"\nstartup, import to first answer in a new process: cold {cold:.2f} s "
-            f"(compiles into an empty numba cache), warm {warm:.2f} s")  # fmt: skip
-        report["startup_s"] = {"cold": cold, "warm": warm}
+        say("\nstartup, import to first answer in a new process (cold: empty numba cache)")
+        report["startup_s"] = {}
+        for engine, what in ((None, "a robot's library (plain kernel below 32 examples)"),
+                             (True, "the batch engine")):  # fmt: skip
+            with tempfile.TemporaryDirectory() as tmp:
+                cold = _startup(tmp, engine)
+                warm = _startup(tmp, engine)
+            say(f"  {what:<52} cold {cold:5.2f} s   warm {warm:5.2f} s")
+            report["startup_s"]["engine" if engine else "small_library"] = {
+                "cold": cold,
+                "warm": warm,
+            }
     return report
 
 

@@ -22,7 +22,7 @@ def plain_twin(rec: Recognizer) -> Recognizer:
 
 
 def random_library(rng, dims, band, storage="float64"):
-    rec = Recognizer(band=band, max_examples=5, storage=storage, max_frames=120)
+    rec = Recognizer(band=band, max_examples=5, storage=storage, max_frames=120, pruning=True)
     gestures = int(rng.integers(1, 6))
     for g in range(gestures):
         walk = np.cumsum(rng.normal(0, 0.05, size=(int(rng.integers(2, 101)), dims)), axis=0)
@@ -177,8 +177,23 @@ def test_on_a_realistic_library_pruning_skips_most_full_evaluations():
     assert np.mean(fractions) <= 0.2
 
 
+def test_small_libraries_use_the_plain_kernel_and_large_ones_the_engine(rng, style):
+    from gesturebot.recognition.recognizer import ENGINE_MIN_EXAMPLES
+
+    rec = Recognizer(max_examples=ENGINE_MIN_EXAMPLES)
+    rec.teach("a", perform("move_right", rng, style))
+    x = perform("move_right", rng, style)
+    rec.classify(x)
+    assert rec.last_search is None  # the plain path
+    while len(rec.examples("a")) < ENGINE_MIN_EXAMPLES:
+        assert rec.recognize(perform("move_right", rng, style)).accepted
+    r = rec.classify(x)
+    assert rec.last_search is not None  # the engine
+    assert r == plain_twin(rec).classify(x)
+
+
 def test_the_store_follows_every_change_of_memory(rng, style):
-    rec = Recognizer(max_examples=3, exact_costs=True)
+    rec = Recognizer(max_examples=3, exact_costs=True, pruning=True)
     x = perform("move_right", rng, style)
     assert rec.classify(x).candidate is None
     rec.teach("a", perform("move_right", rng, style))
@@ -196,7 +211,7 @@ def test_the_store_follows_every_change_of_memory(rng, style):
 
 
 def test_no_path_anywhere_is_a_rejection_with_infinite_cost():
-    rec = Recognizer(band=0, min_frames=2)
+    rec = Recognizer(band=0, min_frames=2, pruning=True)
     rec.teach("long", np.cumsum(np.ones((90, 2)), axis=0))
     r = rec.classify(np.zeros((3, 2)))
     assert not r.accepted and math.isinf(r.cost) and r.candidate == "long"

@@ -91,7 +91,7 @@ from gesturebot.recognition import Recognizer, dtw_distance
 from gesturebot.recognition import engine
 from gesturebot.recognition.dtw import _dtw_kernel
 dtw_distance(np.zeros((5, 3)), np.ones((7, 3)), 2)
-rec = Recognizer()
+rec = Recognizer(pruning=True)
 rec.teach("a", np.cumsum(np.ones((20, 6)), axis=0) * 0.01)
 rec.classify(np.cumsum(np.ones((25, 6)), axis=0) * 0.01)
 kernels = [_dtw_kernel, engine._prepare, engine._search_range]

@@ -30,7 +30,9 @@ class RecognizerMachine(RuleBasedStateMachine):
 
     @initialize(cap=st.integers(1, 4), policy=st.sampled_from(["oldest", "nearest"]))
     def start(self, cap, policy):
-        self.rec = Recognizer(max_examples=cap, replacement=policy, clock=lambda: 0.0)
+        # the engine (pruning=True), so that its store is rebuilt after every change
+        self.rec = Recognizer(max_examples=cap, replacement=policy, clock=lambda: 0.0,
+                              pruning=True)  # fmt: skip
         self.demos: dict[str, int] = {}  # label -> id of its demonstration
         self.last_id = 0
 
@@ -94,10 +96,14 @@ class RecognizerMachine(RuleBasedStateMachine):
             with GestureLibrary.open(Path(tmp) / "m.db") as lib:
                 lib.save(self.rec)
                 assert lib.check() == []
-                loaded = lib.load()
+                loaded = lib.load(pruning=True)
         assert snapshot(loaded) == snapshot(self.rec)
         x = execution("rotate_in_circle", 1)
         assert loaded.classify(x) == self.rec.classify(x)
+        plain = Recognizer(**self.rec.settings(), pruning=False, exact_costs=True)
+        plain._restore([e for g in self.rec for e in g.examples], {}, self.rec._next_id)
+        mine, theirs = self.rec.classify(x), plain.classify(x)
+        assert (mine.label, mine.cost, mine.nearest) == (theirs.label, theirs.cost, theirs.nearest)
 
     @invariant()
     def memory_is_sound(self):

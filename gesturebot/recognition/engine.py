@@ -494,6 +494,30 @@ def _visit(
 
 
 @nb.njit(cache=True, nogil=True)
+def _argsort(keys: np.ndarray) -> np.ndarray:
+    """Indices that sort ``keys`` ascending (Shell sort, Ciura's gaps).
+
+    Not np.argsort: numba's sort costs over a second of compilation at first use, and the
+    order only steers how fast cutoffs fall, never what a search finds.
+    """
+    n = keys.shape[0]
+    order = np.arange(n)
+    gaps = (1750, 701, 301, 132, 57, 23, 10, 4, 1)
+    for gap in gaps:
+        if gap >= n:
+            continue
+        for i in range(gap, n):
+            item = order[i]
+            key = keys[item]
+            j = i
+            while j >= gap and keys[order[j - gap]] > key:
+                order[j] = order[j - gap]
+                j -= gap
+            order[j] = item
+    return order
+
+
+@nb.njit(cache=True, nogil=True)
 def _search_range(
     first, stop, t, x, x_t, frames_t, offsets, thresholds, slots, kim, keogh, index, lower,
     upper, ok, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests, costs, distances,
@@ -509,7 +533,7 @@ def _search_range(
     _bounds_range(first, stop, x, frames_t, offsets, thresholds, index, lower, upper, ok, kim,
                   keogh, max_m)  # fmt: skip
     share = np.maximum(kim[first:stop], keogh[first:stop])
-    order = np.argsort(share) + first
+    order = _argsort(share) + first
     _visit(t, x, x_t, frames_t, offsets, thresholds, slots, order, kim,
            keogh, index, lower, upper, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests,
            costs, distances, states, cells, max_m)  # fmt: skip

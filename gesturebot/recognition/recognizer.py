@@ -34,6 +34,7 @@ __all__ = [
     "DEFAULT_BAND",
     "DEFAULT_MAX_EXAMPLES",
     "DEFAULT_MAX_FRAMES",
+    "ENGINE_MIN_EXAMPLES",
     "Example",
     "ExampleRef",
     "Gesture",
@@ -51,6 +52,12 @@ __all__ = [
 #: it always leaves a path between gestures of 1–10 s (a path needs R ≳ M / 2N = 5).
 #: A later issue tunes R by simulation; change it there, not here.
 DEFAULT_BAND = 10
+#: From this many stored examples on, ``pruning=None`` (the default) classifies with the
+#: batch engine (gesturebot.recognition.engine); below it, with one plain DTW per example,
+#: which is as fast for a handful of templates (`gesturebot bench`, 10 templates) and
+#: needs only one small kernel compiled: a robot's first answer after install then costs
+#: about a second of compilation instead of several.
+ENGINE_MIN_EXAMPLES = 32
 #: Default cap on examples per gesture, demonstration included (paper §V.B: "four or five").
 DEFAULT_MAX_EXAMPLES = 5
 #: Default longest accepted sequence: 10 s at 10 Hz (paper §II/§III).
@@ -229,9 +236,17 @@ class Recognizer:
         ``"nearest"`` (see :mod:`gesturebot.recognition.replacement`).
     min_frames, max_frames : int
         Shortest and longest sequence accepted (defaults: 2 and 100 = 10 s at 10 Hz).
+    storage : str
+        ``"float64"`` or ``"float32"``: how the search engine stores frames.
     clock : callable returning float, optional
         Source of time stamps (seconds since the epoch); simulations pass their own clock
         so that runs replay exactly.
+    exact_costs : bool
+        Compute every gesture's best J exactly, not only the lowest (see
+        :attr:`Recognition.exact`).
+    pruning : bool or None
+        ``None``: the batch engine from :data:`ENGINE_MIN_EXAMPLES` examples on, plain
+        DTW per example below; ``True``: always the engine; ``False``: never.
 
     Sequences are float arrays of shape (N, D): N frames of D features. The first taught
     gesture fixes D. Thread safety: one recogniser is used from one thread at a time.
@@ -252,7 +267,7 @@ class Recognizer:
         storage: str = "float64",
         clock: Callable[[], float] = time.time,
         exact_costs: bool = False,
-        pruning: bool = True,
+        pruning: bool | None = None,
     ) -> None:
         as_band(band)
         self._band = band if band is None else int(band)
@@ -275,7 +290,9 @@ class Recognizer:
         self._storage = storage
         self._clock = clock
         self._exact_costs = bool(exact_costs)
-        self._pruning = bool(pruning)
+        if pruning not in (None, True, False):
+            raise ValueError(f"pruning must be None, True or False, got {pruning!r}")
+        self._pruning = pruning
         self._store: tuple[TemplateStore, list[tuple[int, Example]]] | None = None
         #: Diagnostics of the last pruned search (a :class:`SearchResult`), or None.
         self.last_search: SearchResult | None = None
@@ -442,7 +459,9 @@ class Recognizer:
             costs: dict[str, float] = {}
             nearest: dict[str, tuple[int, Example, float]] = {}
             exact: frozenset[str] = frozenset()
-        elif self._pruning:
+        elif self._pruning or (
+            self._pruning is None and len(self._thresholds) >= ENGINE_MIN_EXAMPLES
+        ):
             costs, nearest, exact = self._search_pruned(seq, band)
         else:
             costs, nearest, exact = self._search_plain(seq, band)
