@@ -8,7 +8,7 @@ exactly while computing as few DTW cells as it can:
    frames of all templates stacked along T, with offsets and lengths, so the kernels read
    memory in order and the bounds' inner loops vectorise. Optional float32 storage halves
    the bytes read; the input stays float64 and costs are summed in float64.
-2. **Lower bounds, cheapest first.** For every template, in parallel:
+2. **Lower bounds, cheapest first.** For every template:
    *LB_Kim* — the first and last cells are on every path, so
    ``DTW ≥ d(x₀, y₀) + d(x_{N−1}, y_{M−1})``, O(D);
    *LB_Keogh for the slanted band* — every template frame j is matched with at least one
@@ -18,14 +18,18 @@ exactly while computing as few DTW cells as it can:
    length present; the bound is then O(M·D) per template and valid for unequal lengths.
 3. **Best first.** Templates are visited in order of their lower bound. A template whose
    bound, divided by its threshold, is above the best J found so far cannot win and is
-   skipped.
+   skipped. Survivors then meet the *reverse* bound: every input frame i is matched with
+   a template frame inside the template's own box around ``round(i·(M−1)/(N−1))``
+   (precomputed per template, radius R).
 4. **Early abandoning.** The DTW runs column by column (template frames outer); after
-   each column, the column's minimum accumulated cost plus the LB_Keogh terms of the
-   columns still to come is a lower bound of the final distance. Once it, divided by the
+   each column, the column's minimum accumulated cost plus the larger of (the LB_Keogh
+   terms of the columns still to come) and (the reverse terms of the rows below the
+   column's last cell) is a lower bound of the final distance. Once it, divided by the
    threshold, is above the best J so far, the template is abandoned.
 5. **Both cores.** One numba parallel region per query: each thread bounds, sorts and
    visits its share of the templates; each writes only its own best-so-far and reads the
-   others', so there are no write races and a stale read only prunes less.
+   others', so there are no write races and a stale read only prunes less. See
+   docs/engine.md for why, and for the guards (a lock, no parallel search after fork).
 
 Pruning is exact: a template is skipped only when its bound exceeds the cutoff by more
 than a 1e-9 relative margin that covers floating-point rounding, so a template that could
