@@ -7,6 +7,9 @@ import threading
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from gesturebot.recognition import Recognizer, band_limits
 from gesturebot.recognition.dtw import _dtw_kernel
@@ -251,3 +254,65 @@ def test_a_forked_child_searches_without_the_parents_threads():
     child.join(timeout=300)
     assert child.exitcode == 0
     assert queue.get(timeout=10) == expected
+
+
+def test_ties_go_to_the_gesture_taught_first_on_both_paths(rng, style):
+    demo = perform("move_right", rng, style)
+    for exact_costs in (False, True):
+        rec = Recognizer(pruning=True, exact_costs=exact_costs)
+        rec.teach("first", demo)
+        rec.teach("second", demo.copy())  # the same frames: the same J
+        rec.teach("third", perform("move_left", rng, style))
+        x = perform("move_right", rng, style)
+        r = rec.classify(x)
+        assert r.candidate == "first"
+        assert r.costs["second"] == r.costs["first"] == r.cost
+        assert r == plain_twin(rec).classify(x) or not exact_costs
+
+
+finite = st.floats(-3, 3, allow_nan=False, allow_infinity=False, width=64)
+
+
+@st.composite
+def libraries(draw):
+    """Small adversarial libraries: constant frames, duplicates, lengths 1-12, any band."""
+    dims = draw(st.integers(1, 3))
+    band = draw(st.one_of(st.none(), st.integers(0, 6)))
+    seq = st.integers(2, 12).flatmap(lambda n: arrays(np.float64, (n, dims), elements=finite))
+    gestures = draw(st.lists(st.lists(seq, min_size=1, max_size=3), min_size=1, max_size=4))
+    if draw(st.booleans()):  # a duplicated template in another gesture
+        gestures.append([gestures[0][0].copy()])
+    x = draw(st.one_of(seq, st.just(gestures[0][-1].copy())))
+    return band, gestures, x
+
+
+@settings(max_examples=300, deadline=None)
+@given(libraries())
+def test_engine_equals_plain_on_adversarial_libraries(case):
+    from gesturebot.recognition import Example
+
+    band, gestures, x = case
+    rec = Recognizer(band=band, pruning=True, max_examples=4, min_frames=2, clock=lambda: 0.0)
+    examples, next_id = [], 1
+    for g, seqs in enumerate(gestures):
+        for k, s in enumerate(seqs):
+            examples.append(Example(next_id, f"g{g}", s, "demonstration" if k == 0 else "learned",
+                                    0.0, None if k == 0 else 0.5))  # fmt: skip
+            next_id += 1
+    rec._restore(examples, {}, next_id)
+    twin = plain_twin(rec)
+    for exact_costs in (False, True):
+        rec._exact_costs = exact_costs
+        a, b = rec.classify(x), twin.classify(x)
+        assert (a.label, a.accepted, a.candidate, a.nearest) == (
+            b.label,
+            b.accepted,
+            b.candidate,
+            b.nearest,
+        )
+        assert a.cost == b.cost or (math.isinf(a.cost) and math.isinf(b.cost))
+        for label, cost in a.costs.items():
+            if label in a.exact:
+                assert cost == b.costs[label] or (math.isinf(cost) and math.isinf(b.costs[label]))
+            else:
+                assert cost <= b.costs[label]
