@@ -316,3 +316,25 @@ def test_engine_equals_plain_on_adversarial_libraries(case):
                 assert cost == b.costs[label] or (math.isinf(cost) and math.isinf(b.costs[label]))
             else:
                 assert cost <= b.costs[label]
+
+
+def test_a_cost_that_underflows_to_zero_still_goes_to_the_right_template():
+    """Found in review: J = 1e-40 / 1e300 underflows to 0; the template taught earlier must
+    still win the tie instead of being pruned by a distance-space cutoff of 0."""
+    x = np.array([[0.0], [1.0], [0.0]])
+    far, near = x + 1.0, x + 1e-40
+    seqs = [far, near, far, far, x]
+    thresholds = np.array([1.0, 1e300, 1.0, 1.0, 1.0])
+    store = TemplateStore(seqs, thresholds, np.zeros(5, dtype=np.int64), band=1)
+    reference = np.array([_dtw_kernel(x, s, 1) for s in seqs]) / thresholds
+    assert reference[1] == reference[4] == 0.0
+    for parallel in (False, True):
+        k, j = store.search(x, 1, per_slot=False, parallel=parallel).best(np.zeros(5, int), 0)
+        assert (k, j) == (1, 0.0)
+
+
+def test_thresholds_that_would_overflow_are_refused():
+    with pytest.raises(ValueError, match="slope must be"):
+        Recognizer(slope=1e290)
+    with pytest.raises(ValueError, match="offset"):
+        Recognizer(offset=1e300)

@@ -66,6 +66,8 @@ __all__ = [
 EXACT, PRUNED_BY_KIM, PRUNED_BY_KEOGH, ABANDONED, PRUNED_BY_REVERSE = 0, 1, 2, 3, 4
 #: Relative margin by which a lower bound must exceed a cutoff before a template is dropped.
 _SAFETY = 1e-9
+#: Factor applied to reported (not exact) bounds so that rounding never lifts them above J.
+_ROUND_DOWN = 1.0 - 1e-12
 #: Below this many band cells in all, one thread answers faster than two.
 _PARALLEL_MIN_CELLS = 200_000
 _IMPORT_PID = os.getpid()  # a forked child has none of the parent's threads
@@ -258,6 +260,8 @@ def _dtw_columns(
     col_lo: np.ndarray,
     col_hi: np.ndarray,
     limit: float,
+    threshold: float,
+    margin: float,
     suffix: np.ndarray,
     rows_after: np.ndarray,
     prev: np.ndarray,
@@ -272,9 +276,11 @@ def _dtw_columns(
     (``rows_after[N] = 0``): once column j is done, every row below its last cell is still
     to be visited, so either bound may be added to the column's minimum. ``prev``,
     ``curr`` and ``cost`` (≥ N) are scratch. Returns (distance, True, cells) when done,
-    or (a lower bound of the distance, False, cells) as soon as that bound exceeds
-    ``limit`` (a distance). The additions are those of the row-major kernel, so a
-    finished distance is bit-for-bit :func:`~gesturebot.recognition.dtw_distance`.
+    or (a lower bound of the distance, False, cells) as soon as that bound exceeds both
+    ``limit`` (a distance) and, divided by ``threshold``, ``margin`` (a J): the second
+    test keeps the decision exact where J underflows to 0 (huge thresholds). The additions
+    are those of the row-major kernel, so a finished distance is bit-for-bit
+    :func:`~gesturebot.recognition.dtw_distance`.
     """
     d, n = x_t.shape
     inf = np.inf
@@ -317,7 +323,7 @@ def _dtw_columns(
         rest = suffix[j + 1]
         rest = rest if rest > rows_after[hi + 1] else rows_after[hi + 1]
         bound = colmin + rest
-        if bound > limit:
+        if bound > limit and bound / threshold > margin:
             return bound, False, cells
         prev, curr = curr, prev
         prev_lo, prev_hi = lo, hi
@@ -336,8 +342,8 @@ def _prepare(
     count = unique_lengths.shape[0]
     max_m = unique_lengths[count - 1]
     index = np.full(max_m + 1, -1, dtype=np.int64)
-    lower = np.empty((count, d, max_m))
-    upper = np.empty((count, d, max_m))
+    lower = np.zeros((count, d, max_m))  # zeros: rows past an empty column are still read
+    upper = np.zeros((count, d, max_m))
     col_lo = np.ones((count, max_m), dtype=np.int64)
     col_hi = np.zeros((count, max_m), dtype=np.int64)
     ok = np.empty(count, dtype=np.bool_)
@@ -441,13 +447,14 @@ def _visit(
         cutoff = bests[0, s]
         for w in range(1, bests.shape[0]):
             cutoff = bests[w, s] if bests[w, s] < cutoff else cutoff
-        margin = cutoff * (1.0 + _SAFETY)
+        # relative slack for rounding, and at least one ulp where the cutoff is tiny
+        margin = max(cutoff * (1.0 + _SAFETY), np.nextafter(cutoff, np.inf))
         if kim[k] > margin:
-            costs[k] = kim[k]
+            costs[k] = kim[k] * _ROUND_DOWN
             states[k] = PRUNED_BY_KIM
             continue
         if keogh[k] > margin:
-            costs[k] = keogh[k]
+            costs[k] = keogh[k] * _ROUND_DOWN
             states[k] = PRUNED_BY_KEOGH
             continue
         a = offsets[k]
@@ -464,8 +471,8 @@ def _visit(
             rows_after[n] = 0.0
             for i in range(n - 1, -1, -1):
                 rows_after[i] += rows_after[i + 1]
-            if total > limit:
-                costs[k] = total / thresholds[k]
+            if total > limit and total / thresholds[k] > margin:
+                costs[k] = total / thresholds[k] * _ROUND_DOWN
                 states[k] = PRUNED_BY_REVERSE
                 continue
         else:
@@ -478,6 +485,8 @@ def _visit(
             col_lo[e],
             col_hi[e],
             limit,
+            thresholds[k],
+            margin,
             suffix,
             rows_after,
             prev,
@@ -486,13 +495,16 @@ def _visit(
         )
         done += used
         j_cost = dist / thresholds[k]
-        costs[k] = j_cost
-        distances[k] = dist
         if exact:
+            costs[k] = j_cost
+            distances[k] = dist
             states[k] = EXACT
             if j_cost < bests[t, s]:
                 bests[t, s] = j_cost
         else:
+            # the bound's sums run in another order than the DTW's: a hair below, so that
+            # a reported bound never exceeds the true J by an ulp
+            costs[k] = j_cost * _ROUND_DOWN
             states[k] = ABANDONED
     cells[t] += done
 
@@ -571,8 +583,8 @@ def _distances_range(first, stop, x_t, frames_t, offsets, index, col_lo, col_hi,
         a = offsets[k]
         m = offsets[k + 1] - a
         e = index[m]
-        dist, _, _ = _dtw_columns(x_t, frames_t, a, m, col_lo[e], col_hi[e], np.inf, zeros,
-                                  zeros, prev, curr, scratch)  # fmt: skip
+        dist, _, _ = _dtw_columns(x_t, frames_t, a, m, col_lo[e], col_hi[e], np.inf, 1.0,
+                                  np.inf, zeros, zeros, prev, curr, scratch)  # fmt: skip
         out[k] = dist
 
 
@@ -765,7 +777,7 @@ class TemplateStore:
         else:
             size = (K + workers - 1) // workers
             _search_parallel(workers, size, *rest)
-        bounds = np.maximum(kim, keogh)
+        bounds = np.maximum(kim, keogh) * _ROUND_DOWN
         full = int((per_length * self._length_counts).sum())
         return SearchResult(costs, distances, states, cells.sum(), full, bounds)
 

@@ -70,6 +70,10 @@ DEFAULT_MIN_FRAMES = 2
 #: overflow the threshold (eq. 3) and make J undefined.
 MAX_ABS_VALUE = 1e6
 
+#: Upper limits of the threshold line's coefficients (eq. 3); the paper's are 0.47 and 11.
+MAX_SLOPE = 1e6
+MAX_OFFSET = 1e12
+
 SOURCES = ("demonstration", "learned")
 _MAX_LABEL = 200
 
@@ -275,6 +279,12 @@ class Recognizer:
         self._rule = make_rule(rule, **dict(rule_params or {}))
         self._slope = finite_float(slope, "slope", minimum=0.0)
         self._offset = finite_float(offset, "offset", minimum=0.0, strict=True)
+        # far beyond any sensible value, yet every threshold (and so J) stays a normal float
+        if self._slope > MAX_SLOPE or self._offset > MAX_OFFSET:
+            raise ValueError(
+                f"slope must be ≤ {MAX_SLOPE:g} and offset ≤ {MAX_OFFSET:g} "
+                f"(got {self._slope:g}, {self._offset:g}); thresholds would overflow"
+            )
         if replacement not in REPLACEMENT_POLICIES:
             raise ValueError(
                 f"unknown replacement policy {replacement!r}; "
