@@ -338,3 +338,43 @@ def test_thresholds_that_would_overflow_are_refused():
         Recognizer(slope=1e290)
     with pytest.raises(ValueError, match="offset"):
         Recognizer(offset=1e300)
+
+
+def test_online_learning_updates_the_store_in_place_and_matches_a_rebuilt_one():
+    rec, probes = synthetic_library(12, seed=21)
+    rec._max_examples = 6  # room to learn, then to set examples aside
+    rec.classify(probes[0])
+    store = rec._template_store()[0]
+    rng = np.random.default_rng(22)
+    for step in range(30):
+        x = probes[step % len(probes)] + rng.normal(0, 0.01, probes[step % len(probes)].shape)
+        rec.recognize(x)
+        if step % 7 == 6:
+            rec.undo_last_learned()
+    assert rec._store is not None and rec._template_store()[0] is store  # never rebuilt
+    assert store.dead > 0  # examples were set aside and undone in place
+    fresh = Recognizer(**rec.settings(), pruning=True)
+    fresh._restore([e for g in rec for e in g.examples], {}, rec._next_id)
+    for x in probes:
+        assert rec.classify(x) == fresh.classify(x)
+        assert rec.classify(x).nearest == plain_twin(rec).classify(x).nearest
+
+
+def test_a_store_grows_and_removes_templates():
+    rng = np.random.default_rng(3)
+    seqs = [np.cumsum(rng.normal(0, 0.05, (20, 2)), 0) for _ in range(3)]
+    store = TemplateStore(seqs, np.ones(3), np.array([0, 0, 1]), band=5)
+    added = [store.add(np.cumsum(rng.normal(0, 0.05, (int(rng.integers(5, 40)), 2)), 0),
+                       1.0, 1, 10 + i) for i in range(50)]  # fmt: skip
+    assert added == list(range(3, 53))
+    store.remove(0)
+    with pytest.raises(KeyError):
+        store.remove(0)
+    x = np.cumsum(rng.normal(0, 0.05, (25, 2)), 0)
+    result = store.search(x, 5, per_slot=True, parallel=False)
+    assert result.states[0] == 5  # REMOVED
+    live = [k for k in range(store.count) if k != 0]
+    full = store.distances(x, 5)
+    assert np.isinf(full[0])
+    _, j = result.best(store.slots, 1)
+    assert j == min(full[q] for q in live if store.slots[q] == 1)

@@ -59,11 +59,13 @@ __all__ = [
     "PRUNED_BY_KEOGH",
     "PRUNED_BY_KIM",
     "PRUNED_BY_REVERSE",
+    "REMOVED",
+    "SearchResult",
     "TemplateStore",
 ]
 
-#: States of a template after a search.
-EXACT, PRUNED_BY_KIM, PRUNED_BY_KEOGH, ABANDONED, PRUNED_BY_REVERSE = 0, 1, 2, 3, 4
+#: States of a template after a search (REMOVED: a slot freed by TemplateStore.remove).
+EXACT, PRUNED_BY_KIM, PRUNED_BY_KEOGH, ABANDONED, PRUNED_BY_REVERSE, REMOVED = 0, 1, 2, 3, 4, 5
 #: Relative margin by which a lower bound must exceed a cutoff before a template is dropped.
 _SAFETY = 1e-9
 #: Factor applied to reported (not exact) bounds so that rounding never lifts them above J.
@@ -378,6 +380,7 @@ def _bounds_range(
     lower: np.ndarray,
     upper: np.ndarray,
     ok: np.ndarray,
+    live: np.ndarray,
     kim: np.ndarray,
     keogh: np.ndarray,
     max_m: int,
@@ -385,6 +388,10 @@ def _bounds_range(
     """LB_Kim and LB_Keogh, divided by the threshold, of templates first..stop-1."""
     terms = np.empty(max_m)
     for k in range(first, stop):
+        if not live[k]:  # a removed template: never a candidate
+            kim[k] = np.inf
+            keogh[k] = np.inf
+            continue
         a = offsets[k]
         m = offsets[k + 1] - a
         e = index[m]
@@ -410,6 +417,7 @@ def _visit(
     offsets: np.ndarray,
     thresholds: np.ndarray,
     slots: np.ndarray,
+    live: np.ndarray,
     order: np.ndarray,
     kim: np.ndarray,
     keogh: np.ndarray,
@@ -443,6 +451,10 @@ def _visit(
     done = 0
     for idx in range(order.shape[0]):
         k = order[idx]
+        if not live[k]:
+            costs[k] = np.inf
+            states[k] = REMOVED
+            continue
         s = slots[k]
         cutoff = bests[0, s]
         for w in range(1, bests.shape[0]):
@@ -535,8 +547,8 @@ def _argsort(keys: np.ndarray) -> np.ndarray:
 
 @nb.njit(cache=True, nogil=True)
 def _search_range(
-    first, stop, t, x, x_t, frames_t, offsets, thresholds, slots, kim, keogh, index, lower,
-    upper, ok, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests, costs, distances,
+    first, stop, t, x, x_t, frames_t, offsets, thresholds, slots, live, kim, keogh, index,
+    lower, upper, ok, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests, costs, distances,
     states, cells, max_m,
 ):  # fmt: skip
     """Worker t: bound templates first..stop-1, then visit them best first.
@@ -546,19 +558,19 @@ def _search_range(
     worker's). Waking a sleeping thread twice per query cost more than the second stage
     gained from a global order (measured).
     """
-    _bounds_range(first, stop, x, frames_t, offsets, thresholds, index, lower, upper, ok, kim,
-                  keogh, max_m)  # fmt: skip
+    _bounds_range(first, stop, x, frames_t, offsets, thresholds, index, lower, upper, ok, live,
+                  kim, keogh, max_m)  # fmt: skip
     share = np.maximum(kim[first:stop], keogh[first:stop])
     order = _argsort(share) + first
-    _visit(t, x, x_t, frames_t, offsets, thresholds, slots, order, kim,
+    _visit(t, x, x_t, frames_t, offsets, thresholds, slots, live, order, kim,
            keogh, index, lower, upper, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests,
            costs, distances, states, cells, max_m)  # fmt: skip
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
 def _search_parallel(
-    workers, size, x, x_t, frames_t, offsets, thresholds, slots, kim, keogh, index, lower,
-    upper, ok, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests, costs, distances,
+    workers, size, x, x_t, frames_t, offsets, thresholds, slots, live, kim, keogh, index,
+    lower, upper, ok, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests, costs, distances,
     states, cells, max_m,
 ):  # fmt: skip
     """All workers' shares in one parallel region (numba's threads wait spinning, so a
@@ -566,13 +578,15 @@ def _search_parallel(
     K = offsets.shape[0] - 1
     for w in nb.prange(workers):
         _search_range(w * size, min(K, (w + 1) * size), w, x, x_t, frames_t, offsets,
-                      thresholds, slots, kim, keogh, index, lower, upper, ok, col_lo, col_hi,
-                      env_lo, env_hi, centre, rev_ok, bests, costs, distances, states, cells,
-                      max_m)  # fmt: skip
+                      thresholds, slots, live, kim, keogh, index, lower, upper, ok, col_lo,
+                      col_hi, env_lo, env_hi, centre, rev_ok, bests, costs, distances, states,
+                      cells, max_m)  # fmt: skip
 
 
 @nb.njit(cache=True, nogil=True)
-def _distances_range(first, stop, x_t, frames_t, offsets, index, col_lo, col_hi, out, max_m):
+def _distances_range(
+    first, stop, x_t, frames_t, offsets, live, index, col_lo, col_hi, out, max_m
+):  # fmt: skip
     """Plain batch: the full DTW distance of templates first..stop-1, no pruning."""
     n = x_t.shape[1]
     zeros = np.zeros(max_m + n + 2)
@@ -580,6 +594,9 @@ def _distances_range(first, stop, x_t, frames_t, offsets, index, col_lo, col_hi,
     curr = np.empty(n)
     scratch = np.empty(n)
     for k in range(first, stop):
+        if not live[k]:
+            out[k] = np.inf
+            continue
         a = offsets[k]
         m = offsets[k + 1] - a
         e = index[m]
@@ -653,81 +670,175 @@ class SearchResult:
 
     ``costs[k]`` is template k's exact J where ``states[k] == EXACT`` (and
     ``distances[k]`` its DTW distance, bit-for-bit that of the reference kernel);
-    otherwise it is a lower bound of it that is above its slot's best J. ``bounds[k]`` is
-    the larger of the two stage-1 bounds of template k (computed for every template, so
-    deterministic).
-    ``cells`` counts the DTW cells computed; ``full_cells`` those a full evaluation of
-    every template would compute.
+    otherwise it is a lower bound of it that is above its slot's best J (``inf`` for a
+    removed template). ``bounds[k]`` is the larger of the two stage-1 bounds of template
+    k (computed for every template, so deterministic). ``cells`` counts the DTW cells
+    computed; ``full_cells`` those a full evaluation of every template would compute.
     """
 
-    __slots__ = ("bounds", "cells", "costs", "distances", "full_cells", "states")
+    __slots__ = ("bounds", "cells", "costs", "distances", "full_cells", "ranks", "slots",
+                 "states")  # fmt: skip
 
-    def __init__(self, costs, distances, states, cells, full_cells, bounds):
+    def __init__(self, costs, distances, states, cells, full_cells, bounds, slots, ranks):
         self.costs = costs
         self.distances = distances
         self.states = states
         self.cells = int(cells)
         self.full_cells = int(full_cells)
         self.bounds = bounds
+        self.slots = slots
+        self.ranks = ranks
 
     @property
     def evaluated(self) -> int:
         """How many templates had their DTW computed to the end."""
         return int((self.states == EXACT).sum())
 
-    def best(self, slots: np.ndarray, slot: int) -> tuple[int, float]:
-        """Template index and exact J of the lowest J in ``slot`` (first template on ties)."""
-        members = np.flatnonzero(slots == slot)
+    def best(self, scope: np.ndarray, slot: int) -> tuple[int, float]:
+        """Template index and exact J of the lowest J among templates with
+        ``scope == slot``; ties go to the lowest (slot, rank), i.e. the gesture taught
+        first, then its oldest example — the plain path's order."""
+        members = np.flatnonzero(scope == slot)
         exact = members[self.states[members] == EXACT]
         if exact.size == 0:  # cannot happen: the best of a slot is never pruned
             raise RuntimeError("search left a slot without an exact cost")
-        k = exact[np.argmin(self.costs[exact])]
-        return int(k), float(self.costs[k])
+        costs = self.costs[exact]
+        ties = exact[costs == costs.min()]
+        if ties.size > 1:
+            ties = ties[np.lexsort((self.ranks[ties], self.slots[ties]))]
+        k = int(ties[0])
+        return k, float(self.costs[k])
 
 
 class TemplateStore:
-    """The examples of a recogniser as one contiguous array, searched in one call.
+    """The examples of a recogniser in one contiguous array, searched in one call.
 
     Parameters
     ----------
     sequences : list of (M_k, D) float arrays
-        The templates, in the order that breaks ties (teaching order, then age).
+        The templates.
     thresholds : (K,) float
         Each template's threshold (eq. 3).
     slots : (K,) int
         The cutoff slot (the gesture's index, 0-based) of each template.
     dtype : "float64" or "float32"
         Storage of the frames; distances are summed in float64 either way.
+    band : int
+        The R the store is built for (-1: no band); searches must use the same.
+    ranks : (K,) int, optional
+        Tie-break order within a slot (the example ids; default: the template index).
+
+    Templates can be added (:meth:`add`) and removed (:meth:`remove`) in O(M·D): arrays
+    grow by doubling and a removed template only leaves a dead slot, so online learning
+    does not rebuild the store. :attr:`dead` tells when a rebuild would be worth it.
     """
 
-    def __init__(
-        self, sequences, thresholds, slots, dtype: str = "float64", band: int = 10
-    ) -> None:
+    def __init__(self, sequences, thresholds, slots, dtype: str = "float64", band: int = 10,
+                 ranks=None) -> None:  # fmt: skip
         if dtype not in ("float64", "float32"):
             raise ValueError(f"storage must be 'float64' or 'float32', got {dtype!r}")
         if not sequences:
             raise ValueError("a template store needs at least one template")
-        self.count = len(sequences)
-        self.lengths = np.array([len(s) for s in sequences], dtype=np.int64)
-        self.offsets = np.zeros(self.count + 1, dtype=np.int64)
-        np.cumsum(self.lengths, out=self.offsets[1:])
-        # dimension-major (D, T): the bounds' inner loops then run over contiguous frames
-        dims = sequences[0].shape[1]
-        self.frames_t = np.empty((dims, int(self.offsets[-1])), dtype=dtype)
-        for k, seq in enumerate(sequences):
-            self.frames_t[:, self.offsets[k] : self.offsets[k + 1]] = np.asarray(seq).T
-        # the templates' own boxes for the reverse bound, for this band (None: everything)
+        K = len(sequences)
+        self.dims = int(sequences[0].shape[1])
+        self.dtype = dtype
         self.band = band
-        self.radius = int(self.lengths.max()) if band < 0 else int(band)
-        self.env_lo_t = np.empty_like(self.frames_t)
-        self.env_hi_t = np.empty_like(self.frames_t)
-        _template_envelopes(self.frames_t, self.offsets, self.radius, self.env_lo_t, self.env_hi_t)
-        self.thresholds = np.ascontiguousarray(thresholds, dtype=np.float64)
-        self.slots = np.ascontiguousarray(slots, dtype=np.int64)
-        self.n_slots = int(self.slots.max()) + 1
-        self.unique_lengths, counts = np.unique(self.lengths, return_counts=True)
-        self._length_counts = counts
-        self._zeros = np.zeros(self.count, dtype=np.int64)
+        # the templates' own boxes (reverse bound) span R frames; with no band, everything
+        self.radius = int(band) if band >= 0 else 1 << 40
+        lengths = np.array([len(seq) for seq in sequences], dtype=np.int64)
+        total = int(lengths.sum())
+        self._allocate(K + K // 2 + 8, total + total // 2 + 256)
+        self.count = K
+        self.used = total
+        self._offsets[1 : K + 1] = np.cumsum(lengths)
+        # dimension-major (D, T): the bounds' inner loops then run over contiguous frames
+        self._frames_t[:, :total] = np.concatenate(sequences, axis=0).T
+        self._thresholds[:K] = thresholds
+        self._slots[:K] = slots
+        self._ranks[:K] = np.arange(K) if ranks is None else ranks
+        self._lengths[:K] = lengths
+        self._live[:K] = True
+        self.dead = 0
+        _template_envelopes(self._frames_t, self._offsets[: K + 1], self.radius,
+                            self._env_lo_t, self._env_hi_t)  # fmt: skip
+        self._refresh()
+
+    def _allocate(self, cap_k: int, cap_t: int) -> None:
+        d, dt = self.dims, self.dtype
+        self._frames_t = np.zeros((d, cap_t), dtype=dt)
+        self._env_lo_t = np.zeros((d, cap_t), dtype=dt)
+        self._env_hi_t = np.zeros((d, cap_t), dtype=dt)
+        self._offsets = np.zeros(cap_k + 1, dtype=np.int64)
+        self._thresholds = np.ones(cap_k)
+        self._slots = np.full(cap_k, -1, dtype=np.int64)
+        self._ranks = np.zeros(cap_k, dtype=np.int64)
+        self._lengths = np.zeros(cap_k, dtype=np.int64)
+        self._live = np.zeros(cap_k, dtype=np.bool_)
+
+    def _grow(self, k_needed: int, t_needed: int) -> None:
+        old = (self._frames_t, self._env_lo_t, self._env_hi_t, self._offsets, self._thresholds,
+               self._slots, self._ranks, self._lengths, self._live)  # fmt: skip
+        cap_k = max(self._offsets.shape[0] - 1, k_needed) * 2
+        cap_t = max(self._frames_t.shape[1], t_needed) * 2
+        self._allocate(cap_k, cap_t)
+        K, T = self.count, self.used
+        for new, prev in zip((self._frames_t, self._env_lo_t, self._env_hi_t), old[:3],
+                             strict=True):  # fmt: skip
+            new[:, :T] = prev[:, :T]
+        for new, prev in zip((self._thresholds, self._slots, self._ranks, self._lengths,
+                              self._live), old[4:], strict=True):  # fmt: skip
+            new[:K] = prev[:K]
+        self._offsets[: K + 1] = old[3][: K + 1]
+
+    def _refresh(self) -> None:
+        K = self.count
+        self.offsets = self._offsets[: K + 1]
+        self.thresholds = self._thresholds[:K]
+        self.slots = self._slots[:K]
+        self.ranks = self._ranks[:K]
+        self.live = self._live[:K]
+        self.lengths = self._lengths[:K]
+        self.frames_t = self._frames_t[:, : self.used]
+        self.env_lo_t = self._env_lo_t[:, : self.used]
+        self.env_hi_t = self._env_hi_t[:, : self.used]
+        live_lengths = self.lengths[self.live]
+        if live_lengths.size == 0:
+            raise ValueError("a template store needs at least one live template")
+        self.unique_lengths, self._length_counts = np.unique(live_lengths, return_counts=True)
+        self.n_slots = int(self.slots[self.live].max()) + 1
+        #: 0 for every live template, -1 for removed ones: the scope of an overall search
+        self.scope_all = np.where(self.live, 0, -1).astype(np.int64)
+
+    def add(self, sequence: np.ndarray, threshold: float, slot: int, rank: int) -> int:
+        """Append one template (M, D); returns its index."""
+        m = int(sequence.shape[0])
+        if sequence.shape[1] != self.dims:
+            raise ValueError(f"template has {sequence.shape[1]} dimensions, the store {self.dims}")
+        if self.count + 1 > self._offsets.shape[0] - 1 or self.used + m > self._frames_t.shape[1]:
+            self._grow(self.count + 1, self.used + m)
+        k, a = self.count, self.used
+        self._frames_t[:, a : a + m] = sequence.T
+        self._offsets[k + 1] = a + m
+        self._thresholds[k] = threshold
+        self._slots[k] = slot
+        self._ranks[k] = rank
+        self._lengths[k] = m
+        self._live[k] = True
+        _template_envelopes(self._frames_t, self._offsets[k : k + 2], self.radius,
+                            self._env_lo_t, self._env_hi_t)  # fmt: skip
+        self.count += 1
+        self.used += m
+        self._refresh()
+        return k
+
+    def remove(self, k: int) -> None:
+        """Take template k out of every later search (its slot stays, dead)."""
+        if not 0 <= k < self.count or not self._live[k]:
+            raise KeyError(f"no live template {k}")
+        self._live[k] = False
+        self._slots[k] = -1
+        self.dead += 1
+        self._refresh()
 
     def search(
         self, x: np.ndarray, band: int, per_slot: bool, parallel: bool | None = None
@@ -739,7 +850,7 @@ class TemplateStore:
         """
         if band != self.band:
             raise ValueError(f"this store was built for band {self.band}, not {band}")
-        slots = self.slots if per_slot else self._zeros
+        slots = self.slots if per_slot else self.scope_all
         n_slots = self.n_slots if per_slot else 1
         if parallel is None:
             approx_cells = x.shape[0] * (2 * band + 1 if band >= 0 else 60) * self.count
@@ -760,7 +871,7 @@ class TemplateStore:
             x, self.unique_lengths, band, self.radius
         )
         K = self.count
-        max_m = int(self.unique_lengths[-1])
+        max_m = int(self.lengths.max())
         kim = np.empty(K)
         keogh = np.empty(K)
         bests = np.full((workers, n_slots), np.inf)
@@ -769,9 +880,9 @@ class TemplateStore:
         states = np.empty(K, dtype=np.int8)
         cells = np.zeros(workers, dtype=np.int64)
         x_t = np.ascontiguousarray(x.T)
-        rest = (x, x_t, self.frames_t, self.offsets, self.thresholds, slots, kim, keogh, index,
-                lower, upper, ok, col_lo, col_hi, self.env_lo_t, self.env_hi_t, centre, rev_ok,
-                bests, costs, distances, states, cells, max_m)  # fmt: skip
+        rest = (x, x_t, self.frames_t, self.offsets, self.thresholds, slots, self.live, kim,
+                keogh, index, lower, upper, ok, col_lo, col_hi, self.env_lo_t, self.env_hi_t,
+                centre, rev_ok, bests, costs, distances, states, cells, max_m)  # fmt: skip
         if workers == 1:
             _search_range(0, K, 0, *rest)
         else:
@@ -779,14 +890,16 @@ class TemplateStore:
             _search_parallel(workers, size, *rest)
         bounds = np.maximum(kim, keogh) * _ROUND_DOWN
         full = int((per_length * self._length_counts).sum())
-        return SearchResult(costs, distances, states, cells.sum(), full, bounds)
+        return SearchResult(costs, distances, states, cells.sum(), full, bounds, self.slots,
+                            self.ranks)  # fmt: skip
 
     def distances(self, x: np.ndarray, band: int) -> np.ndarray:
-        """Every template's full DTW distance to ``x`` (no pruning), on all cores: (K,)."""
+        """Every template's full DTW distance to ``x`` (no pruning), on all cores: (K,);
+        ``inf`` for removed templates."""
         index, _, _, col_lo, col_hi, _, _, _, _ = _prepare(x, self.unique_lengths, band, 0)
         out = np.empty(self.count)
         workers = _workers() if os.getpid() == _IMPORT_PID else 1
         x_t = np.ascontiguousarray(x.T)
         _run_split(_distances_range, self.count, workers, x_t, self.frames_t, self.offsets,
-                   index, col_lo, col_hi, out, int(self.unique_lengths[-1]))  # fmt: skip
+                   self.live, index, col_lo, col_hi, out, int(self.lengths.max()))  # fmt: skip
         return out

@@ -303,7 +303,8 @@ class Recognizer:
         if pruning not in (None, True, False):
             raise ValueError(f"pruning must be None, True or False, got {pruning!r}")
         self._pruning = pruning
-        self._store: tuple[TemplateStore, list[tuple[int, Example]]] | None = None
+        # the engine's store, kept in step with memory (None: build on next search)
+        self._store: tuple[TemplateStore, list[Example | None], dict[int, int]] | None = None
         #: Diagnostics of the last pruned search (a :class:`SearchResult`), or None.
         self.last_search: SearchResult | None = None
         self._memory: dict[str, list[Example]] = {}
@@ -410,8 +411,8 @@ class Recognizer:
                 example, position=len(self._memory), next_id=self._next_id + 1
             )
         self._memory[label] = [example]
-        self._store = None
         self._thresholds[example.id] = self.threshold_of(example)
+        self._store_add(example)
         self._next_id += 1
         return example
 
@@ -445,13 +446,14 @@ class Recognizer:
             self._library._write_undo(last.id, None if restored is None else restored.id)
         examples = self._memory[last.label]
         examples.remove(last)
-        self._store = None
+        self._store_remove(last)
         self._thresholds.pop(last.id, None)
         self._set_aside.pop(last.id, None)
         if restored is not None:
             examples.append(restored)
             examples.sort(key=lambda e: e.id)
             self._thresholds[restored.id] = self.threshold_of(restored)
+            self._store_add(restored)
         return last
 
     # ------------------------------------------------------------------ decisions
@@ -527,7 +529,7 @@ class Recognizer:
         self, seq: np.ndarray, band: int
     ) -> tuple[dict[str, float], dict[str, tuple[int, Example, float]], frozenset[str]]:
         """The batch engine: exact best J (per gesture, or overall when the rule allows)."""
-        store, refs = self._template_store()
+        store, refs, _ = self._template_store()
         per_gesture = self._exact_costs or getattr(self._rule, "needs_all_costs", True)
         result = store.search(seq, band, per_slot=per_gesture)
         self.last_search = result
@@ -538,14 +540,14 @@ class Recognizer:
             for g, label in enumerate(labels):
                 k, j = result.best(store.slots, g)
                 costs[label] = j
-                nearest[label] = (*refs[k], float(result.distances[k]))
+                nearest[label] = self._nearest_of(refs[k], float(result.distances[k]))
             return costs, nearest, frozenset(labels)
-        k, best = result.best(store._zeros, 0)
+        k, best = result.best(store.scope_all, 0)
         winner = store.slots[k]
         for g, label in enumerate(labels):
             if g == winner:
                 costs[label] = best
-                nearest[label] = (*refs[k], float(result.distances[k]))
+                nearest[label] = self._nearest_of(refs[k], float(result.distances[k]))
                 continue
             # Not computed exactly: report a lower bound of its true best J that keeps the
             # winner first. A gesture taught before the winner lost the tie-break, so its J
@@ -555,20 +557,50 @@ class Recognizer:
             costs[label] = max(bound, floor)
         return costs, nearest, frozenset((labels[winner],))
 
-    def _template_store(self) -> tuple[TemplateStore, list[tuple[int, Example]]]:
-        """The examples as one contiguous store, rebuilt after any change of memory."""
+    def _nearest_of(self, example: Example | None, distance: float) -> tuple[int, Example, float]:
+        assert example is not None  # a removed template is never the best
+        return self._memory[example.label].index(example), example, distance
+
+    def _template_store(self) -> tuple[TemplateStore, list[Example | None], dict[int, int]]:
+        """The examples as one contiguous store: built on first use, then kept in step.
+
+        Teaching, learning and undo add and remove single templates (O(M·D)); ``forget``
+        and loading rebuild it, and so does a store whose dead slots pile up.
+        """
         if self._store is None:
-            sequences, thresholds, slots, refs = [], [], [], []
+            sequences, thresholds, slots, ranks, refs = [], [], [], [], []
             for g, examples in enumerate(self._memory.values()):
-                for index, example in enumerate(examples):
+                for example in examples:
                     sequences.append(example.sequence)
                     thresholds.append(self._thresholds[example.id])
                     slots.append(g)
-                    refs.append((index, example))
+                    ranks.append(example.id)
+                    refs.append(example)
             store = TemplateStore(sequences, np.array(thresholds), np.array(slots),
-                                  dtype=self._storage, band=as_band(self._band))  # fmt: skip
-            self._store = (store, refs)
+                                  dtype=self._storage, band=as_band(self._band),
+                                  ranks=np.array(ranks))  # fmt: skip
+            self._store = (store, refs, {e.id: k for k, e in enumerate(refs)})
         return self._store
+
+    def _store_add(self, example: Example) -> None:
+        if self._store is None:
+            return
+        store, refs, where = self._store
+        slot = list(self._memory).index(example.label)
+        k = store.add(example.sequence, self._thresholds[example.id], slot, example.id)
+        refs.append(example)
+        where[example.id] = k
+
+    def _store_remove(self, example: Example) -> None:
+        if self._store is None:
+            return
+        store, refs, where = self._store
+        k = where.pop(example.id)
+        refs[k] = None
+        if store.dead + 1 > max(16, store.count // 3) or len(where) == 0:
+            self._store = None  # compact: rebuild on the next search
+            return
+        store.remove(k)
 
     def recognize(self, sequence: np.typing.ArrayLike, learn: bool = True) -> Recognition:
         """Classify ``sequence``; if accepted and ``learn``, keep it as a new example.
@@ -599,11 +631,12 @@ class Recognizer:
             )
         if set_aside is not None:
             examples.remove(set_aside)
+            self._store_remove(set_aside)
             self._thresholds.pop(set_aside.id, None)
             self._set_aside[new.id] = set_aside
         examples.append(new)
-        self._store = None
         self._thresholds[new.id] = self.threshold_of(new)
+        self._store_add(new)
         self._next_id += 1
         return replace(result, learned=ExampleRef(label, new.id, examples.index(new)))
 
