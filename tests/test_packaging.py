@@ -94,7 +94,7 @@ dtw_distance(np.zeros((5, 3)), np.ones((7, 3)), 2)
 rec = Recognizer(pruning=True)
 rec.teach("a", np.cumsum(np.ones((20, 6)), axis=0) * 0.01)
 rec.classify(np.cumsum(np.ones((25, 6)), axis=0) * 0.01)
-kernels = [_dtw_kernel, engine._prepare, engine._search_range]
+kernels = [_dtw_kernel, engine._search_one]
 print(json.dumps({"hits": sum(sum(k.stats.cache_hits.values()) for k in kernels),
                   "misses": sum(sum(k.stats.cache_misses.values()) for k in kernels)}))
 """
@@ -108,7 +108,7 @@ def test_a_second_process_loads_the_compiled_kernel_from_the_cache(tmp_path):
     a = json.loads(first.stdout.strip().splitlines()[-1])
     b = json.loads(second.stdout.strip().splitlines()[-1])
     assert a["misses"] >= 1  # the first compiles into the empty cache
-    assert b == {"hits": 3, "misses": 0}  # the second compiles nothing
+    assert b == {"hits": 2, "misses": 0}  # the second compiles nothing
     assert any((tmp_path / "numba-cache").rglob("*.nbi"))
 
 

@@ -567,20 +567,50 @@ def _search_range(
            costs, distances, states, cells, max_m)  # fmt: skip
 
 
-@nb.njit(cache=True, nogil=True, parallel=True)
-def _search_parallel(
-    workers, size, x, x_t, frames_t, offsets, thresholds, slots, live, kim, keogh, index,
-    lower, upper, ok, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests, costs, distances,
-    states, cells, max_m,
-):  # fmt: skip
-    """All workers' shares in one parallel region (numba's threads wait spinning, so a
-    query pays no thread wake-up: 20 % faster than a Python thread pool, measured)."""
+@nb.njit(cache=True, nogil=True)
+def _search_one(x, x_t, frames_t, offsets, thresholds, slots, live, env_lo, env_hi,
+                unique_lengths, band, radius, n_slots, max_m):  # fmt: skip
+    """A whole search on one thread, in one call (no Python between the stages)."""
+    index, lower, upper, col_lo, col_hi, ok, per_length, centre, rev_ok = _prepare(
+        x, unique_lengths, band, radius
+    )
     K = offsets.shape[0] - 1
+    kim = np.empty(K)
+    keogh = np.empty(K)
+    bests = np.full((1, n_slots), np.inf)
+    costs = np.empty(K)
+    distances = np.full(K, np.nan)
+    states = np.empty(K, dtype=np.int8)
+    cells = np.zeros(1, dtype=np.int64)
+    _search_range(0, K, 0, x, x_t, frames_t, offsets, thresholds, slots, live, kim, keogh,
+                  index, lower, upper, ok, col_lo, col_hi, env_lo, env_hi, centre, rev_ok,
+                  bests, costs, distances, states, cells, max_m)  # fmt: skip
+    return costs, distances, states, cells.sum(), kim, keogh, per_length
+
+
+@nb.njit(cache=True, nogil=True, parallel=True)
+def _search_many(x, x_t, frames_t, offsets, thresholds, slots, live, env_lo, env_hi,
+                 unique_lengths, band, radius, n_slots, max_m, workers):  # fmt: skip
+    """A whole search on ``workers`` threads, in one call: one parallel region in which
+    each thread bounds, sorts and visits its share."""
+    index, lower, upper, col_lo, col_hi, ok, per_length, centre, rev_ok = _prepare(
+        x, unique_lengths, band, radius
+    )
+    K = offsets.shape[0] - 1
+    kim = np.empty(K)
+    keogh = np.empty(K)
+    bests = np.full((workers, n_slots), np.inf)
+    costs = np.empty(K)
+    distances = np.full(K, np.nan)
+    states = np.empty(K, dtype=np.int8)
+    cells = np.zeros(workers, dtype=np.int64)
+    size = (K + workers - 1) // workers
     for w in nb.prange(workers):
         _search_range(w * size, min(K, (w + 1) * size), w, x, x_t, frames_t, offsets,
                       thresholds, slots, live, kim, keogh, index, lower, upper, ok, col_lo,
                       col_hi, env_lo, env_hi, centre, rev_ok, bests, costs, distances, states,
                       cells, max_m)  # fmt: skip
+    return costs, distances, states, cells.sum(), kim, keogh, per_length
 
 
 @nb.njit(cache=True, nogil=True)
@@ -662,6 +692,7 @@ def warm_up(storages: tuple[str, ...] = ("float64",), progress=None) -> None:
             if progress:
                 progress(f"{storage} search, {'both cores' if parallel else 'one thread'}")
             store.search(x, 3, per_slot=False, parallel=parallel)
+            store.search(x, 3, per_slot=True, parallel=parallel)
         store.distances(x, 3)
 
 
@@ -798,13 +829,16 @@ class TemplateStore:
         self.ranks = self._ranks[:K]
         self.live = self._live[:K]
         self.lengths = self._lengths[:K]
-        self.frames_t = self._frames_t[:, : self.used]
-        self.env_lo_t = self._env_lo_t[:, : self.used]
-        self.env_hi_t = self._env_hi_t[:, : self.used]
+        # the whole (C-contiguous) arrays, not [:, :used] views: a view of columns is not
+        # contiguous, and numba's kernels for such arrays are slower (measured: 15-25 %)
+        self.frames_t = self._frames_t
+        self.env_lo_t = self._env_lo_t
+        self.env_hi_t = self._env_hi_t
         live_lengths = self.lengths[self.live]
         if live_lengths.size == 0:
             raise ValueError("a template store needs at least one live template")
         self.unique_lengths, self._length_counts = np.unique(live_lengths, return_counts=True)
+        self._max_length = int(self.lengths.max())
         self.n_slots = int(self.slots[self.live].max()) + 1
         #: 0 for every live template, -1 for removed ones: the scope of an overall search
         self.scope_all = np.where(self.live, 0, -1).astype(np.int64)
@@ -867,30 +901,14 @@ class TemplateStore:
         return self._search(x, band, slots, n_slots, 1)
 
     def _search(self, x, band, slots, n_slots, workers) -> SearchResult:
-        index, lower, upper, col_lo, col_hi, ok, per_length, centre, rev_ok = _prepare(
-            x, self.unique_lengths, band, self.radius
-        )
-        K = self.count
-        max_m = int(self.lengths.max())
-        kim = np.empty(K)
-        keogh = np.empty(K)
-        bests = np.full((workers, n_slots), np.inf)
-        costs = np.empty(K)
-        distances = np.full(K, np.nan)
-        states = np.empty(K, dtype=np.int8)
-        cells = np.zeros(workers, dtype=np.int64)
-        x_t = np.ascontiguousarray(x.T)
-        rest = (x, x_t, self.frames_t, self.offsets, self.thresholds, slots, self.live, kim,
-                keogh, index, lower, upper, ok, col_lo, col_hi, self.env_lo_t, self.env_hi_t,
-                centre, rev_ok, bests, costs, distances, states, cells, max_m)  # fmt: skip
-        if workers == 1:
-            _search_range(0, K, 0, *rest)
-        else:
-            size = (K + workers - 1) // workers
-            _search_parallel(workers, size, *rest)
+        args = (x, np.ascontiguousarray(x.T), self.frames_t, self.offsets, self.thresholds,
+                slots, self.live, self.env_lo_t, self.env_hi_t, self.unique_lengths, band,
+                self.radius, n_slots, self._max_length)  # fmt: skip
+        out = _search_one(*args) if workers == 1 else _search_many(*args, workers)
+        costs, distances, states, cells, kim, keogh, per_length = out
         bounds = np.maximum(kim, keogh) * _ROUND_DOWN
         full = int((per_length * self._length_counts).sum())
-        return SearchResult(costs, distances, states, cells.sum(), full, bounds, self.slots,
+        return SearchResult(costs, distances, states, cells, full, bounds, self.slots,
                             self.ranks)  # fmt: skip
 
     def distances(self, x: np.ndarray, band: int) -> np.ndarray:
