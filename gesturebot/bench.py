@@ -2,6 +2,10 @@
 
 What it measures (all on this machine, all printed):
 
+Each method answers all queries back to back (hot caches, threads awake); with
+``--interleave`` every query is answered by every method in turn instead, which is closer
+to a robot that recognises one gesture every few seconds.
+
 1. **Acceptance case** — 1000 templates of 100 × 6 random-walk frames, R = 10, queries of
    100 frames: the median time per query of this engine (pruned, float64 and float32), the
    same engine without pruning, the project's plain kernel called in a Python loop,
@@ -79,16 +83,33 @@ def _thresholds(templates: list[np.ndarray]) -> np.ndarray:
     return np.array([0.47 * np.abs(np.diff(t, axis=0)).sum() + 11.0 for t in templates])
 
 
-def _median_ms(
-    fn: Callable[[np.ndarray], int], queries: list[np.ndarray]
-) -> tuple[float, list[int]]:
-    fn(queries[0])  # warm-up: compilation and caches are not what is measured
-    times, answers = [], []
-    for q in queries:
-        t0 = time.perf_counter()
-        answers.append(int(fn(q)))
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times) * 1e3), answers
+def _timed_ms(
+    fns: list[Callable[[np.ndarray], int]], queries: list[np.ndarray], interleave: bool
+) -> list[tuple[float, list[int]]]:
+    """Median ms per query and the answers of each method.
+
+    By default each method answers all queries back to back (hot caches, threads awake:
+    the usual way to time a kernel). With ``interleave`` every query is answered by every
+    method in turn, so each method starts with caches and threads disturbed by the
+    others: closer to a robot that recognises one gesture every few seconds.
+    """
+    for fn in fns:
+        fn(queries[0])  # warm-up: compilation and caches are not what is measured
+    times: list[list[float]] = [[] for _ in fns]
+    answers: list[list[int]] = [[] for _ in fns]
+    if interleave:
+        for q in queries:
+            for m, fn in enumerate(fns):
+                t0 = time.perf_counter()
+                answers[m].append(int(fn(q)))
+                times[m].append(time.perf_counter() - t0)
+    else:
+        for m, fn in enumerate(fns):
+            for q in queries:
+                t0 = time.perf_counter()
+                answers[m].append(int(fn(q)))
+                times[m].append(time.perf_counter() - t0)
+    return [(float(np.median(t) * 1e3), a) for t, a in zip(times, answers, strict=True)]
 
 
 def _peers() -> dict[str, object]:
@@ -154,6 +175,7 @@ def run_case(
     peers: dict[str, object],
     dtw_python_max: int,
     require_agreement: set[str],
+    interleave: bool = False,
 ) -> CaseResult:
     """Time every method on the same templates and queries."""
     K = len(templates)
@@ -215,8 +237,8 @@ def run_case(
                         f"timed on {subset} templates, scaled" if subset < K else ""))  # fmt: skip
 
     reference: list[int] | None = None
-    for name, fn, estimated, note in methods:
-        ms, answers = _median_ms(fn, queries)
+    timed = _timed_ms([fn for _, fn, _, _ in methods], queries, interleave)
+    for (name, _, estimated, note), (ms, answers) in zip(methods, timed, strict=True):
         if estimated:
             ms *= K / dtw_python_max
         if reference is None:
@@ -284,6 +306,7 @@ def run_bench(
     realistic_users: int = 200,
     startup: bool = True,
     out: TextIO | None = None,
+    interleave: bool = False,
 ) -> dict:
     """Run everything, print the tables to ``out``, return the figures as a dict."""
     out = sys.stdout if out is None else out
@@ -291,11 +314,12 @@ def run_bench(
     peers = _peers()
     say = lambda *a: print(*a, file=out, flush=True)  # noqa: E731
     say(f"gesturebot bench: R = {band}, {queries} queries per case, "
-        f"{nb.get_num_threads()} numba threads")  # fmt: skip
+        f"{nb.get_num_threads()} numba threads, "
+        f"{'interleaved' if interleave else 'back-to-back'} timing")  # fmt: skip
     missing = [p for p in ("dtaidistance", "dtw-python") if p not in peers]
     if missing:
         say(f"  peers not installed, skipped: {', '.join(missing)} (pip install -e '.[bench]')")
-    report: dict = {"band": band, "queries": queries, "cases": []}
+    report: dict = {"band": band, "queries": queries, "interleave": interleave, "cases": []}
 
     cases = []
     fixed = [_walk(rng, 100) for _ in range(1000)]
@@ -317,7 +341,8 @@ def run_bench(
                        "plain kernel in a loop", "dtw-python"}  # fmt: skip
         if equal:
             exact_peers |= {"dtaidistance distance_fast loop", "dtaidistance distance_matrix_fast"}
-        case = run_case(title, templates, qs, band, peers, dtw_python_max, exact_peers)
+        case = run_case(title, templates, qs, band, peers, dtw_python_max, exact_peers,
+                        interleave)  # fmt: skip
         engine_ms = case.methods[0].median_ms
         say(f"  {'method':<36} {'median ms/query':>16} {'x engine':>9} {'same nearest':>13}")
         for m in case.methods:
@@ -356,7 +381,7 @@ def main_bench(args) -> int:
     sizes = tuple(int(s) for s in args.sizes.split(",") if s)
     report = run_bench(sizes=sizes, queries=args.queries, band=args.band, seed=args.seed,
                        dtw_python_max=args.dtw_python_max, realistic_users=args.users,
-                       startup=not args.no_startup)  # fmt: skip
+                       startup=not args.no_startup, interleave=args.interleave)  # fmt: skip
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(report, fh, indent=2)

@@ -107,6 +107,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--dtw-python-max", type=int, default=100,
                        help="time dtw-python on at most this many templates, scale up")  # fmt: skip
     bench.add_argument("--no-startup", action="store_true", help="skip the startup timing")
+    bench.add_argument("--interleave", action="store_true",
+                       help="time the methods round-robin per query (caches and threads "
+                       "disturbed, as for sparse queries) instead of back to back")  # fmt: skip
     bench.add_argument("--json", help="also write the figures to this JSON file")
     bench.set_defaults(func=_bench)
     return parser
