@@ -47,10 +47,9 @@ from typing import TextIO
 import numba as nb
 import numpy as np
 
-from .recognition import Recognizer
 from .recognition.dtw import _dtw_kernel
 from .recognition.engine import TemplateStore, _col_limits
-from .synthetic import PAPER_GESTURES, perform, random_user
+from .synthetic import population_memories
 
 
 @dataclass
@@ -283,18 +282,11 @@ def _startup(cache_dir: str, engine: bool) -> float:
 def realistic_library(users: int, seed: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """Templates from many simulated users (each taught the four gestures and used them
     until they held 5 examples), and one fresh execution per user as the queries."""
-    rng = np.random.default_rng(seed)
-    templates, queries = [], []
-    for u in range(users):
-        style = random_user(rng)
-        own = Recognizer(clock=lambda: 0.0)
-        for name in PAPER_GESTURES:
-            own.teach(name, perform(name, rng, style))
-        for _ in range(16):
-            own.recognize(perform(PAPER_GESTURES[int(rng.integers(4))], rng, style))
-        templates += [np.array(e.sequence) for g in own for e in g.examples]  # writable copies
-        queries.append(perform(PAPER_GESTURES[u % 4], rng, style))
-    return templates, queries
+    memories = population_memories(users, np.random.default_rng(seed))
+    # writable copies: dtaidistance refuses read-only arrays
+    templates = [np.array(e.sequence) for examples, _ in memories
+                 for exs in examples.values() for e in exs]  # fmt: skip
+    return templates, [probe for _, probe in memories]
 
 
 def run_bench(

@@ -30,6 +30,7 @@ __all__ = [
     "UserStyle",
     "gesture_path",
     "perform",
+    "population_memories",
     "random_user",
 ]
 
@@ -176,3 +177,25 @@ def perform(
     # body frame -> sensor frame of a user facing the robot: a half turn about z
     sensor = hands * np.array([-1.0, -1.0, 1.0])
     return np.ascontiguousarray(sensor.reshape(n, 6))
+
+
+def population_memories(users: int, rng: np.random.Generator, uses: int = 16):
+    """What a recogniser holds for each of ``users`` simulated users.
+
+    Each user teaches the paper's four gestures once and gives ``uses`` commands (learned
+    when accepted). Returns a list of ``(examples, probe)`` per user: ``examples`` maps
+    each gesture to its stored :class:`~gesturebot.recognition.Example` objects, and
+    ``probe`` is one more execution by the same user, of gesture ``user % 4``.
+    """
+    from .recognition import Recognizer
+
+    out = []
+    for u in range(users):
+        style = random_user(rng)
+        own = Recognizer(clock=lambda: 0.0)
+        for name in PAPER_GESTURES:
+            own.teach(name, perform(name, rng, style))
+        for _ in range(uses):
+            own.recognize(perform(PAPER_GESTURES[int(rng.integers(4))], rng, style))
+        out.append(({g.label: g.examples for g in own}, perform(PAPER_GESTURES[u % 4], rng, style)))
+    return out

@@ -14,7 +14,7 @@ from hypothesis.extra.numpy import arrays
 from gesturebot.recognition import Recognizer, band_limits
 from gesturebot.recognition.dtw import _dtw_kernel
 from gesturebot.recognition.engine import EXACT, TemplateStore, _col_limits
-from gesturebot.synthetic import PAPER_GESTURES, perform, random_user
+from gesturebot.synthetic import perform, population_memories
 
 
 def plain_twin(rec: Recognizer) -> Recognizer:
@@ -130,21 +130,16 @@ def synthetic_library(users: int, seed: int, storage: str = "float64") -> tuple[
     merged recogniser and one fresh execution per user."""
     from gesturebot.recognition import Example
 
-    rng = np.random.default_rng(seed)
     merged, probes, next_id = [], [], 1
-    for u in range(users):
-        style = random_user(rng)
-        own = Recognizer()
-        for name in PAPER_GESTURES:
-            own.teach(name, perform(name, rng, style))
-        for _ in range(12):
-            own.recognize(perform(PAPER_GESTURES[int(rng.integers(4))], rng, style))
-        for g in own:
-            for e in g.examples:
-                merged.append(Example(next_id, f"{g.label}/user{u}", e.sequence, e.source,
+    for u, (examples, probe) in enumerate(
+        population_memories(users, np.random.default_rng(seed), uses=12)
+    ):
+        for label, exs in examples.items():
+            for e in exs:
+                merged.append(Example(next_id, f"{label}/user{u}", e.sequence, e.source,
                                       e.created, e.accepted_cost))  # fmt: skip
                 next_id += 1
-        probes.append(perform(PAPER_GESTURES[u % 4], rng, style))
+        probes.append(probe)
     rec = Recognizer(storage=storage)
     rec._restore(merged, {}, next_id)
     return rec, probes

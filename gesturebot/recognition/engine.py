@@ -740,6 +740,15 @@ def _search_range(
 
 
 @nb.njit(cache=True, nogil=True)
+def _outputs(K: int, workers: int, n_slots: int) -> tuple[np.ndarray, ...]:
+    """Per-search arrays: bounds, cutoffs (a row per worker), costs, distances, states."""
+    bests = np.full((workers, n_slots), np.inf)
+    states = np.empty(K, dtype=np.int8)
+    cells = np.zeros(workers, dtype=np.int64)
+    return np.empty(K), np.empty(K), bests, np.empty(K), np.full(K, np.nan), states, cells
+
+
+@nb.njit(cache=True, nogil=True)
 def _search_one(x, x_t, frames_t, offsets, thresholds, slots, live, env_lo, env_hi,
                 unique_lengths, band, radius, n_slots, max_m):  # fmt: skip
     """A whole search on one thread, in one call (no Python between the stages)."""
@@ -747,13 +756,7 @@ def _search_one(x, x_t, frames_t, offsets, thresholds, slots, live, env_lo, env_
         x, unique_lengths, band, radius
     )
     K = offsets.shape[0] - 1
-    kim = np.empty(K)
-    keogh = np.empty(K)
-    bests = np.full((1, n_slots), np.inf)
-    costs = np.empty(K)
-    distances = np.full(K, np.nan)
-    states = np.empty(K, dtype=np.int8)
-    cells = np.zeros(1, dtype=np.int64)
+    kim, keogh, bests, costs, distances, states, cells = _outputs(K, 1, n_slots)
     _search_range(0, K, 0, x, x_t, frames_t, offsets, thresholds, slots, live, kim, keogh,
                   index, lower, upper, ok, col_lo, col_hi, env_lo, env_hi, centre, rev_ok,
                   bests, costs, distances, states, cells, max_m)  # fmt: skip
@@ -769,13 +772,7 @@ def _search_many(x, x_t, frames_t, offsets, thresholds, slots, live, env_lo, env
         x, unique_lengths, band, radius
     )
     K = offsets.shape[0] - 1
-    kim = np.empty(K)
-    keogh = np.empty(K)
-    bests = np.full((workers, n_slots), np.inf)
-    costs = np.empty(K)
-    distances = np.full(K, np.nan)
-    states = np.empty(K, dtype=np.int8)
-    cells = np.zeros(workers, dtype=np.int64)
+    kim, keogh, bests, costs, distances, states, cells = _outputs(K, workers, n_slots)
     size = (K + workers - 1) // workers
     for w in nb.prange(workers):
         _search_range(w * size, min(K, (w + 1) * size), w, x, x_t, frames_t, offsets,
