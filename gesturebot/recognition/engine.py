@@ -16,16 +16,18 @@ exactly while computing as few DTW cells as it can:
    ``box_j`` is the per-dimension min/max of the input over that column. The input's
    boxes depend only on (N, M, R), so they are computed once per query for each template
    length present; the bound is then O(M·D) per template and valid for unequal lengths.
-3. **Best first.** Templates are visited in order of their lower bound. A template whose
+3. **Best first.** Each slot's template of lowest bound is computed first (a cutoff for
+   every slot); then only templates still under their cutoff are sorted and visited in
+   order of their lower bound. A template whose
    bound, divided by its threshold, is above the best J found so far cannot win and is
    skipped. Survivors then meet the *reverse* bound: every input frame i is matched with
    a template frame inside the template's own box around ``round(i·(M−1)/(N−1))``
    (precomputed per template, radius R).
 4. **Early abandoning.** The DTW runs column by column (template frames outer); after
-   each column, the column's minimum accumulated cost plus the larger of (the LB_Keogh
-   terms of the columns still to come) and (the reverse terms of the rows below the
-   column's last cell) is a lower bound of the final distance. Once it, divided by the
-   threshold, is above the best J so far, the template is abandoned.
+   column j, the minimum over its cells (i, j) of the accumulated cost plus the larger of
+   (the LB_Keogh terms of the columns after j) and (the reverse terms of the rows after
+   i) is a lower bound of the final distance: a path through (i, j) visits both. Once
+   it, divided by the threshold, is above the best J so far, the template is abandoned.
 5. **Both cores.** One numba parallel region per query: each thread bounds, sorts and
    visits its share of the templates; each writes only its own best-so-far and reads the
    others', so there are no write races and a stale read only prunes less. See
@@ -171,6 +173,32 @@ def _keogh_terms(
 
 
 @nb.njit(cache=True, nogil=True)
+def _sum(values: np.ndarray, m: int) -> float:
+    """values[0] + … + values[m−1], in eight interleaved partial sums.
+
+    One running sum is a chain of dependent additions (4 cycles each); eight chains let
+    the core overlap them and the compiler vectorise (the bound stage: 1.6x, measured).
+    The order of the additions is fixed, so the result is deterministic; it differs from
+    the left-to-right sum by rounding only, which the pruning margin covers.
+    """
+    s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = 0.0
+    full = m - m % 8
+    for j in range(0, full, 8):
+        s0 += values[j]
+        s1 += values[j + 1]
+        s2 += values[j + 2]
+        s3 += values[j + 3]
+        s4 += values[j + 4]
+        s5 += values[j + 5]
+        s6 += values[j + 6]
+        s7 += values[j + 7]
+    tail = 0.0
+    for j in range(full, m):
+        tail += values[j]
+    return (((s0 + s4) + (s1 + s5)) + ((s2 + s6) + (s3 + s7))) + tail
+
+
+@nb.njit(cache=True, nogil=True)
 def _template_envelopes(
     frames_t: np.ndarray, offsets: np.ndarray, radius: int, lower: np.ndarray, upper: np.ndarray
 ) -> None:
@@ -275,8 +303,9 @@ def _dtw_columns(
     ``col_lo``/``col_hi`` are the band's input rows per template frame (from
     :func:`_envelope`); ``suffix[j]`` is a lower bound of the cost of columns j..M−1
     (``suffix[M] = 0``) and ``rows_after[i]`` one of the cost of input rows i..N−1
-    (``rows_after[N] = 0``): once column j is done, every row below its last cell is still
-    to be visited, so either bound may be added to the column's minimum. ``prev``,
+    (``rows_after[N] = 0``): a path through cell (i, j) still visits columns j+1.. and
+    rows i+1.., so ``D(i, j) + max(suffix[j+1], rows_after[i+1])`` bounds its final cost,
+    and the minimum of that over column j bounds the distance. ``prev``,
     ``curr`` and ``cost`` (≥ N) are scratch. Returns (distance, True, cells) when done,
     or (a lower bound of the distance, False, cells) as soon as that bound exceeds both
     ``limit`` (a distance) and, divided by ``threshold``, ``margin`` (a J): the second
@@ -306,7 +335,6 @@ def _dtw_columns(
                 cost[ii] += diff * diff
         for ii in range(w):
             cost[ii] = math.sqrt(cost[ii])
-        colmin = inf
         left = inf  # accumulated cost of (i-1, j)
         for i in range(lo, hi + 1):
             # Selects, not branches: which predecessor is cheapest is data-dependent and
@@ -320,11 +348,15 @@ def _dtw_columns(
             v = best + cost[i - lo]
             curr[i] = v
             left = v
-            colmin = colmin if colmin < v else v
         cells += w
-        rest = suffix[j + 1]
-        rest = rest if rest > rows_after[hi + 1] else rows_after[hi + 1]
-        bound = colmin + rest
+        # every path through (i, j) still has columns j+1.. and rows i+1.. to visit
+        after = suffix[j + 1]
+        bound = inf
+        for i in range(lo, hi + 1):
+            rest = rows_after[i + 1]
+            rest = rest if rest > after else after
+            v = curr[i] + rest
+            bound = bound if bound < v else v
         if bound > limit and bound / threshold > margin:
             return bound, False, cells
         prev, curr = curr, prev
@@ -422,16 +454,17 @@ def _dtw_lanes(
             colmin[q] = inf
         for i in range(lo, hi + 1):
             for q in range(_LANES):
-                v = curr[i, q]
+                rest = rows_after[q, i + 1]
+                after = suffix[q, j + 1]
+                rest = rest if rest > after else after
+                v = curr[i, q] + rest
                 colmin[q] = colmin[q] if colmin[q] < v else v
         cells += w
         alive = 0
         for q in range(_LANES):
             if not active[q]:
                 continue
-            rest = suffix[q, j + 1]
-            rest = rest if rest > rows_after[q, hi + 1] else rows_after[q, hi + 1]
-            bound = colmin[q] + rest
+            bound = colmin[q]
             if bound > limits[q] and bound / thresholds[q] > margins[q]:
                 active[q] = False
                 out[q] = bound
@@ -519,9 +552,7 @@ def _bounds_range(
             continue
         _keogh_terms(frames_t, a, m, lower[e], upper[e], terms)
         lb = _end_terms(x, frames_t, a, m, terms)
-        box = 0.0
-        for j in range(m):
-            box += terms[j]
+        box = _sum(terms, m)
         kim[k] = lb / thresholds[k]
         keogh[k] = box / thresholds[k]
 
@@ -732,11 +763,54 @@ def _search_range(
     """
     _bounds_range(first, stop, x, frames_t, offsets, thresholds, index, lower, upper, ok, live,
                   kim, keogh, max_m)  # fmt: skip
+    count = stop - first
+    if count <= 0:
+        return
     share = np.maximum(kim[first:stop], keogh[first:stop])
-    order = _argsort(share) + first
-    _visit(t, x, x_t, frames_t, offsets, thresholds, slots, live, order, kim,
-           keogh, index, lower, upper, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests,
-           costs, distances, states, cells, max_m)  # fmt: skip
+    # Seeds: each slot's template of lowest bound, visited first, so that every slot has a
+    # cutoff before the rest is ordered.
+    n_slots = bests.shape[1]
+    seed = np.full(n_slots, -1, dtype=np.int64)
+    for k in range(count):
+        s = slots[first + k]
+        if s >= 0 and share[k] < np.inf and (seed[s] < 0 or share[k] < share[seed[s]]):
+            seed[s] = k
+    order = np.empty(count, dtype=np.int64)
+    n_seeds = 0
+    for s in range(n_slots):
+        if seed[s] >= 0:
+            order[n_seeds] = seed[s]
+            n_seeds += 1
+    seeds = order[:n_seeds]
+    seeds[:] = seeds[_argsort(share[seeds])] + first
+    _visit(t, x, x_t, frames_t, offsets, thresholds, slots, live, seeds, kim, keogh, index,
+           lower, upper, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests, costs,
+           distances, states, cells, max_m)  # fmt: skip
+    # Only templates whose bound is under their slot's cutoff now can still matter, and
+    # cutoffs only fall: sort those (usually a few percent), and let the rest be marked
+    # as pruned in any order.
+    is_seed = np.zeros(count, dtype=np.bool_)
+    for q in range(n_seeds):
+        is_seed[seeds[q] - first] = True
+    head = n_seeds
+    tail = count
+    for k in range(count):
+        if is_seed[k]:
+            continue
+        s = slots[first + k]
+        if s >= 0 and share[k] <= _margin(bests, s):
+            order[head] = k
+            head += 1
+        else:
+            tail -= 1
+            order[tail] = k
+    hopeful = order[n_seeds:head]
+    hopeful[:] = hopeful[_argsort(share[hopeful])]
+    rest = order[n_seeds:]
+    rest += first
+    _visit(t, x, x_t, frames_t, offsets, thresholds, slots, live, rest, kim, keogh, index,
+           lower, upper, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests, costs,
+           distances, states, cells, max_m)  # fmt: skip
 
 
 @nb.njit(cache=True, nogil=True)
