@@ -1,0 +1,27 @@
+"""The simulated world: a PyBullet TurtleBot 2 whose depth camera and skeleton tracker
+watch scripted humanoids.
+
+Needs PyBullet (``pip install 'gesturebot[sim]'``). The recognition core never imports
+this package. See docs/simulation.md.
+"""
+
+from .camera import CameraSpec, DepthImage, DepthNoise
+from .humanoid import ANGLE_LIMITS, ANGLES, BodyProportions, Humanoid
+from .tracker import SkeletonTracker, TrackerConfig
+from .turtlebot import OdometryNoise, SimTurtleBot
+from .world import World
+
+__all__ = [
+    "ANGLES",
+    "ANGLE_LIMITS",
+    "BodyProportions",
+    "CameraSpec",
+    "DepthImage",
+    "DepthNoise",
+    "Humanoid",
+    "OdometryNoise",
+    "SimTurtleBot",
+    "SkeletonTracker",
+    "TrackerConfig",
+    "World",
+]

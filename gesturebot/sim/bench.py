@@ -1,0 +1,96 @@
+"""``gesturebot bench-world``: simulated seconds per wall-clock second.
+
+The scene of every case: a TurtleBot 2 driving a slow arc (0.1 m/s, 0.2 rad/s) and one
+1.75 m humanoid 2.8 m ahead waving its right arm (pose updates at 30 Hz), the skeleton
+tracker at 30 Hz, physics at 240 Hz, one process on one core. Cases: depth and
+segmentation rendered at 160 × 120 and at 320 × 240 (occlusion from the images), and no
+rendering (the tracker from geometry and the noise model, occlusion off).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+__all__ = ["WorldBenchResult", "run_world_bench", "main_world_bench"]
+
+#: Goals of issue 4, in simulated seconds per wall second.
+GOALS = {"render 160x120": 5.0, "render 320x240": None, "no rendering": 50.0}
+
+
+@dataclass
+class WorldBenchResult:
+    case: str
+    simulated: float  # s
+    wall: float  # s
+    frames: int  # skeleton frames reported
+
+    @property
+    def speed(self) -> float:
+        """Simulated seconds per wall second."""
+        return self.simulated / self.wall
+
+
+def _wave(t: float) -> dict[str, float]:
+    return {"right_shoulder_abduction": 1.2 + 0.4 * math.sin(2.0 * t),
+            "right_elbow_flexion": 1.0 + 0.5 * math.sin(3.0 * t)}  # fmt: skip
+
+
+def run_case(case: str, seconds: float, seed: int = 0) -> WorldBenchResult:
+    from .camera import CameraSpec
+    from .tracker import TrackerConfig
+    from .world import World
+
+    with World(seed=seed) as world:
+        robot = world.add_turtlebot()
+        person = world.add_humanoid(1.75, x=2.8, y=0.0)
+        person.script = _wave
+        if case == "no rendering":
+            tracker = world.add_tracker(robot, TrackerConfig(occlusion=False, calibration_delay=0.5),
+                                        render=False)  # fmt: skip
+        else:
+            w, h = (160, 120) if "160" in case else (320, 240)
+            tracker = world.add_tracker(robot, TrackerConfig(calibration_delay=0.5),
+                                        CameraSpec(width=w, height=h))  # fmt: skip
+        robot.command(0.1, 0.2)
+        world.run(0.2)  # warm-up: first render, caches
+        tracker.poll()
+        start = time.perf_counter()
+        world.run(seconds)
+        wall = time.perf_counter() - start
+        return WorldBenchResult(case, seconds, wall, len(tracker.poll()))
+
+
+def run_world_bench(seconds: float = 10.0, repeats: int = 3, seed: int = 0,
+                    progress=None) -> list[WorldBenchResult]:  # fmt: skip
+    """Each case ``repeats`` times; keeps the fastest run of each (the machine's noise
+    only ever slows a run down)."""
+    results = []
+    for case in GOALS:
+        runs = []
+        for _ in range(repeats):
+            runs.append(run_case(case, seconds, seed))
+            if progress:
+                progress(f"{case}: {runs[-1].speed:.1f}x real time")
+        results.append(min(runs, key=lambda r: r.wall))
+    return results
+
+
+def main_world_bench(args) -> int:
+    print(f"gesturebot bench-world: {args.seconds:g} simulated s per run, best of "
+          f"{args.repeats}; physics 240 Hz, poses and tracker 30 Hz, one core", flush=True)  # fmt: skip
+
+    def progress(msg: str) -> None:
+        print(f"  … {msg}", flush=True)
+
+    results = run_world_bench(args.seconds, args.repeats, args.seed, progress)
+    print(f"  {'case':<18} {'sim s / wall s':>15} {'goal':>8} {'frames':>7}")
+    ok = True
+    for r in results:
+        goal = GOALS[r.case]
+        mark = "" if goal is None else ("  meets" if r.speed >= goal else "  BELOW GOAL")
+        ok &= goal is None or r.speed >= goal
+        goal_s = "" if goal is None else f"≥ {goal:g}x"
+        print(f"  {r.case:<18} {r.speed:>14.1f}x {goal_s:>8} {r.frames:>7}{mark}")
+    return 0 if ok else 1

@@ -1,0 +1,200 @@
+"""The simulated TurtleBot 2: a Kobuki base driven through its wheels, with odometry.
+
+``command(v, ω)`` is clamped to the Kobuki's limits and ramped at its acceleration limits
+(:class:`~gesturebot.drive.VelocityLimiter`); the ramped (v, ω) becomes left and right
+wheel speeds, which PyBullet's velocity motors drive; the base moves by wheel-ground
+friction, so it can slip. The base's loop runs at 50 Hz, as the Kobuki's does: each
+tick reads the encoders, integrates odometry, and sets new wheel speeds. Odometry is
+integrated from the wheel encoders only, as the
+Kobuki's driver does without its gyro: encoder ticks (2578.33 per wheel turn) and a
+per-wheel radius error (:class:`OdometryNoise`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..drive import BaseDriver, DriveLimits, Odometry, VelocityLimiter, wheel_speeds
+
+if TYPE_CHECKING:
+    from .world import World
+
+__all__ = ["OdometryNoise", "SimTurtleBot"]
+
+WHEEL_RADIUS = 0.035  # m
+WHEEL_SEPARATION = 0.230  # m
+TICKS_PER_TURN = 2578.33  # Kobuki encoder ticks per wheel revolution
+WHEEL_TORQUE = 1.5  # N·m, more than the ramps ever ask for (≈ 0.1 N·m)
+CONTROL_HZ = 50.0  # the Kobuki's control and odometry rate
+
+
+@dataclass(frozen=True, slots=True)
+class OdometryNoise:
+    """Wheel-odometry error model.
+
+    ``ticks_per_turn``: encoder resolution (None: exact wheel angles).
+    ``scale_sigma``: each wheel's effective radius differs from the nominal 35 mm by a
+    relative error drawn once per robot from N(0, scale_sigma²) — tyre wear, load,
+    calibration — so odometry drifts in proportion to the distance driven, and a
+    difference between the wheels curves the estimated path (the dominant, systematic
+    errors of wheel odometry; Borenstein & Feng, "Measurement and correction of
+    systematic odometry errors in mobile robots", IEEE T-RA 1996). 0 disables it.
+    Slip is not modelled here: PyBullet's wheels can slip by themselves.
+    """
+
+    ticks_per_turn: float | None = TICKS_PER_TURN
+    scale_sigma: float = 0.005
+
+    def __post_init__(self) -> None:
+        if self.ticks_per_turn is not None and not (
+            math.isfinite(self.ticks_per_turn) and self.ticks_per_turn > 0
+        ):
+            raise ValueError(f"ticks_per_turn must be > 0 or None, got {self.ticks_per_turn!r}")
+        if not (math.isfinite(self.scale_sigma) and 0 <= self.scale_sigma < 0.2):
+            raise ValueError(f"scale_sigma must be in [0, 0.2), got {self.scale_sigma!r}")
+
+    @classmethod
+    def ideal(cls) -> OdometryNoise:
+        """Exact wheel angles, exact radii."""
+        return cls(ticks_per_turn=None, scale_sigma=0.0)
+
+
+class SimTurtleBot(BaseDriver):
+    """A TurtleBot 2 in a :class:`~gesturebot.sim.World` (create it with
+    :meth:`World.add_turtlebot`)."""
+
+    def __init__(
+        self,
+        world: World,
+        body: int,
+        limits: DriveLimits,
+        noise: OdometryNoise,
+        rng: np.random.Generator,
+        command_timeout: float | None,
+    ) -> None:
+        self.world = world
+        self.body = body
+        self.limits = limits
+        self.noise = noise
+        self._rng = rng
+        self._p = world.p
+        cid = world.client
+        names = {}
+        for j in range(self._p.getNumJoints(body, physicsClientId=cid)):
+            info = self._p.getJointInfo(body, j, physicsClientId=cid)
+            names[info[1].decode()] = j
+            names[info[12].decode()] = j  # link name → the index of the link (= its joint)
+        self._wheels = [names["wheel_left_joint"], names["wheel_right_joint"]]
+        self.camera_link = names["camera_link"]
+        if command_timeout is not None and not (command_timeout > 0):
+            raise ValueError(f"command_timeout must be > 0 s or None, got {command_timeout!r}")
+        self.command_timeout = command_timeout
+        self._limiter = VelocityLimiter(limits)
+        self._target = (0.0, 0.0)
+        self._last_command = -math.inf
+        # odometry state
+        e = rng.standard_normal(2) * noise.scale_sigma
+        #: the radius odometry assumes / the true radius, per wheel (drawn once)
+        self._scale = (1.0 + float(e[0]), 1.0 + float(e[1]))
+        self._angles = self._wheel_angles()
+        self._ticks = self._quantise(self._angles)
+        self._x = self._y = self._theta = 0.0
+        # velocities over the last three control periods (60 ms)
+        self._recent: deque[tuple[float, float, float]] = deque(maxlen=3)
+        self._next_control = world.time
+        self._last_control: float | None = None
+        self._motors_set = False
+        self._odom = Odometry(world.time, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+    # -- BaseDriver -------------------------------------------------------------------
+    def command(self, v: float, omega: float) -> None:
+        self._target = self._limiter.target(float(v), float(omega))
+        self._last_command = self.world.time
+
+    def odometry(self) -> Odometry:
+        return self._odom
+
+    # -- ground truth (the simulator knows; a real robot does not) --------------------
+    def true_pose(self) -> tuple[float, float, float]:
+        """(x, y, yaw) of base_link in the world frame (m, m, rad)."""
+        pos, orn = self._p.getBasePositionAndOrientation(self.body, physicsClientId=self.world.client)
+        yaw = self._p.getEulerFromQuaternion(orn)[2]
+        return pos[0], pos[1], yaw
+
+    def true_velocity(self) -> tuple[float, float]:
+        """(forward speed m/s, yaw rate rad/s) of the base in the world."""
+        lin, ang = self._p.getBaseVelocity(self.body, physicsClientId=self.world.client)
+        yaw = self.true_pose()[2]
+        return lin[0] * math.cos(yaw) + lin[1] * math.sin(yaw), ang[2]
+
+    def ramped_command(self) -> tuple[float, float]:
+        """The (v, ω) the wheels are being driven at now (after limits and ramps)."""
+        return self._limiter.v, self._limiter.omega
+
+    def camera_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """camera_link in the world: position (3,) m and rotation matrix (3, 3), whose
+        columns are the sensor's x (optical axis), y and z axes."""
+        state = self._p.getLinkState(self.body, self.camera_link, computeForwardKinematics=True,
+                                     physicsClientId=self.world.client)  # fmt: skip
+        rot = np.array(self._p.getMatrixFromQuaternion(state[5])).reshape(3, 3)
+        return np.array(state[4]), rot
+
+    # -- called by the World before each physics step ----------------------------------
+    def _before_step(self, dt: float) -> None:
+        """The base's control loop, at CONTROL_HZ like the Kobuki's: read the encoders and
+        integrate odometry, then ramp toward the command and set the wheel motors."""
+        now = self.world.time
+        if now < self._next_control - 1e-9:
+            return
+        self._next_control += 1.0 / CONTROL_HZ
+        # ticks fall on physics steps, so periods vary by a step (4 or 5 at 240 Hz)
+        period = now - self._last_control if self._last_control is not None else 1.0 / CONTROL_HZ
+        self._last_control = now
+        self._integrate_odometry(now, period)
+        target = self._target
+        if self.command_timeout is not None and now - self._last_command > self.command_timeout:
+            target = (0.0, 0.0)  # like the Kobuki: no fresh command, stop
+        before = (self._limiter.v, self._limiter.omega)
+        v, omega = self._limiter.step(target[0], target[1], period)
+        if (v, omega) != before or not self._motors_set:
+            left, right = wheel_speeds(v, omega, WHEEL_RADIUS, WHEEL_SEPARATION)
+            self._p.setJointMotorControlArray(
+                self.body, self._wheels, self._p.VELOCITY_CONTROL,
+                targetVelocities=[left, right], forces=[WHEEL_TORQUE, WHEEL_TORQUE],
+                physicsClientId=self.world.client,
+            )  # fmt: skip
+            self._motors_set = True
+
+    def _integrate_odometry(self, now: float, period: float) -> None:
+        ticks = self._quantise(self._wheel_angles())
+        d_left = (ticks[0] - self._ticks[0]) * WHEEL_RADIUS * self._scale[0]
+        d_right = (ticks[1] - self._ticks[1]) * WHEEL_RADIUS * self._scale[1]
+        self._ticks = ticks
+        ds = 0.5 * (d_left + d_right)
+        dth = (d_right - d_left) / WHEEL_SEPARATION
+        mid = self._theta + 0.5 * dth
+        self._x += ds * math.cos(mid)
+        self._y += ds * math.sin(mid)
+        self._theta = math.atan2(math.sin(self._theta + dth), math.cos(self._theta + dth))
+        self._recent.append((ds, dth, period))
+        span = sum(r[2] for r in self._recent)
+        v = sum(r[0] for r in self._recent) / span
+        w = sum(r[1] for r in self._recent) / span
+        self._odom = Odometry(now, self._x, self._y, self._theta, v, w)
+
+    def _wheel_angles(self) -> tuple[float, float]:
+        states = self._p.getJointStates(self.body, self._wheels, physicsClientId=self.world.client)
+        return states[0][0], states[1][0]
+
+    def _quantise(self, angles: tuple[float, float]) -> tuple[float, float]:
+        """Wheel angles (rad) as the encoders see them (whole ticks)."""
+        tpt = self.noise.ticks_per_turn
+        if tpt is None:
+            return angles
+        step = 2 * math.pi / tpt
+        return math.floor(angles[0] / step) * step, math.floor(angles[1] / step) * step

@@ -1,0 +1,237 @@
+"""The World: one PyBullet client, a fixed time step, seeded randomness.
+
+Everything simulated lives in a World: the ground, TurtleBots, humanoids, obstacles
+and skeleton trackers. The World owns its PyBullet client and passes
+``physicsClientId`` to every call, so several Worlds can live in one process (tests,
+vector environments). It runs headless (``DIRECT``) unless ``gui=True``.
+
+One :meth:`step` is one physics step of ``1/physics_hz`` seconds:
+
+1. humanoid scripts are applied when a pose tick is due (``pose_hz``, 30 Hz by default,
+   aligned with t = 0: motion capture's rate, and the tracker's);
+2. each robot whose control tick is due (50 Hz) reads its encoders, integrates odometry
+   and sets its wheel motors;
+3. PyBullet steps;
+4. each tracker whose capture is due captures (30 Hz by default).
+
+Time is ``steps / physics_hz`` exactly (no accumulated rounding). All randomness comes
+from one ``numpy.random.SeedSequence(seed)``: each component gets its own child
+generator in the order it is created, so the same seed and the same calls give
+bit-identical results.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from ..drive import DriveLimits
+from .assets import asset_path, pybullet_data_path
+from .camera import CameraSpec
+from .humanoid import BodyProportions, Humanoid
+from .tracker import SkeletonTracker, TrackerConfig
+from .turtlebot import OdometryNoise, SimTurtleBot
+
+__all__ = ["World"]
+
+
+def _import_pybullet():
+    try:
+        import pybullet
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise ImportError(
+            "gesturebot.sim needs PyBullet: pip install 'gesturebot[sim]' (or pybullet)"
+        ) from exc
+    return pybullet
+
+
+class World:
+    """A simulated room: ground plane, robots, people, obstacles, trackers.
+
+    Parameters
+    ----------
+    seed : int
+        Seed of every random generator in the world.
+    physics_hz : float
+        Physics steps per simulated second (default 240, PyBullet's own default).
+    pose_hz : float
+        How often humanoid scripts are applied (default 30).
+    gui : bool
+        Open PyBullet's GUI window instead of running headless.
+    """
+
+    def __init__(self, seed: int = 0, physics_hz: float = 240.0, pose_hz: float = 30.0,
+                 gui: bool = False) -> None:  # fmt: skip
+        if not (isinstance(seed, int | np.integer) and seed >= 0):
+            raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+        if not (math.isfinite(physics_hz) and 30.0 <= physics_hz <= 2000.0):
+            raise ValueError(f"physics_hz must be in 30–2000, got {physics_hz!r}")
+        if not (math.isfinite(pose_hz) and 0 < pose_hz <= physics_hz):
+            raise ValueError(f"pose_hz must be in (0, physics_hz], got {pose_hz!r}")
+        self.p = _import_pybullet()
+        p = self.p
+        self.client = p.connect(p.GUI if gui else p.DIRECT)
+        if self.client < 0:
+            raise RuntimeError("could not start a PyBullet client")
+        self.seed = int(seed)
+        self.physics_hz = float(physics_hz)
+        self.dt = 1.0 / self.physics_hz
+        self.pose_hz = float(pose_hz)
+        self.steps = 0
+        self._seeds = np.random.SeedSequence(self.seed)
+        self.robots: list[SimTurtleBot] = []
+        self.humanoids: list[Humanoid] = []
+        self.trackers: list[SkeletonTracker] = []
+        self.obstacles: list[int] = []
+        self._pose_ticks = 0
+        cid = self.client
+        p.resetSimulation(physicsClientId=cid)
+        p.setGravity(0, 0, -9.81, physicsClientId=cid)
+        p.setTimeStep(self.dt, physicsClientId=cid)
+        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=cid)
+        if gui:
+            p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=cid)
+        self.ground = p.loadURDF(os.path.join(pybullet_data_path(), "plane.urdf"),
+                                 physicsClientId=cid)  # fmt: skip
+
+    # -- time ----------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        """Simulated time, seconds."""
+        return self.steps / self.physics_hz
+
+    def rng(self) -> np.random.Generator:
+        """A new generator, the next child of the world's seed."""
+        return np.random.default_rng(self._seeds.spawn(1)[0])
+
+    def step(self) -> None:
+        """Advance one physics step (see the module docstring for the order)."""
+        now = self.time
+        if now >= self._pose_ticks / self.pose_hz - 1e-9:
+            self._pose_ticks += 1
+            for h in self.humanoids:
+                if h.script is not None:
+                    h.set_angles(h.script(now))
+        for r in self.robots:
+            r._before_step(self.dt)
+        self.p.stepSimulation(physicsClientId=self.client)
+        self.steps += 1
+        now = self.time
+        for t in self.trackers:
+            if t._due(now):
+                t._capture()
+
+    def run(self, seconds: float) -> None:
+        """Advance ``seconds`` of simulated time (rounded to whole steps)."""
+        if not (math.isfinite(seconds) and seconds >= 0):
+            raise ValueError(f"seconds must be ≥ 0, got {seconds!r}")
+        for _ in range(round(seconds * self.physics_hz)):
+            self.step()
+
+    # -- contents ------------------------------------------------------------------------
+    def add_turtlebot(self, x: float = 0.0, y: float = 0.0, yaw: float = 0.0,
+                      limits: DriveLimits | None = None, odometry_noise: OdometryNoise | None = None,
+                      command_timeout: float | None = None) -> SimTurtleBot:  # fmt: skip
+        """A TurtleBot 2 at (x, y) facing ``yaw`` (m, m, rad)."""
+        _check_pose(x, y, yaw)
+        p = self.p
+        body = p.loadURDF(str(asset_path("turtlebot2")), (x, y, 0.0351),
+                          p.getQuaternionFromEuler((0, 0, yaw)),
+                          physicsClientId=self.client)  # fmt: skip
+        robot = SimTurtleBot(self, body, limits or DriveLimits(),
+                             odometry_noise or OdometryNoise(), self.rng(), command_timeout)  # fmt: skip
+        self.robots.append(robot)
+        return robot
+
+    def add_humanoid(self, height: float = 1.75, x: float = 2.5, y: float = 0.0,
+                     yaw: float = math.pi, shirt: tuple[float, ...] | None = None,
+                     name: str | None = None) -> Humanoid:  # fmt: skip
+        """A person ``height`` metres tall (1.0–2.1) standing at (x, y), facing ``yaw``
+        (default: facing a robot at the origin). ``shirt`` is an RGBA colour (0–1)."""
+        _check_pose(x, y, yaw)
+        body_props = BodyProportions.from_height(height)
+        shirts = ((0.2, 0.35, 0.7, 1.0), (0.7, 0.25, 0.2, 1.0), (0.2, 0.6, 0.3, 1.0),
+                  (0.6, 0.5, 0.2, 1.0))  # fmt: skip
+        shirt = tuple(shirt) if shirt is not None else shirts[len(self.humanoids) % len(shirts)]
+        if len(shirt) != 4 or not all(0.0 <= c <= 1.0 for c in shirt):
+            raise ValueError(f"shirt must be an RGBA colour with components in 0–1, got {shirt!r}")
+        human = Humanoid(self, body_props, name or f"person {len(self.humanoids) + 1}", x, y,
+                         yaw, shirt)  # fmt: skip
+        self.humanoids.append(human)
+        return human
+
+    def remove_humanoid(self, human: Humanoid) -> None:
+        """Take a person out of the world (trackers forget them)."""
+        self.humanoids.remove(human)
+        human._remove()
+
+    def add_box(self, size: tuple[float, float, float], x: float, y: float, z: float | None = None,
+                yaw: float = 0.0, rgba: tuple[float, float, float, float] = (0.6, 0.5, 0.4, 1.0)
+                ) -> int:  # fmt: skip
+        """A static box (m) standing on the ground at (x, y) (or centred at height z);
+        returns its PyBullet body id."""
+        _check_pose(x, y, yaw)
+        if len(size) != 3 or not all(math.isfinite(s) and s > 0 for s in size):
+            raise ValueError(f"box size must be three positive lengths, got {size!r}")
+        p, cid = self.p, self.client
+        half = [0.5 * s for s in size]
+        col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
+        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=rgba, physicsClientId=cid)
+        centre = (x, y, half[2] if z is None else z)
+        body = p.createMultiBody(0.0, col, vis, centre, p.getQuaternionFromEuler((0, 0, yaw)),
+                                 physicsClientId=cid)  # fmt: skip
+        self.obstacles.append(body)
+        return body
+
+    def add_tracker(self, robot: SimTurtleBot, config: TrackerConfig | None = None,
+                    camera: CameraSpec | None = None, render: bool = True) -> SkeletonTracker:  # fmt: skip
+        """A skeleton tracker on ``robot``'s depth camera. ``render=False`` skips the
+        depth and segmentation images (then occlusion must be off: the tracker works
+        from geometry and the noise model alone)."""
+        if robot not in self.robots:
+            raise ValueError("the tracker's robot must belong to this world")
+        tracker = SkeletonTracker(self, robot, config or TrackerConfig(), camera or CameraSpec(),
+                                  render, self.rng())  # fmt: skip
+        self.trackers.append(tracker)
+        return tracker
+
+    def render_view(self, eye, target, width: int = 480, height: int = 360,
+                    fov_deg: float = 50.0) -> np.ndarray:  # fmt: skip
+        """An RGB picture (height, width, 3) uint8 of the scene from a third-person camera."""
+        p = self.p
+        view = p.computeViewMatrix(list(eye), list(target), [0, 0, 1])
+        proj = p.computeProjectionMatrixFOV(fov_deg, width / height, 0.05, 30.0)
+        _, _, rgb, _, _ = p.getCameraImage(width, height, view, proj,
+                                           renderer=p.ER_TINY_RENDERER,
+                                           physicsClientId=self.client)  # fmt: skip
+        return np.reshape(np.asarray(rgb, dtype=np.uint8), (height, width, 4))[:, :, :3].copy()
+
+    # -- lifetime --------------------------------------------------------------------------
+    def close(self) -> None:
+        """Disconnect the PyBullet client (idempotent)."""
+        if getattr(self, "client", -1) >= 0:
+            try:
+                self.p.disconnect(physicsClientId=self.client)
+            except Exception:  # noqa: BLE001 - already gone (e.g. GUI window closed)
+                pass
+            self.client = -1
+
+    def __enter__(self) -> World:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - interpreter shutdown
+            pass
+
+
+def _check_pose(x: float, y: float, yaw: float) -> None:
+    for name, value in (("x", x), ("y", y), ("yaw", yaw)):
+        if not (isinstance(value, int | float | np.floating) and math.isfinite(value)):
+            raise ValueError(f"{name} must be a finite number, got {value!r}")
