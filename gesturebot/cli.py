@@ -10,6 +10,11 @@ Subcommands:
 ``gesturebot bench``
     The DTW engine against dtaidistance, dtw-python and the plain kernel, on the same
     inputs (see :mod:`gesturebot.bench`).
+``gesturebot bench-world``
+    Simulated seconds per wall second of the PyBullet world (:mod:`gesturebot.sim.bench`).
+``gesturebot picture``
+    A PNG of the simulated scene and of the robot's depth image with the tracked
+    skeletons (:mod:`gesturebot.sim.picture`).
 """
 
 from __future__ import annotations
@@ -112,7 +117,50 @@ def build_parser() -> argparse.ArgumentParser:
                        "disturbed, as for sparse queries) instead of back to back")  # fmt: skip
     bench.add_argument("--json", help="also write the figures to this JSON file")
     bench.set_defaults(func=_bench)
+
+    world = sub.add_parser(
+        "bench-world",
+        help="simulated seconds per wall second of the PyBullet world",
+        description="Robot, one humanoid and the skeleton tracker at 30 Hz, with depth "
+        "rendered at 160x120 and 320x240 and without rendering; prints simulated seconds "
+        "per wall second against the goals (5x, 50x).",
+    )
+    world.add_argument("--seconds", type=float, default=10.0,
+                       help="simulated seconds per run (default 10)")  # fmt: skip
+    world.add_argument("--repeats", type=int, default=3,
+                       help="runs per case, the fastest is kept (default 3)")  # fmt: skip
+    world.add_argument("--seed", type=int, default=0)
+    world.set_defaults(func=_bench_world)
+
+    picture = sub.add_parser(
+        "picture",
+        help="write a PNG of the simulated scene and the robot's depth image with skeletons",
+        description="A third-person view of a scene (robot, two people, an occluding box) "
+        "beside the robot's depth image with the tracked skeletons drawn over it.",
+    )
+    picture.add_argument("--out", default="docs/img/world.png", help="PNG to write")
+    picture.add_argument("--seed", type=int, default=0)
+    picture.set_defaults(func=_picture)
     return parser
+
+
+def _bench_world(args: argparse.Namespace) -> int:
+    from .sim.bench import main_world_bench
+
+    if not (args.seconds > 0) or args.repeats < 1 or args.seed < 0:
+        raise SystemExit("gesturebot bench-world: --seconds must be > 0, --repeats ≥ 1, "
+                         "--seed ≥ 0")  # fmt: skip
+    return main_world_bench(args)
+
+
+def _picture(args: argparse.Namespace) -> int:
+    from .sim.picture import scene_picture
+
+    if args.seed < 0:
+        raise SystemExit("gesturebot picture: --seed must be ≥ 0")
+    path = scene_picture(args.out, seed=args.seed)
+    print(f"wrote {path}")
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:

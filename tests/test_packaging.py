@@ -170,3 +170,24 @@ def test_the_readme_example_runs(tmp_path):
         )  # fmt: skip
         assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "robot_memory.db").exists()
+
+
+@pytest.mark.parametrize("package", ["sensing", "interaction"])
+def test_sensing_and_interaction_need_only_numpy(package):
+    """They run on the robot too (the ROS adapter), so they may not pull in the simulator."""
+    allowed = set(sys.stdlib_module_names) | {"numpy"}
+    for source in (ROOT / "gesturebot" / package).rglob("*.py"):
+        tree = ast.parse(source.read_text(), str(source))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level > 0:
+                # relative imports stay inside the numpy-only parts of gesturebot
+                assert (node.module or "").split(".")[0] in {"", "skeleton", "base"}
+                continue
+            elif isinstance(node, ast.ImportFrom):
+                names = [node.module or ""]
+            else:
+                continue
+            for name in names:
+                assert name.split(".")[0] in allowed, f"{source.name} imports {name}"

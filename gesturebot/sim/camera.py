@@ -2,8 +2,12 @@
 
 Frames: the sensor frame is REP 103 (x along the optical axis, y left, z up), the
 ``camera_link`` of the TurtleBot model. Pixels: column u grows to the right, row v
-downward, pixel (u, v) covers [u, u+1) × [v, v+1), and a point (x, y, z) in the sensor
-frame lands at ``u = cx − fx·y/x``, ``v = cy − fy·z/x`` with ``cx = W/2``, ``cy = H/2``.
+downward; a point (x, y, z) in the sensor frame has image coordinates
+``u = cx − fx·y/x``, ``v = cy − fy·z/x`` and is seen in pixel (round(u), round(v)).
+``cx = W/2`` and ``cy = H/2 − 1``: that is where PyBullet's TinyRenderer samples its
+pixels (it samples pixel corners, counting rows from the bottom), measured against a
+tilted wall and the floor to 0.2 mm; with these centres a projected point and the
+rendered image agree to the pixel.
 Depth is the distance along the optical axis (x), as a Kinect reports it, in metres;
 0 means "no reading" (nearer than ``min_range``, farther than ``max_range``, or sky).
 
@@ -64,20 +68,39 @@ class CameraSpec:
         """Vertical focal length, pixels."""
         return 0.5 * self.height / math.tan(math.radians(self.vfov_deg) / 2)
 
-    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Pixel coordinates of points (n, 3) in the sensor frame.
+    @property
+    def cx(self) -> float:
+        """Image coordinate of the optical axis, columns (see the module docstring)."""
+        return 0.5 * self.width
 
-        Returns continuous (u, v) (n,) each, and a mask (n,) of points that are in front
-        of the camera and inside the image (range is not checked here).
+    @property
+    def cy(self) -> float:
+        """Image coordinate of the optical axis, rows (see the module docstring)."""
+        return 0.5 * self.height - 1.0
+
+    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Image coordinates of points (n, 3) in the sensor frame.
+
+        Returns (u, v) (n,) each — the point is seen in pixel (round(u), round(v)) — and a
+        mask (n,) of points in front of the camera whose pixel is inside the image (the
+        range is not checked here).
         """
         p = np.asarray(points, dtype=np.float64)
         x = p[:, 0]
         ahead = x > 1e-6
         safe = np.where(ahead, x, 1.0)
-        u = 0.5 * self.width - self.fx * p[:, 1] / safe
-        v = 0.5 * self.height - self.fy * p[:, 2] / safe
-        inside = ahead & (u >= 0) & (u < self.width) & (v >= 0) & (v < self.height)
+        u = self.cx - self.fx * p[:, 1] / safe
+        v = self.cy - self.fy * p[:, 2] / safe
+        inside = (ahead & (u >= -0.5) & (u < self.width - 0.5)
+                  & (v >= -0.5) & (v < self.height - 0.5))  # fmt: skip
         return u, v, inside
+
+    def pixel_rays(self) -> np.ndarray:
+        """(H, W, 3): per pixel, the ray it samples in the sensor frame, scaled to x = 1
+        (so a ray's length parameter is the depth)."""
+        u = (np.arange(self.width) - self.cx) / self.fx
+        v = (np.arange(self.height) - self.cy) / self.fy
+        return np.stack(np.broadcast_arrays(1.0, -u[None, :], -v[:, None]), axis=-1)
 
     def projection_matrix(self) -> list[float]:
         """The OpenGL projection matrix (column-major, 16) PyBullet renders with."""

@@ -45,7 +45,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..skeleton import JOINTS
+from ..sensing.skeleton import JOINTS
 from .assets import assets_root
 
 if TYPE_CHECKING:
@@ -299,24 +299,20 @@ class Humanoid:
         for seg in self._segments:
             if not seg.shapes:
                 continue
-            (kind, *size, centre, rgba), = seg.shapes  # one shape: one segmentation id
+            ((kind, *size, centre, rgba),) = seg.shapes  # one shape: one segmentation id
             if kind == "box":
-                half = [0.5 * v for v in size[0]]
-                vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=rgba,
-                                          visualFramePosition=centre, physicsClientId=cid)
-                col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half,
-                                             collisionFramePosition=centre, physicsClientId=cid)
+                geom, vis_size = p.GEOM_BOX, {"halfExtents": [0.5 * v for v in size[0]]}
+                col_size = vis_size
             elif kind == "sphere":
-                vis = p.createVisualShape(p.GEOM_SPHERE, radius=size[0], rgbaColor=rgba,
-                                          visualFramePosition=centre, physicsClientId=cid)
-                col = p.createCollisionShape(p.GEOM_SPHERE, radius=size[0],
-                                             collisionFramePosition=centre, physicsClientId=cid)
-            else:  # a capsule along z
-                vis = p.createVisualShape(p.GEOM_CAPSULE, radius=size[0], length=size[1],
-                                          rgbaColor=rgba, visualFramePosition=centre,
-                                          physicsClientId=cid)
-                col = p.createCollisionShape(p.GEOM_CAPSULE, radius=size[0], height=size[1],
-                                             collisionFramePosition=centre, physicsClientId=cid)
+                geom, vis_size = p.GEOM_SPHERE, {"radius": size[0]}
+                col_size = vis_size
+            else:  # a capsule along z (the visual calls its length "length", collision "height")
+                geom, vis_size = p.GEOM_CAPSULE, {"radius": size[0], "length": size[1]}
+                col_size = {"radius": size[0], "height": size[1]}
+            vis = p.createVisualShape(geom, rgbaColor=rgba, visualFramePosition=centre,
+                                      physicsClientId=cid, **vis_size)  # fmt: skip
+            col = p.createCollisionShape(geom, collisionFramePosition=centre, physicsClientId=cid,
+                                         **col_size)  # fmt: skip
             # mass 0: a static body, which the physics step does not simulate
             body = p.createMultiBody(0.0, col, vis, (0, 0, -10), physicsClientId=cid)
             self.bodies[seg.name] = body
@@ -374,7 +370,7 @@ class Humanoid:
 
     def joint_positions(self) -> np.ndarray:
         """True positions (15, 3) of the OpenNI joints in the world frame (m), in
-        :data:`~gesturebot.skeleton.JOINTS` order."""
+        :data:`~gesturebot.sensing.JOINTS` order."""
         assert self._joints_world is not None
         return self._joints_world.copy()
 

@@ -38,8 +38,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..skeleton import CONFIDENCE_ESTIMATED, CONFIDENCE_LOST, CONFIDENCE_TRACKED, JOINT_INDEX
-from ..skeleton import SkeletonFrame
+from ..sensing.skeleton import (
+    CONFIDENCE_ESTIMATED,
+    CONFIDENCE_LOST,
+    CONFIDENCE_TRACKED,
+    JOINT_INDEX,
+    SkeletonFrame,
+)
 from .camera import CameraSpec, DepthImage, DepthNoise
 
 if TYPE_CHECKING:
@@ -127,9 +132,10 @@ class SkeletonTracker:
         self._users: dict[int, UserState] = {}
         self._next_id = 1
         self.image: DepthImage | None = None
+        self._rays: np.ndarray | None = None
         self.captures = 0
         self._period = 1.0 / config.rate_hz
-        self._next_time = world.time
+        self._next_time = world.time + self._period  # the first capture one period in
 
     # -- public ------------------------------------------------------------------------
     def poll(self) -> list[SkeletonFrame]:
@@ -198,6 +204,7 @@ class SkeletonTracker:
         seg = np.reshape(np.asarray(seg, dtype=np.int64), (cam.height, cam.width))
         body = np.where(seg >= 0, seg & ((1 << 24) - 1), -1).astype(np.int32)
         link = np.where(seg >= 0, (seg >> 24) - 1, -1).astype(np.int32)
+        self._fill_ground(depth, body, link, cam_pos, cam_rot)
         valid = (depth >= cam.min_range) & (depth <= cam.max_range) & (body >= 0)
         # occlusion is decided on the clean geometry; only the published image is noisy
         self._clean_depth = np.where(body >= 0, depth, np.inf)
@@ -211,6 +218,22 @@ class SkeletonTracker:
         depth = np.where(valid, depth, 0.0).astype(np.float32)
         return DepthImage(now, depth, body, link)
 
+    def _fill_ground(self, depth, body, link, cam_pos, cam_rot) -> None:
+        """Where the image shows nothing, put the ground plane (z = 0) if the pixel's ray
+        meets it: the same depth the rasteriser would give, without its cost (see
+        World). In place."""
+        if not self.world._ground_hidden:
+            return
+        if self._rays is None:
+            self._rays = self.camera.pixel_rays()
+        dz = self._rays @ cam_rot[2]  # world z of each ray per metre of depth
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(dz < -1e-9, -cam_pos[2] / dz, np.inf)
+        hit = (body < 0) & (t <= self.camera.far)
+        depth[hit] = t[hit]
+        body[hit] = self.world.ground
+        link[hit] = -1
+
     def _seen(self, humanoid: Humanoid, truth: np.ndarray) -> np.ndarray:
         cfg, cam = self.config, self.camera
         if not cfg.field_of_view:
@@ -221,7 +244,7 @@ class SkeletonTracker:
         if cfg.occlusion and self.image is not None:
             true_depth = self._clean_depth
             for j in np.flatnonzero(seen):
-                col, row = int(u[j]), int(v[j])
+                col, row = round(u[j]), round(v[j])
                 surface = true_depth[row, col]
                 if surface >= x[j] - cfg.occlusion_tolerance:
                     continue  # nothing (or only the joint's own surface) in front
@@ -232,9 +255,8 @@ class SkeletonTracker:
 
     def _advance(self, user: UserState, in_view: bool, now: float, rotation_lost: bool) -> None:
         cfg = self.config
-        if user.state == ABSENT:
-            if in_view:
-                user.state, user.since = CALIBRATING, now
+        if user.state == ABSENT and in_view:
+            user.state, user.since = CALIBRATING, now
         if user.state == CALIBRATING:
             if not in_view:
                 user.state, user.since = ABSENT, now

@@ -1,7 +1,7 @@
 """The simulated TurtleBot 2: a Kobuki base driven through its wheels, with odometry.
 
 ``command(v, ω)`` is clamped to the Kobuki's limits and ramped at its acceleration limits
-(:class:`~gesturebot.drive.VelocityLimiter`); the ramped (v, ω) becomes left and right
+(:class:`~gesturebot.interaction.VelocityLimiter`); the ramped (v, ω) becomes left and right
 wheel speeds, which PyBullet's velocity motors drive; the base moves by wheel-ground
 friction, so it can slip. The base's loop runs at 50 Hz, as the Kobuki's does: each
 tick reads the encoders, integrates odometry, and sets new wheel speeds. Odometry is
@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..drive import BaseDriver, DriveLimits, Odometry, VelocityLimiter, wheel_speeds
+from ..interaction.base import BaseDriver, DriveLimits, Odometry, VelocityLimiter, wheel_speeds
 
 if TYPE_CHECKING:
     from .world import World
@@ -122,7 +122,9 @@ class SimTurtleBot(BaseDriver):
     # -- ground truth (the simulator knows; a real robot does not) --------------------
     def true_pose(self) -> tuple[float, float, float]:
         """(x, y, yaw) of base_link in the world frame (m, m, rad)."""
-        pos, orn = self._p.getBasePositionAndOrientation(self.body, physicsClientId=self.world.client)
+        pos, orn = self._p.getBasePositionAndOrientation(
+            self.body, physicsClientId=self.world.client
+        )
         yaw = self._p.getEulerFromQuaternion(orn)[2]
         return pos[0], pos[1], yaw
 

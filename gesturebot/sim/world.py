@@ -7,12 +7,13 @@ vector environments). It runs headless (``DIRECT``) unless ``gui=True``.
 
 One :meth:`step` is one physics step of ``1/physics_hz`` seconds:
 
-1. humanoid scripts are applied when a pose tick is due (``pose_hz``, 30 Hz by default,
-   aligned with t = 0: motion capture's rate, and the tracker's);
-2. each robot whose control tick is due (50 Hz) reads its encoders, integrates odometry
+1. each robot whose control tick is due (50 Hz) reads its encoders, integrates odometry
    and sets its wheel motors;
-3. PyBullet steps;
-4. each tracker whose capture is due captures (30 Hz by default).
+2. PyBullet steps;
+3. humanoid scripts are applied if a pose tick is due (``pose_hz``, 30 Hz by default:
+   motion capture's rate, and the tracker's), with the time at the end of the step;
+4. each tracker whose capture is due captures (every 1/30 s from its creation by
+   default), so a capture sees the pose of the same instant.
 
 Time is ``steps / physics_hz`` exactly (no accumulated rounding). All randomness comes
 from one ``numpy.random.SeedSequence(seed)``: each component gets its own child
@@ -22,12 +23,13 @@ bit-identical results.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 
 import numpy as np
 
-from ..drive import DriveLimits
+from ..interaction.base import DriveLimits
 from .assets import asset_path, pybullet_data_path
 from .camera import CameraSpec
 from .humanoid import BodyProportions, Humanoid
@@ -60,16 +62,20 @@ class World:
         How often humanoid scripts are applied (default 30).
     gui : bool
         Open PyBullet's GUI window instead of running headless.
+    solver_iterations : int
+        PyBullet's constraint-solver iterations per step (default 10).
     """
 
     def __init__(self, seed: int = 0, physics_hz: float = 240.0, pose_hz: float = 30.0,
-                 gui: bool = False) -> None:  # fmt: skip
+                 gui: bool = False, solver_iterations: int = 10) -> None:  # fmt: skip
         if not (isinstance(seed, int | np.integer) and seed >= 0):
             raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
         if not (math.isfinite(physics_hz) and 30.0 <= physics_hz <= 2000.0):
             raise ValueError(f"physics_hz must be in 30–2000, got {physics_hz!r}")
         if not (math.isfinite(pose_hz) and 0 < pose_hz <= physics_hz):
             raise ValueError(f"pose_hz must be in (0, physics_hz], got {pose_hz!r}")
+        if not (isinstance(solver_iterations, int) and 1 <= solver_iterations <= 1000):
+            raise ValueError(f"solver_iterations must be 1–1000, got {solver_iterations!r}")
         self.p = _import_pybullet()
         p = self.p
         self.client = p.connect(p.GUI if gui else p.DIRECT)
@@ -90,11 +96,23 @@ class World:
         p.resetSimulation(physicsClientId=cid)
         p.setGravity(0, 0, -9.81, physicsClientId=cid)
         p.setTimeStep(self.dt, physicsClientId=cid)
-        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=cid)
+        # 10 solver iterations, not PyBullet's 50: a wheeled base on flat ground tracks its
+        # wheel speeds to 0.03 % either way, and a step costs 40 % less (measured)
+        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1,
+                                    numSolverIterations=solver_iterations,
+                                    physicsClientId=cid)  # fmt: skip
         if gui:
             p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=cid)
         self.ground = p.loadURDF(os.path.join(pybullet_data_path(), "plane.urdf"),
                                  physicsClientId=cid)  # fmt: skip
+        self.gui = gui
+        # Headless, the robot's cameras do not rasterise the ground: TinyRenderer spends
+        # two thirds of a 160 × 120 frame on floor pixels (measured), and the floor's depth
+        # is a ray-plane intersection that trackers fill in exactly (SkeletonTracker).
+        # Pictures for people (render_view) show it.
+        self._ground_hidden = not gui
+        if self._ground_hidden:
+            p.changeVisualShape(self.ground, -1, rgbaColor=(1, 1, 1, 0), physicsClientId=cid)
 
     # -- time ----------------------------------------------------------------------------
     @property
@@ -108,17 +126,16 @@ class World:
 
     def step(self) -> None:
         """Advance one physics step (see the module docstring for the order)."""
+        for r in self.robots:
+            r._before_step(self.dt)
+        self.p.stepSimulation(physicsClientId=self.client)
+        self.steps += 1
         now = self.time
         if now >= self._pose_ticks / self.pose_hz - 1e-9:
             self._pose_ticks += 1
             for h in self.humanoids:
                 if h.script is not None:
                     h.set_angles(h.script(now))
-        for r in self.robots:
-            r._before_step(self.dt)
-        self.p.stepSimulation(physicsClientId=self.client)
-        self.steps += 1
-        now = self.time
         for t in self.trackers:
             if t._due(now):
                 t._capture()
@@ -131,17 +148,29 @@ class World:
             self.step()
 
     # -- contents ------------------------------------------------------------------------
-    def add_turtlebot(self, x: float = 0.0, y: float = 0.0, yaw: float = 0.0,
-                      limits: DriveLimits | None = None, odometry_noise: OdometryNoise | None = None,
-                      command_timeout: float | None = None) -> SimTurtleBot:  # fmt: skip
+    def add_turtlebot(
+        self,
+        x: float = 0.0,
+        y: float = 0.0,
+        yaw: float = 0.0,
+        limits: DriveLimits | None = None,
+        odometry_noise: OdometryNoise | None = None,
+        command_timeout: float | None = None,
+    ) -> SimTurtleBot:
         """A TurtleBot 2 at (x, y) facing ``yaw`` (m, m, rad)."""
         _check_pose(x, y, yaw)
         p = self.p
         body = p.loadURDF(str(asset_path("turtlebot2")), (x, y, 0.0351),
                           p.getQuaternionFromEuler((0, 0, yaw)),
                           physicsClientId=self.client)  # fmt: skip
-        robot = SimTurtleBot(self, body, limits or DriveLimits(),
-                             odometry_noise or OdometryNoise(), self.rng(), command_timeout)  # fmt: skip
+        robot = SimTurtleBot(
+            self,
+            body,
+            limits or DriveLimits(),
+            odometry_noise or OdometryNoise(),
+            self.rng(),
+            command_timeout,
+        )
         self.robots.append(robot)
         return robot
 
@@ -185,8 +214,13 @@ class World:
         self.obstacles.append(body)
         return body
 
-    def add_tracker(self, robot: SimTurtleBot, config: TrackerConfig | None = None,
-                    camera: CameraSpec | None = None, render: bool = True) -> SkeletonTracker:  # fmt: skip
+    def add_tracker(
+        self,
+        robot: SimTurtleBot,
+        config: TrackerConfig | None = None,
+        camera: CameraSpec | None = None,
+        render: bool = True,
+    ) -> SkeletonTracker:
         """A skeleton tracker on ``robot``'s depth camera. ``render=False`` skips the
         depth and segmentation images (then occlusion must be off: the tracker works
         from geometry and the noise model alone)."""
@@ -203,19 +237,26 @@ class World:
         p = self.p
         view = p.computeViewMatrix(list(eye), list(target), [0, 0, 1])
         proj = p.computeProjectionMatrixFOV(fov_deg, width / height, 0.05, 30.0)
-        _, _, rgb, _, _ = p.getCameraImage(width, height, view, proj,
-                                           renderer=p.ER_TINY_RENDERER,
-                                           physicsClientId=self.client)  # fmt: skip
+        if self._ground_hidden:
+            p.changeVisualShape(
+                self.ground, -1, rgbaColor=(1, 1, 1, 1), physicsClientId=self.client
+            )
+        try:
+            _, _, rgb, _, _ = p.getCameraImage(width, height, view, proj,
+                                               renderer=p.ER_TINY_RENDERER,
+                                               physicsClientId=self.client)  # fmt: skip
+        finally:
+            if self._ground_hidden:
+                p.changeVisualShape(self.ground, -1, rgbaColor=(1, 1, 1, 0),
+                                    physicsClientId=self.client)  # fmt: skip
         return np.reshape(np.asarray(rgb, dtype=np.uint8), (height, width, 4))[:, :, :3].copy()
 
     # -- lifetime --------------------------------------------------------------------------
     def close(self) -> None:
         """Disconnect the PyBullet client (idempotent)."""
         if getattr(self, "client", -1) >= 0:
-            try:
+            with contextlib.suppress(Exception):
                 self.p.disconnect(physicsClientId=self.client)
-            except Exception:  # noqa: BLE001 - already gone (e.g. GUI window closed)
-                pass
             self.client = -1
 
     def __enter__(self) -> World:
@@ -225,10 +266,8 @@ class World:
         self.close()
 
     def __del__(self) -> None:
-        try:
+        with contextlib.suppress(Exception):
             self.close()
-        except Exception:  # noqa: BLE001 - interpreter shutdown
-            pass
 
 
 def _check_pose(x: float, y: float, yaw: float) -> None:

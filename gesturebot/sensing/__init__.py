@@ -1,0 +1,23 @@
+"""Sensing: skeleton frames, their sources, and the features the recogniser reads.
+
+numpy only. The simulator's tracker, recordings and the ROS adapter all produce
+:class:`SkeletonFrame` values.
+"""
+
+from .skeleton import (
+    CONFIDENCE_ESTIMATED,
+    CONFIDENCE_LOST,
+    CONFIDENCE_TRACKED,
+    JOINT_INDEX,
+    JOINTS,
+    SkeletonFrame,
+)
+
+__all__ = [
+    "CONFIDENCE_ESTIMATED",
+    "CONFIDENCE_LOST",
+    "CONFIDENCE_TRACKED",
+    "JOINTS",
+    "JOINT_INDEX",
+    "SkeletonFrame",
+]

@@ -1,0 +1,141 @@
+"""``gesturebot picture``: a PNG of the simulated world and of what the robot sees.
+
+Left: the scene from a third-person camera. Right: the robot's depth image (near is
+warm, far is cool, black is no reading) with each tracked user's skeleton drawn over
+it, joints coloured by confidence (green tracked, amber estimated, red lost). PNG is
+written with the standard library (zlib), so no imaging package is needed.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from ..sensing.skeleton import JOINT_INDEX, SkeletonFrame
+from .camera import CameraSpec
+
+__all__ = ["BONES", "colorize_depth", "draw_skeleton", "scene_picture", "write_png"]
+
+#: Pairs of joints drawn as bones.
+BONES: tuple[tuple[str, str], ...] = (
+    ("head", "neck"), ("neck", "torso"),
+    ("neck", "left_shoulder"), ("left_shoulder", "left_elbow"), ("left_elbow", "left_hand"),
+    ("neck", "right_shoulder"), ("right_shoulder", "right_elbow"),
+    ("right_elbow", "right_hand"),
+    ("torso", "left_hip"), ("left_hip", "left_knee"), ("left_knee", "left_foot"),
+    ("torso", "right_hip"), ("right_hip", "right_knee"), ("right_knee", "right_foot"),
+    ("left_hip", "right_hip"),
+)  # fmt: skip
+
+
+def write_png(path: str | Path, rgb: np.ndarray) -> Path:
+    """Write an (H, W, 3) uint8 image as an 8-bit RGB PNG; returns the path."""
+    img = np.ascontiguousarray(rgb, dtype=np.uint8)
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise ValueError(f"expected an (H, W, 3) image, got shape {img.shape}")
+    h, w, _ = img.shape
+    raw = b"".join(b"\x00" + img[row].tobytes() for row in range(h))
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))  # fmt: skip
+
+    png = (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
+           + chunk(b"IDAT", zlib.compress(raw, 9)) + chunk(b"IEND", b""))  # fmt: skip
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(png)
+    return path
+
+
+def colorize_depth(depth: np.ndarray, near: float = 0.5, far: float = 4.5) -> np.ndarray:
+    """(H, W) depth in metres → (H, W, 3) uint8: warm near, cool far, black for 0."""
+    t = np.clip((np.asarray(depth, dtype=np.float64) - near) / (far - near), 0.0, 1.0)
+    # a short piecewise-linear ramp: yellow → orange → magenta → blue
+    stops = np.array([[255, 230, 80], [245, 120, 40], [190, 40, 120], [60, 60, 200]], float)
+    pos = t * (len(stops) - 1)
+    i = np.minimum(pos.astype(int), len(stops) - 2)
+    f = (pos - i)[..., None]
+    rgb = stops[i] * (1 - f) + stops[i + 1] * f
+    rgb[depth <= 0] = 0
+    return rgb.astype(np.uint8)
+
+
+def _line(img: np.ndarray, a, b, colour, width: int = 1) -> None:
+    steps = int(max(abs(b[0] - a[0]), abs(b[1] - a[1]), 1)) * 2
+    for s in np.linspace(0.0, 1.0, steps + 1):
+        x = a[0] + (b[0] - a[0]) * s
+        y = a[1] + (b[1] - a[1]) * s
+        _dot(img, x, y, colour, width)
+
+
+def _dot(img: np.ndarray, x: float, y: float, colour, radius: int) -> None:
+    h, w, _ = img.shape
+    xi, yi = round(x), round(y)
+    y0, y1 = max(0, yi - radius), min(h, yi + radius + 1)
+    x0, x1 = max(0, xi - radius), min(w, xi + radius + 1)
+    if y0 < y1 and x0 < x1:
+        img[y0:y1, x0:x1] = colour
+
+
+def draw_skeleton(img: np.ndarray, frame: SkeletonFrame, camera: CameraSpec) -> None:
+    """Draw ``frame`` (sensor frame) over ``img``, an image of the camera's view at any
+    scale of the camera's resolution (in place)."""
+    scale = img.shape[1] / camera.width
+    u, v, _ = camera.project(frame.positions)
+    pts = np.stack([u * scale, v * scale], axis=1)
+    line_w = max(1, round(scale))
+    for a, b in BONES:
+        _line(img, pts[JOINT_INDEX[a]], pts[JOINT_INDEX[b]], (255, 255, 255), line_w)
+    colours = {1.0: (40, 220, 60), 0.5: (255, 176, 0), 0.0: (230, 30, 30)}
+    for j in range(len(pts)):
+        _dot(img, pts[j, 0], pts[j, 1], colours.get(float(frame.confidence[j]), (0, 0, 0)),
+             2 * line_w)  # fmt: skip
+
+
+def scene_picture(path: str | Path, seed: int = 0) -> Path:
+    """Build a scene (robot, an adult waving, a child), let the tracker acquire both,
+    hide the adult's left hand behind a box, and write the picture to ``path``."""
+    from .tracker import TrackerConfig
+    from .world import World
+
+    camera = CameraSpec(width=320, height=240)
+    with World(seed=seed) as world:
+        robot = world.add_turtlebot()
+        adult = world.add_humanoid(1.80, x=3.4, y=0.3, yaw=math.pi)
+        world.add_humanoid(1.25, x=3.6, y=-1.1, yaw=math.pi - 0.3)
+
+        def wave(t: float) -> dict[str, float]:
+            return {"right_shoulder_abduction": 2.3 + 0.35 * math.sin(3.0 * t),
+                    "right_elbow_flexion": 0.6, "left_shoulder_flexion": 0.35,
+                    "left_elbow_flexion": 0.9}  # fmt: skip
+
+        adult.script = wave
+        tracker = world.add_tracker(robot, TrackerConfig(calibration_delay=1.0), camera)
+        world.run(1.3)  # both users calibrate and are tracked
+        # then a box floats in on the line from the camera to the adult's left hand, 60 %
+        # of the way: the hand is hidden, and estimated from where it was
+        cam, _ = robot.camera_pose()
+        hand = adult.joint_positions()[JOINT_INDEX["left_hand"]]
+        at = cam + 0.6 * (hand - cam)
+        world.add_box((0.12, 0.22, 0.22), x=float(at[0]), y=float(at[1]), z=float(at[2]),
+                      rgba=(0.55, 0.45, 0.3, 1.0))  # fmt: skip
+        world.run(0.3)
+        frames = tracker.poll()
+        scene = world.render_view(eye=(-1.3, -1.9, 1.6), target=(1.7, 0.0, 0.7),
+                                  width=480, height=360)  # fmt: skip
+        image = tracker.image
+        assert image is not None
+        depth = colorize_depth(image.depth, camera.min_range, camera.max_range)
+        depth = np.repeat(np.repeat(depth, 3, axis=0), 3, axis=1)[::2, ::2]  # 1.5x: 480 × 360
+        latest: dict[int, SkeletonFrame] = {}
+        for f in frames:
+            latest[f.user_id] = f
+        for f in latest.values():
+            draw_skeleton(depth, f, camera)
+    gap = np.full((scene.shape[0], 12, 3), 255, dtype=np.uint8)
+    return write_png(path, np.concatenate([scene, gap, depth], axis=1))

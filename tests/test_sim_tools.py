@@ -1,0 +1,94 @@
+"""The world's tools: the benchmark command and the picture."""
+
+from __future__ import annotations
+
+import struct
+import zlib
+
+import numpy as np
+import pytest
+
+from gesturebot.cli import main
+from gesturebot.sim.bench import run_case
+from gesturebot.sim.picture import colorize_depth, write_png
+
+
+def read_png(path):
+    """Decode an 8-bit RGB PNG written by write_png (filter type 0 rows)."""
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    pos, chunks = 8, {}
+    while pos < len(data):
+        (length,) = struct.unpack(">I", data[pos : pos + 4])
+        kind = data[pos + 4 : pos + 8]
+        body = data[pos + 8 : pos + 8 + length]
+        (crc,) = struct.unpack(">I", data[pos + 8 + length : pos + 12 + length])
+        assert crc == zlib.crc32(kind + body) & 0xFFFFFFFF
+        chunks.setdefault(kind, b"")
+        chunks[kind] += body
+        pos += 12 + length
+    w, h, depth, colour = struct.unpack(">IIBB", chunks[b"IHDR"][:10])
+    assert (depth, colour) == (8, 2)
+    raw = zlib.decompress(chunks[b"IDAT"])
+    rows = np.frombuffer(raw, dtype=np.uint8).reshape(h, 1 + 3 * w)
+    assert (rows[:, 0] == 0).all()
+    return rows[:, 1:].reshape(h, w, 3)
+
+
+def test_write_png_round_trips(tmp_path):
+    img = np.random.default_rng(0).integers(0, 256, size=(7, 5, 3), dtype=np.uint8)
+    np.testing.assert_array_equal(read_png(write_png(tmp_path / "a.png", img)), img)
+    with pytest.raises(ValueError, match=r"\(H, W, 3\)"):
+        write_png(tmp_path / "b.png", np.zeros((4, 4)))
+
+
+def test_colorize_depth_marks_missing_readings_black():
+    rgb = colorize_depth(np.array([[0.0, 0.5, 4.5]]))
+    assert rgb[0, 0].tolist() == [0, 0, 0]
+    assert rgb[0, 1].tolist() != rgb[0, 2].tolist()
+
+
+def test_picture_command_writes_the_scene_and_the_depth_view(tmp_path, capsys):
+    out = tmp_path / "world.png"
+    assert main(["picture", "--out", str(out)]) == 0
+    img = read_png(out)
+    assert img.shape == (360, 480 + 12 + 480, 3)
+    depth_view = img[:, 492:]
+    # skeleton joints are drawn in green (tracked) over the depth image
+    green = (depth_view[..., 1] > 200) & (depth_view[..., 0] < 80) & (depth_view[..., 2] < 100)
+    assert green.sum() > 50
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_world_bench_reports_speed_and_frames():
+    result = run_case("no rendering", 0.5)
+    assert result.simulated == 0.5 and result.wall > 0 and result.speed > 0
+    assert result.frames > 0  # the user was tracked: the scene is what it claims
+
+
+def test_bench_world_command_prints_every_case(capsys):
+    assert main(["bench-world", "--seconds", "0.2", "--repeats", "1"]) == 0
+    out = capsys.readouterr().out
+    for case in ("render 160x120", "render 320x240", "no rendering"):
+        assert case in out
+    assert "sim s / wall s" in out
+
+
+def test_bench_world_gives_the_cores_back():
+    import os
+
+    before = os.sched_getaffinity(0)
+    main(["bench-world", "--seconds", "0.1", "--repeats", "1"])
+    assert os.sched_getaffinity(0) == before
+
+
+def test_the_simulation_guide_example_runs(capsys):
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "simulation.md").read_text()
+    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    exec(compile(code, "docs/simulation.md", "exec"), {})
+    out = capsys.readouterr().out
+    assert "Odometry(" in out
+    assert len(out.splitlines()) > 10  # tracked frames were printed
