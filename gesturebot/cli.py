@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from . import __version__
 
@@ -140,8 +141,39 @@ def build_parser() -> argparse.ArgumentParser:
     )
     picture.add_argument("--out", default="docs/img/world.png", help="PNG to write")
     picture.add_argument("--seed", type=int, default=0)
+    picture.add_argument("--gestures", action="store_true",
+                         help="instead: the paper's four gestures as a strip of frames "
+                         "(docs/img/gestures.png) and the tracked 6-D hand trajectories "
+                         "(docs/img/trajectories.png)")  # fmt: skip
     picture.set_defaults(func=_picture)
+
+    table = sub.add_parser(
+        "users-table",
+        help="the paper's Table II (mean J) measured on simulated users through the tracker",
+        description="Each user teaches the paper's four gestures once and performs each "
+        "several times more in front of the simulated robot; prints the mean J of every "
+        "execution against every template beside the paper's Table II.",
+    )
+    table.add_argument("--users", type=int, default=10, help="users (default 10)")
+    table.add_argument("--preset", default="novice", help="user preset (default novice)")
+    table.add_argument("--probes", type=int, default=4, help="executions per gesture (4)")
+    table.add_argument("--seed", type=int, default=0)
+    table.add_argument("--no-render", dest="render", action="store_false",
+                       help="tracker from geometry (no depth rendering, no occlusion)")  # fmt: skip
+    table.set_defaults(func=_users_table)
     return parser
+
+
+def _users_table(args: argparse.Namespace) -> int:
+    from .sim.table import main_users_table
+    from .sim.users import PRESETS
+
+    if args.preset not in PRESETS:
+        raise SystemExit(f"gesturebot users-table: unknown preset {args.preset!r}; "
+                         f"known: {', '.join(PRESETS)}")  # fmt: skip
+    if args.users < 1 or args.probes < 1 or args.seed < 0:
+        raise SystemExit("gesturebot users-table: --users and --probes must be ≥ 1, --seed ≥ 0")
+    return main_users_table(args)
 
 
 def _bench_world(args: argparse.Namespace) -> int:
@@ -158,6 +190,13 @@ def _picture(args: argparse.Namespace) -> int:
 
     if args.seed < 0:
         raise SystemExit("gesturebot picture: --seed must be ≥ 0")
+    if args.gestures:
+        from .sim.picture import gesture_pictures
+
+        folder = Path(args.out).parent if args.out != "docs/img/world.png" else Path("docs/img")
+        paths = gesture_pictures(folder / "gestures.png", folder / "trajectories.png", args.seed)
+        print("wrote " + " and ".join(str(p) for p in paths))
+        return 0
     path = scene_picture(args.out, seed=args.seed)
     print(f"wrote {path}")
     return 0

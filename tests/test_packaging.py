@@ -174,8 +174,9 @@ def test_the_readme_example_runs(tmp_path):
 
 @pytest.mark.parametrize("package", ["sensing", "interaction"])
 def test_sensing_and_interaction_need_only_numpy(package):
-    """They run on the robot too (the ROS adapter), so they may not pull in the simulator."""
-    allowed = set(sys.stdlib_module_names) | {"numpy"}
+    """They run on the robot too (the ROS adapter), so they may not pull in the simulator.
+    (rosbags is imported lazily, inside the bag functions only.)"""
+    allowed = set(sys.stdlib_module_names) | {"numpy", "rosbags"}
     for source in (ROOT / "gesturebot" / package).rglob("*.py"):
         tree = ast.parse(source.read_text(), str(source))
         for node in ast.walk(tree):
@@ -183,7 +184,14 @@ def test_sensing_and_interaction_need_only_numpy(package):
                 names = [a.name for a in node.names]
             elif isinstance(node, ast.ImportFrom) and node.level > 0:
                 # relative imports stay inside the numpy-only parts of gesturebot
-                assert (node.module or "").split(".")[0] in {"", "skeleton", "base"}
+                assert (node.module or "").split(".")[0] in {
+                    "",
+                    "skeleton",
+                    "base",
+                    "source",
+                    "features",
+                    "recording",
+                }
                 continue
             elif isinstance(node, ast.ImportFrom):
                 names = [node.module or ""]

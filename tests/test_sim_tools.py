@@ -92,3 +92,31 @@ def test_the_simulation_guide_example_runs(capsys):
     out = capsys.readouterr().out
     assert "Odometry(" in out
     assert len(out.splitlines()) > 10  # tracked frames were printed
+
+
+def test_users_table_command_prints_the_table_beside_the_papers(capsys):
+    assert main(["users-table", "--users", "1", "--probes", "1", "--no-render"]) == 0
+    out = capsys.readouterr().out
+    assert "[0.48]" in out and "intra-class" in out and "inter-class" in out
+    with pytest.raises(SystemExit, match="unknown preset"):
+        main(["users-table", "--preset", "sleepy"])
+
+
+def test_gesture_pictures_are_written(tmp_path):
+    from gesturebot.sim.picture import gesture_pictures
+
+    strip, plot = gesture_pictures(tmp_path / "g.png", tmp_path / "t.png")
+    assert read_png(strip).shape == (4 * 200 + 3 * 6, 5 * 160 + 4 * 4, 3)
+    img = read_png(plot)
+    assert img.shape == (408, 648, 3)
+    assert (img != 255).any(axis=2).mean() > 0.02  # lines were drawn
+
+
+def test_the_users_guide_example_runs(capsys):
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "users.md").read_text()
+    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    exec(compile(code, "docs/users.md", "exec"), {})
+    assert capsys.readouterr().out.strip().splitlines()[-1] == "wave"

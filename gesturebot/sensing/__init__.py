@@ -12,6 +12,7 @@ from .skeleton import (
     JOINTS,
     SkeletonFrame,
 )
+from .source import ReplaySource, SkeletonSource
 
 __all__ = [
     "CONFIDENCE_ESTIMATED",
@@ -19,5 +20,7 @@ __all__ = [
     "CONFIDENCE_TRACKED",
     "JOINTS",
     "JOINT_INDEX",
+    "ReplaySource",
     "SkeletonFrame",
+    "SkeletonSource",
 ]

@@ -282,7 +282,8 @@ class Humanoid:
 
     ``script``, if set, is called by the World at its pose rate with the time (s) and
     returns the angles to apply (a mapping of names in :data:`ANGLES` to radians; angles
-    it leaves out keep their values).
+    it leaves out keep their values), and optionally ``"base": (x, y, yaw)`` to move the
+    person (see :meth:`place`).
     """
 
     def __init__(self, world: World, proportions: BodyProportions, name: str,
@@ -351,6 +352,9 @@ class Humanoid:
         """
         new = dict(self.angles)
         for name, value in angles.items():
+            if name == "base":  # a script that moves the person: (x, y, yaw)
+                self.place(*value)
+                continue
             if name not in ANGLE_LIMITS:
                 raise ValueError(f"unknown joint angle {name!r}; angles are {', '.join(ANGLES)}")
             try:

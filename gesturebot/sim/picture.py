@@ -8,6 +8,7 @@ written with the standard library (zlib), so no imaging package is needed.
 
 from __future__ import annotations
 
+import itertools
 import math
 import struct
 import zlib
@@ -139,3 +140,88 @@ def scene_picture(path: str | Path, seed: int = 0) -> Path:
             draw_skeleton(depth, f, camera)
     gap = np.full((scene.shape[0], 12, 3), 255, dtype=np.uint8)
     return write_png(path, np.concatenate([scene, gap, depth], axis=1))
+
+
+def _between(items: list[np.ndarray], sep: np.ndarray) -> list[np.ndarray]:
+    """items with ``sep`` between each two."""
+    out: list[np.ndarray] = []
+    for item in items:
+        if out:
+            out.append(sep)
+        out.append(item)
+    return out
+
+
+def _line_plot(series: np.ndarray, size=(200, 320), colours=None) -> np.ndarray:
+    """A bare line plot (H, W, 3) of ``series`` (N, K) against sample index: white ground,
+    grey zero line and frame, one colour per column."""
+    h, w = size
+    img = np.full((h, w, 3), 255, dtype=np.uint8)
+    colours = colours or [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40),
+                          (148, 103, 189), (140, 86, 75)]  # fmt: skip
+    lo, hi = -0.8, 0.8  # m: every hand-minus-torso coordinate of the gestures fits
+    pad = 8
+
+    def to_px(i, v):
+        x = pad + (w - 2 * pad) * i / max(len(series) - 1, 1)
+        y = pad + (h - 2 * pad) * (hi - v) / (hi - lo)
+        return x, y
+
+    _line(img, to_px(0, 0.0), to_px(len(series) - 1, 0.0), (200, 200, 200))
+    img[pad, pad : w - pad] = img[h - pad, pad : w - pad] = 120
+    img[pad : h - pad, pad] = img[pad : h - pad, w - pad] = 120
+    for k in range(series.shape[1]):
+        pts = [to_px(i, float(np.clip(v, lo, hi))) for i, v in enumerate(series[:, k])]
+        for a, b in itertools.pairwise(pts):
+            _line(img, a, b, colours[k % len(colours)], 1)
+    return img
+
+
+def gesture_pictures(strip_path: str | Path, plot_path: str | Path, seed: int = 0) -> tuple:
+    """The paper's four gestures by the ideal user: a strip of frames (rows: gestures;
+    columns: five moments of the gesture, seen from in front of the person) and plots of
+    the 6-D hand trajectories as the tracker saw them (one panel per gesture)."""
+    from .gestures import PAPER_GESTURES
+    from .tracker import TrackerConfig
+    from .users import SimUser
+    from .world import World
+
+    user = SimUser()
+    rng = np.random.default_rng(seed)
+    rows, panels = [], []
+    with World(seed=seed) as world:
+        robot = world.add_turtlebot()
+        human = world.add_humanoid(user.height, x=3.6, y=0.0)
+        tracker = world.add_tracker(robot, TrackerConfig(calibration_delay=0.5))
+        world.run(1.0)
+        for name in PAPER_GESTURES:
+            perf = user.perform(name, rng)
+            start = world.time
+            a, b = perf.segment
+            moments = [start + a + (b - a) * f for f in (0.1, 0.3, 0.5, 0.7, 0.9)]
+            tiles = []
+            tracker.poll()
+            human.script = perf.script(start, human.pose())
+            frames = []
+            for m in moments:
+                world.run(max(0.0, m - world.time))
+                frames += tracker.poll()
+                tiles.append(world.render_view(eye=(1.9, 0.0, 1.25), target=(3.6, 0.0, 1.05),
+                                               width=160, height=200, fov_deg=55.0))  # fmt: skip
+            world.run(max(0.0, start + perf.duration - world.time))
+            human.script = None
+            frames += tracker.poll()
+            mine = [f for f in frames if tracker.owner(f.user_id) is human]
+            from ..sensing.features import hands_minus_torso
+
+            feats = hands_minus_torso(mine, start + a, start + b)
+            sep = np.full((200, 4, 3), 255, dtype=np.uint8)
+            rows.append(np.concatenate(_between(tiles, sep), axis=1))
+            panels.append(_line_plot(feats))
+    hsep = np.full((6, rows[0].shape[1], 3), 255, dtype=np.uint8)
+    strip = np.concatenate(_between(rows, hsep), axis=0)
+    vsep = np.full((200, 8, 3), 255, dtype=np.uint8)
+    top = np.concatenate([panels[0], vsep, panels[1]], axis=1)
+    bottom = np.concatenate([panels[2], vsep, panels[3]], axis=1)
+    grid = np.concatenate([top, np.full((8, top.shape[1], 3), 255, np.uint8), bottom], axis=0)
+    return write_png(strip_path, strip), write_png(plot_path, grid)

@@ -131,6 +131,7 @@ class SkeletonTracker:
         self._frames: list[SkeletonFrame] = []
         self._users: dict[int, UserState] = {}
         self._next_id = 1
+        self._owners: dict[int, Humanoid] = {}
         self.image: DepthImage | None = None
         self._rays: np.ndarray | None = None
         self.captures = 0
@@ -148,6 +149,10 @@ class SkeletonTracker:
         """The tracker's view of every person in the world."""
         self._sync_users()
         return list(self._users.values())
+
+    def owner(self, user_id: int) -> Humanoid | None:
+        """The humanoid a user id was given to (ids are never reused), or None."""
+        return self._owners.get(user_id)
 
     def state_of(self, humanoid: Humanoid) -> UserState:
         self._sync_users()
@@ -263,6 +268,7 @@ class SkeletonTracker:
             elif now - user.since >= cfg.calibration_delay - 1e-9:
                 user.state, user.since = TRACKED, now
                 user.user_id = self._next_id
+                self._owners[user.user_id] = user.humanoid
                 self._next_id += 1
                 user.unseen_since = None
                 user.last = None

@@ -1,0 +1,145 @@
+"""ROS bags of openni_tracker's ``/tf``: export and import, without a ROS install.
+
+openni_tracker publishes, for each tracked user, one transform per joint: child frame
+``<joint>_<user>`` (e.g. ``left_hand_1``) under the camera frame (``openni_depth_frame``
+by default), whose axes are REP 103 (x forward, y left, z up) — the same as the project's
+sensor frame. Its left and right are **mirrored**: NiTE's "left hand" is the user's
+right. Exported bags follow openni_tracker (the user's left hand is written as
+``right_hand_<user>``); imported bags are un-mirrored back to the user's own sides.
+openni_tracker sends no confidences and no joint orientations that the project uses: an
+export writes identity rotations, an import gives every joint confidence 1.
+
+Formats (via the pure-Python ``rosbags`` library, ``pip install rosbags``): ROS 1
+``.bag`` (``tf2_msgs/TFMessage``) and ROS 2 bags with MCAP storage (a directory). One
+``TFMessage`` holds one user's 15 joints at one stamp.
+"""
+
+from __future__ import annotations
+
+import re
+import warnings
+from collections import defaultdict
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from .skeleton import JOINT_INDEX, JOINTS, SkeletonFrame
+
+__all__ = ["mirror_name", "read_tf_bag", "write_tf_bag"]
+
+_TF_MSG = "geometry_msgs/TransformStamped[] transforms"
+_CHILD = re.compile(r"^(?P<joint>[a-z_]+?)_(?P<user>\d+)$")
+
+
+def mirror_name(joint: str) -> str:
+    """openni_tracker's name for the user's ``joint`` (and back): left ↔ right."""
+    if joint.startswith("left_"):
+        return "right_" + joint[5:]
+    if joint.startswith("right_"):
+        return "left_" + joint[6:]
+    return joint
+
+
+def _typestore(fmt: str):
+    try:
+        from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise ImportError("ROS bags need the rosbags package: pip install rosbags") from exc
+    store = get_typestore(Stores.ROS1_NOETIC if fmt == "ros1" else Stores.ROS2_HUMBLE)
+    if "tf2_msgs/msg/TFMessage" not in store.types:
+        store.register(get_types_from_msg(_TF_MSG, "tf2_msgs/msg/TFMessage"))
+    return store
+
+
+def write_tf_bag(path: str | Path, frames: Iterable[SkeletonFrame], fmt: str = "ros1",
+                 camera_frame: str = "openni_depth_frame", topic: str = "/tf") -> Path:  # fmt: skip
+    """Write ``frames`` as openni_tracker's ``/tf``; ``fmt`` is "ros1" (a ``.bag`` file) or
+    "mcap" (a ROS 2 bag directory). Returns the path."""
+    if fmt not in ("ros1", "mcap"):
+        raise ValueError(f"fmt must be 'ros1' or 'mcap', got {fmt!r}")
+    path = Path(path)
+    store = _typestore(fmt)
+    T = store.types
+    TF, TS = T["tf2_msgs/msg/TFMessage"], T["geometry_msgs/msg/TransformStamped"]
+    Header, Time = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
+    Transform, V3, Q = (T["geometry_msgs/msg/Transform"], T["geometry_msgs/msg/Vector3"],
+                        T["geometry_msgs/msg/Quaternion"])  # fmt: skip
+
+    def message(f: SkeletonFrame):
+        ns = round(f.stamp * 1e9)
+        stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+        header = (Header(seq=0, stamp=stamp, frame_id=camera_frame) if fmt == "ros1"
+                  else Header(stamp=stamp, frame_id=camera_frame))  # fmt: skip
+        return ns, TF(transforms=[
+            TS(header=header, child_frame_id=f"{mirror_name(j)}_{f.user_id}",
+               transform=Transform(translation=V3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+                                   rotation=Q(x=0.0, y=0.0, z=0.0, w=1.0)))
+            for j, p in zip(JOINTS, f.positions, strict=True)
+        ])  # fmt: skip
+
+    msgtype = "tf2_msgs/msg/TFMessage"
+    if fmt == "ros1":
+        from rosbags.rosbag1 import Writer
+
+        if path.exists():
+            path.unlink()
+        with Writer(path) as w:
+            conn = w.add_connection(topic, msgtype, typestore=store)
+            for f in frames:
+                ns, msg = message(f)
+                w.write(conn, ns, store.serialize_ros1(msg, msgtype))
+    else:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+
+        if path.exists():
+            import shutil
+
+            shutil.rmtree(path)
+        with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as w:
+            conn = w.add_connection(topic, msgtype, typestore=store)
+            for f in frames:
+                ns, msg = message(f)
+                w.write(conn, ns, store.serialize_cdr(msg, msgtype))
+    return path
+
+
+def read_tf_bag(path: str | Path, camera_frame: str = "openni_depth_frame",
+                topic: str = "/tf") -> list[SkeletonFrame]:  # fmt: skip
+    """openni_tracker's skeletons from a bag (ROS 1 ``.bag`` or a ROS 2 bag directory),
+    un-mirrored, in time order. Transforms under other parents are ignored; a user whose
+    joints at one stamp are incomplete or not finite is skipped with a warning."""
+    try:
+        from rosbags.highlevel import AnyReader
+    except ImportError as exc:  # pragma: no cover
+        raise ImportError("ROS bags need the rosbags package: pip install rosbags") from exc
+    path = Path(path)
+    groups: dict[tuple[int, int], dict[str, np.ndarray]] = defaultdict(dict)
+    store = _typestore("ros1" if path.is_file() else "mcap")
+    with AnyReader([path], default_typestore=store) as reader:
+        conns = [c for c in reader.connections if c.topic == topic]
+        for conn, _, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            for tf in msg.transforms:
+                if tf.header.frame_id.lstrip("/") != camera_frame:
+                    continue
+                m = _CHILD.match(tf.child_frame_id.lstrip("/"))
+                if not m or mirror_name(m["joint"]) not in JOINT_INDEX:
+                    continue
+                st = tf.header.stamp
+                ns = st.sec * 1_000_000_000 + st.nanosec
+                t = tf.transform.translation
+                groups[(ns, int(m["user"]))][mirror_name(m["joint"])] = np.array([t.x, t.y, t.z])
+    frames = []
+    for (ns, user), joints in sorted(groups.items()):
+        if len(joints) != len(JOINTS):
+            missing = sorted(set(JOINTS) - set(joints))
+            warnings.warn(f"{path}: user {user} at {ns / 1e9:.6f} s lacks {missing}; skipped",
+                          stacklevel=2)  # fmt: skip
+            continue
+        pos = np.stack([joints[j] for j in JOINTS])
+        if not np.all(np.isfinite(pos)):
+            warnings.warn(f"{path}: user {user} at {ns / 1e9:.6f} s has NaN; skipped", stacklevel=2)
+            continue
+        frames.append(SkeletonFrame(ns / 1e9, user, pos, np.ones(len(JOINTS))))
+    return frames

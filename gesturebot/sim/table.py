@@ -1,0 +1,115 @@
+"""``gesturebot users-table``: the paper's Table II, measured on simulated users.
+
+For each user of a population: a world with the robot and that user 3.6 m ahead; once the
+tracker has calibrated, the user performs each of the paper's four gestures once (the
+training takes, taught to the recogniser), then each gesture ``probes`` more times. Every
+probe is compared with every training template: J = DTW / threshold (R = 10), as in the
+paper. The table is the mean J by executed gesture (rows) and template (columns): the
+diagonal is intra-class, the rest inter-class. The paper's Table II, for reference: intra
+0.47–0.61, inter 1.04–1.75.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..recognition import dtw_distance
+from ..recognition.thresholds import threshold
+from .gestures import PAPER_GESTURES
+
+__all__ = ["PAPER_TABLE_II", "CostTable", "cost_table", "main_users_table"]
+
+PAPER_TABLE_II = np.array([
+    [0.48, 1.31, 1.17, 1.04],
+    [1.34, 0.47, 1.27, 1.73],
+    [1.41, 1.48, 0.61, 1.32],
+    [1.20, 1.75, 1.28, 0.58],
+])  # fmt: skip
+
+
+@dataclass
+class CostTable:
+    """Mean J, rows executed, columns known (the paper's four gestures)."""
+
+    mean: np.ndarray
+    samples: dict[tuple[str, str], list[float]] = field(default_factory=dict)
+    lost_takes: int = 0
+
+    @property
+    def intra(self) -> np.ndarray:
+        return np.diag(self.mean)
+
+    @property
+    def inter(self) -> np.ndarray:
+        return self.mean[~np.eye(len(self.mean), dtype=bool)]
+
+
+def cost_table(preset: str = "novice", users: int = 10, seed: int = 0, probes: int = 4,
+               render: bool = True, band: int = 10, progress=None) -> CostTable:  # fmt: skip
+    """Measure the table for ``users`` users of ``preset`` (see the module docstring)."""
+    from .session import watch
+    from .tracker import TrackerConfig
+    from .users import Population
+    from .world import World
+
+    samples: dict[tuple[str, str], list[float]] = {
+        (e, k): [] for e in PAPER_GESTURES for k in PAPER_GESTURES
+    }
+    lost = 0
+    for u, user in enumerate(Population(preset, seed).draw(users)):
+        rng = np.random.default_rng(np.random.SeedSequence([seed, u, 5]))
+        config = TrackerConfig() if render else TrackerConfig(occlusion=False)
+        with World(seed=seed * 1000 + u) as world:
+            robot = world.add_turtlebot()
+            human = world.add_humanoid(user.height, x=3.6, y=0.0)
+            tracker = world.add_tracker(robot, config, render=render)
+            human.set_angles(user.pose("idle", rng))
+            world.run(config.calibration_delay + 0.5)
+            templates = {}
+            for name in PAPER_GESTURES:
+                take = watch(world, human, tracker, user.perform(name, rng, training=True))
+                if take.features is None:
+                    lost += 1
+                    continue
+                templates[name] = take.features
+            for name in PAPER_GESTURES:
+                for _ in range(probes):
+                    take = watch(world, human, tracker, user.perform(name, rng))
+                    if take.features is None:
+                        lost += 1
+                        continue
+                    for known, tmpl in templates.items():
+                        j = dtw_distance(take.features, tmpl, band) / threshold(tmpl)
+                        samples[(name, known)].append(float(j))
+        if progress:
+            progress(f"user {u + 1}/{users} done")
+    mean = np.array([[np.mean(samples[(e, k)]) if samples[(e, k)] else math.nan
+                      for k in PAPER_GESTURES] for e in PAPER_GESTURES])  # fmt: skip
+    return CostTable(mean, samples, lost)
+
+
+def main_users_table(args) -> int:
+    out = sys.stdout
+    mode = "depth rendered at 160 x 120, occlusion on" if args.render else "no rendering"
+    print(f"gesturebot users-table: {args.users} '{args.preset}' users, seed {args.seed}, "
+          f"{args.probes} probes per gesture, tracker with {mode}",
+          file=out, flush=True)  # fmt: skip
+    table = cost_table(args.preset, args.users, args.seed, args.probes, args.render,
+                       progress=lambda m: print(f"  … {m}", file=out, flush=True))  # fmt: skip
+    print("mean J (rows executed, columns known; the paper's Table II in brackets)", file=out)
+    print("  " + " " * 22 + "".join(f"{i + 1:>14}" for i in range(4)), file=out)
+    for i, name in enumerate(PAPER_GESTURES):
+        cells = "".join(f"{table.mean[i, j]:7.2f} [{PAPER_TABLE_II[i, j]:4.2f}]" for j in range(4))
+        print(f"  {i + 1} {name:<20}{cells}", file=out)
+    intra, inter = table.intra, table.inter
+    print(f"intra-class: {intra.min():.2f}–{intra.max():.2f} (mean {intra.mean():.2f}); "
+          f"paper 0.47–0.61", file=out)  # fmt: skip
+    print(f"inter-class: {inter.min():.2f}–{inter.max():.2f} (mean {inter.mean():.2f}); "
+          f"paper 1.04–1.75", file=out)  # fmt: skip
+    if table.lost_takes:
+        print(f"takes the tracker lost (left out): {table.lost_takes}", file=out)
+    return 0

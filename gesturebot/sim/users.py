@@ -1,0 +1,364 @@
+"""Simulated users: how one person performs gestures and poses, and populations of them.
+
+A :class:`SimUser` holds one person's persistent traits; :meth:`SimUser.perform` turns a
+gesture into a :class:`Performance` — joint angles over time at 30 Hz for the humanoid —
+drawing the execution's own variation from a seeded generator. Every parameter, in the
+units it is drawn in:
+
+===========================  ==============================================================
+trait                        meaning
+===========================  ==============================================================
+``height``                   body height, m (the humanoid's proportions follow it)
+``tempo``                    speed relative to the nominal gesture (0.6–1.6)
+``tempo_spread``             per-execution log-normal spread of the tempo
+``tempo_variation``          speed variation within an execution (0: steady)
+``amplitude``                scale of the hand paths about their centre
+``amplitude_spread``         per-execution log-normal spread of that scale
+``offset``                   (3,) m added to the paths (works higher, further out…)
+``offset_spread``            per-execution σ of an extra offset, m
+``jitter``                   σ of a slow random deviation along each execution, m
+``tremor``                   amplitude of a hand tremor, m; ``tremor_hz`` its frequency
+``fluid``                    True: eased, fluid movement; False: "forced", constant speed
+``hesitation``               mean pause before moving, s
+``pause_before_idle``        mean hold at the end of the path before the hands drop, s
+``pose_sloppiness``          σ of the static poses' angles, rad
+``wide_probability``         chance an execution is performed much wider (× ``wide_factor``)
+``glitch_probability``       chance the tracker glitches during the training take
+===========================  ==============================================================
+
+Presets (:data:`PRESETS`): ``ideal`` (the nominal gesture, nothing random), ``expert``,
+``novice`` (the paper's volunteers; calibrated so that the intra- and inter-class costs of
+the paper's gestures come close to its Table II, see docs/users.md), ``nervous``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+
+import numpy as np
+
+from .gestures import POSES, gesture
+from .humanoid import ANGLE_LIMITS, ANGLES, BodyProportions
+from .kinematics import arm_ik, torso_offset
+
+__all__ = ["PRESETS", "Glitch", "Performance", "Population", "SimUser"]
+
+POSE_HZ = 30.0
+_ADULT = 1.75
+
+
+@dataclass(frozen=True)
+class Glitch:
+    """A tracking error: ``joint``'s reported position jumps by ``offset`` (3,) m, sensor
+    frame, from ``start`` for ``duration`` seconds (times relative to the performance)."""
+
+    joint: str
+    start: float
+    duration: float
+    offset: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Performance:
+    """Joint angles over time for the humanoid: ``times`` (T,) s from 0, ``angles`` name →
+    (T,) rad. ``segment`` (start, end) s is the gesture itself: from the first movement
+    out of the idle pose to the hands back at the sides. ``glitch`` is a tracking error
+    to apply to what the tracker reports (or None)."""
+
+    label: str
+    times: np.ndarray
+    angles: dict[str, np.ndarray]
+    segment: tuple[float, float]
+    glitch: Glitch | None = None
+    wide: bool = False
+    #: (T, 3) x, y (m) and yaw (rad) of the person relative to where they stood at the
+    #: start, in that starting frame (motion capture walks); None: standing still
+    base: np.ndarray | None = None
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1])
+
+    def at(self, t: float) -> dict[str, float]:
+        """The angles at time ``t`` (s), linearly interpolated; held beyond the ends."""
+        return {n: float(np.interp(t, self.times, v)) for n, v in self.angles.items()}
+
+    def script(self, start: float, origin: tuple[float, float, float] = (0.0, 0.0, 0.0)):
+        """A humanoid script (``Humanoid.script``) that plays this from world time
+        ``start``; a performance with a ``base`` moves the person from ``origin``
+        (x, y, yaw in the world)."""
+        if self.base is None:
+            return lambda t: self.at(t - start)
+        x0, y0, yaw0 = origin
+        c, s = math.cos(yaw0), math.sin(yaw0)
+
+        def script(t: float) -> dict:
+            angles: dict = self.at(t - start)
+            bx, by, byaw = (float(np.interp(t - start, self.times, self.base[:, i]))
+                            for i in range(3))  # fmt: skip
+            angles["base"] = (x0 + c * bx - s * by, y0 + s * bx + c * by, yaw0 + byaw)
+            return angles
+
+        return script
+
+
+@dataclass(frozen=True)
+class SimUser:
+    """One simulated person's traits (see the module docstring for each)."""
+
+    height: float = _ADULT
+    tempo: float = 1.0
+    tempo_spread: float = 0.0
+    tempo_variation: float = 0.0
+    amplitude: float = 1.0
+    amplitude_spread: float = 0.0
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    offset_spread: float = 0.0
+    jitter: float = 0.0
+    tremor: float = 0.0
+    tremor_hz: float = 9.0
+    fluid: bool = True
+    hesitation: float = 0.0
+    pause_before_idle: float = 0.3
+    pose_sloppiness: float = 0.0
+    wide_probability: float = 0.0
+    wide_factor: float = 1.6
+    glitch_probability: float = 0.0
+
+    def __post_init__(self) -> None:
+        BodyProportions.from_height(self.height)  # validates the height
+        checks = {
+            "tempo": (0.3, 3.0), "tempo_spread": (0.0, 1.0), "tempo_variation": (0.0, 0.9),
+            "amplitude": (0.2, 3.0), "amplitude_spread": (0.0, 1.0),
+            "offset_spread": (0.0, 0.5), "jitter": (0.0, 0.5), "tremor": (0.0, 0.1),
+            "tremor_hz": (0.5, 20.0), "hesitation": (0.0, 10.0),
+            "pause_before_idle": (0.0, 10.0), "pose_sloppiness": (0.0, 1.0),
+            "wide_probability": (0.0, 1.0), "wide_factor": (1.0, 3.0),
+            "glitch_probability": (0.0, 1.0),
+        }  # fmt: skip
+        for name, (lo, hi) in checks.items():
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and lo <= value <= hi):
+                raise ValueError(f"SimUser.{name} must be in [{lo}, {hi}], got {value!r}")
+        if len(self.offset) != 3 or not all(math.isfinite(v) and abs(v) < 0.5 for v in self.offset):
+            raise ValueError(
+                f"SimUser.offset must be three numbers under 0.5 m, got {self.offset!r}"
+            )
+
+    @property
+    def body(self) -> BodyProportions:
+        return BodyProportions.from_height(self.height)
+
+    # -- poses --------------------------------------------------------------------------------
+    def pose(self, name: str, rng: np.random.Generator) -> dict[str, float]:
+        """The static pose ``name`` ("idle", "t_pose", "attention") as this user holds it:
+        every angle off by N(0, pose_sloppiness²), kept inside the joint limits."""
+        if name not in POSES:
+            raise KeyError(f"unknown pose {name!r}; known: {', '.join(POSES)}")
+        angles = dict.fromkeys(ANGLES, 0.0) | POSES[name]
+        noise = rng.standard_normal(len(ANGLES)) * self.pose_sloppiness
+        for (n, v), e in zip(angles.items(), noise, strict=True):
+            lo, hi = ANGLE_LIMITS[n]
+            angles[n] = float(min(max(v + e, lo), hi))
+        return angles
+
+    # -- gestures -----------------------------------------------------------------------------
+    def perform(self, name: str, rng: np.random.Generator, *, training: bool = False,
+                amplitude: float = 1.0) -> Performance:  # fmt: skip
+        """One execution of gesture ``name``, from the idle pose back to it.
+
+        ``training`` marks the take that teaches the gesture (the only one a tracking
+        glitch can hit); ``amplitude`` scales this execution on top of the user's own.
+        """
+        g = gesture(name)
+        body = self.body
+        scale = self.height / _ADULT
+        # per execution: tempo, size, place, and the rare "much wider" execution
+        tempo = self.tempo * math.exp(rng.normal(0.0, self.tempo_spread))
+        amp = self.amplitude * amplitude * math.exp(rng.normal(0.0, self.amplitude_spread))
+        wide = bool(rng.random() < self.wide_probability)
+        if wide:
+            amp *= self.wide_factor
+        shift = np.asarray(self.offset) + rng.normal(0.0, self.offset_spread, 3)
+        hesitation = float(rng.exponential(self.hesitation)) if self.hesitation > 0 else 0.0
+        hold = float(rng.exponential(self.pause_before_idle)) if self.pause_before_idle else 0.0
+        move = g.duration / tempo
+        approach = 0.45 / tempo
+        ret = 0.45 / tempo
+        lead, tail = 0.3, 1.0  # idle before and after: the recorder needs its idle second
+        t_start = lead + hesitation
+        t_path = t_start + approach
+        t_hold = t_path + move
+        t_ret = t_hold + hold
+        t_end = t_ret + ret
+        total = t_end + tail
+        times = np.arange(0.0, total + 1e-9, 1.0 / POSE_HZ)
+        # the phase along the path, with speed varying inside the execution
+        phase = np.clip((times - t_path) / move, 0.0, 1.0)
+        if self.tempo_variation > 0:
+            k = rng.uniform(1.0, 2.5)
+            w = rng.uniform(0, 2 * np.pi)
+            speed = 1.0 + self.tempo_variation * np.sin(2 * np.pi * k * phase + w)
+            cum = np.concatenate(
+                [[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(phase))]
+            )
+            phase = cum / cum[-1] if cum[-1] > 0 else phase
+        paths = g.paths(phase, self.fluid)
+        torso = torso_offset(body)
+        idle = self.pose("idle", rng)
+        angles = dict(idle)
+        # slow deviation (jitter) and tremor, the same for both hands' frames of a take
+        slow = _smooth_noise(rng, times, 0.7, self.jitter)
+        tremor = self.tremor * np.sin(2 * np.pi * self.tremor_hz * times
+                                      + rng.uniform(0, 2 * np.pi, (3, 1))).T  # fmt: skip
+        for side, path in paths.items():
+            centre = path.mean(axis=0)
+            p = (centre + (path - centre) * amp) * scale + shift
+            # approach from and return to the resting hand, eased, in target space
+            rest = _rest_hand(body, side, idle)
+            p_in = _blend(rest, p[0], (times - t_start) / approach)
+            p_out = _blend(p[-1], rest, (times - t_ret) / ret)
+            target = np.where((times < t_path)[:, None], p_in,
+                              np.where((times > t_ret)[:, None], p_out, p))  # fmt: skip
+            moving = (times > t_start) & (times < t_end)
+            target = target + (slow + tremor) * moving[:, None]
+            arm = arm_ik(body, side, target + torso,
+                         previous={n: idle[n] for n in idle if n.startswith(side)})  # fmt: skip
+            angles.update(arm)
+        out = {n: np.full(len(times), v) if np.isscalar(v) else np.asarray(v)
+               for n, v in angles.items()}  # fmt: skip
+        glitch = None
+        if training and rng.random() < self.glitch_probability:
+            hand = "right_hand" if "right" in paths else "left_hand"
+            glitch = Glitch(hand, t_path + rng.uniform(0.1, 0.6) * move, rng.uniform(0.3, 0.8),
+                            tuple(rng.normal(0.0, 0.25, 3)))  # fmt: skip
+        return Performance(name, times, out, (t_start, t_end), glitch, wide)
+
+
+def _blend(a: np.ndarray, b: np.ndarray, u: np.ndarray) -> np.ndarray:
+    w = (1.0 - np.cos(np.pi * np.clip(u, 0.0, 1.0))) / 2.0
+    return a * (1.0 - w)[:, None] + b * w[:, None]
+
+
+def _rest_hand(body: BodyProportions, side: str, idle: dict[str, float]) -> np.ndarray:
+    from .kinematics import arm_fk
+
+    _, hand = arm_fk(body, side, idle[f"{side}_shoulder_flexion"],
+                     idle[f"{side}_shoulder_abduction"], idle[f"{side}_shoulder_rotation"],
+                     idle[f"{side}_elbow_flexion"])  # fmt: skip
+    return hand[0] - torso_offset(body)
+
+
+def _smooth_noise(rng: np.random.Generator, times: np.ndarray, hz: float, sigma: float):
+    """(T, 3) smooth random deviation of standard deviation ``sigma`` (m): a sum of three
+    random sinusoids per axis below ``hz``."""
+    if sigma <= 0:
+        rng.random(18)  # keep the stream aligned with and without jitter
+        return np.zeros((len(times), 3))
+    freq = rng.uniform(0.2, 1.0, (3, 3)) * hz
+    phase = rng.uniform(0, 2 * np.pi, (3, 3))
+    wave = np.sin(2 * np.pi * freq[None] * times[:, None, None] + phase[None])  # (T, 3, 3)
+    return sigma * np.sqrt(2.0 / 3.0) * wave.sum(axis=2)
+
+
+#: Named user presets: the traits' distributions (see Population).
+PRESETS: dict[str, dict[str, tuple]] = {
+    # name: trait -> ("fixed", v) | ("uniform", lo, hi) | ("normal", mu, sigma, lo, hi)
+    "ideal": {},
+    "expert": {
+        "height": ("normal", 1.74, 0.08, 1.5, 2.0),
+        "tempo": ("uniform", 0.9, 1.2),
+        "tempo_spread": ("fixed", 0.04),
+        "tempo_variation": ("fixed", 0.1),
+        "amplitude_spread": ("fixed", 0.04),
+        "offset_spread": ("fixed", 0.01),
+        "jitter": ("fixed", 0.01),
+        "tremor": ("fixed", 0.002),
+        "pause_before_idle": ("fixed", 0.2),
+    },
+    "novice": {
+        "height": ("normal", 1.72, 0.09, 1.5, 2.0),
+        "tempo": ("uniform", 0.7, 1.3),
+        "tempo_spread": ("fixed", 0.10),
+        "tempo_variation": ("uniform", 0.15, 0.35),
+        "amplitude": ("uniform", 0.85, 1.15),
+        "amplitude_spread": ("fixed", 0.10),
+        "offset": ("offset", 0.03),
+        "offset_spread": ("fixed", 0.03),
+        "jitter": ("uniform", 0.02, 0.04),
+        "tremor": ("fixed", 0.003),
+        "fluid": ("bernoulli", 0.8),
+        "hesitation": ("fixed", 0.3),
+        "pause_before_idle": ("fixed", 0.4),
+        "pose_sloppiness": ("fixed", 0.08),
+        "wide_probability": ("fixed", 0.02),
+        "glitch_probability": ("fixed", 0.05),
+    },
+    "nervous": {
+        "height": ("normal", 1.70, 0.09, 1.5, 2.0),
+        "tempo": ("uniform", 1.1, 1.6),
+        "tempo_spread": ("fixed", 0.18),
+        "tempo_variation": ("uniform", 0.3, 0.5),
+        "amplitude": ("uniform", 0.7, 1.0),
+        "amplitude_spread": ("fixed", 0.15),
+        "offset": ("offset", 0.04),
+        "offset_spread": ("fixed", 0.05),
+        "jitter": ("uniform", 0.03, 0.05),
+        "tremor": ("fixed", 0.008),
+        "tremor_hz": ("fixed", 6.0),
+        "fluid": ("bernoulli", 0.3),
+        "hesitation": ("fixed", 0.8),
+        "pause_before_idle": ("fixed", 0.6),
+        "pose_sloppiness": ("fixed", 0.15),
+        "wide_probability": ("fixed", 0.05),
+        "glitch_probability": ("fixed", 0.1),
+    },
+}
+
+
+@dataclass
+class Population:
+    """Users drawn from a preset (and explicit overrides), reproducibly from a seed.
+
+    ``Population("novice", seed=3).draw(10)`` gives the same ten users every time;
+    ``overrides`` fixes traits for everyone (e.g. ``{"height": 1.2}`` for children).
+    """
+
+    preset: str = "novice"
+    seed: int = 0
+    overrides: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.preset not in PRESETS:
+            raise KeyError(f"unknown preset {self.preset!r}; known: {', '.join(PRESETS)}")
+        known = {f.name for f in fields(SimUser)}
+        bad = set(self.overrides) - known
+        if bad:
+            raise KeyError(f"unknown user traits {sorted(bad)}; traits: {', '.join(sorted(known))}")
+
+    def draw(self, n: int) -> list[SimUser]:
+        if not (isinstance(n, int) and n >= 0):
+            raise ValueError(f"n must be a non-negative integer, got {n!r}")
+        rng = np.random.default_rng(np.random.SeedSequence([self.seed, _preset_key(self.preset)]))
+        return [self._one(rng) for _ in range(n)]
+
+    def _one(self, rng: np.random.Generator) -> SimUser:
+        values = {}
+        for trait, spec in PRESETS[self.preset].items():
+            kind = spec[0]
+            if kind == "fixed":
+                values[trait] = spec[1]
+            elif kind == "uniform":
+                values[trait] = float(rng.uniform(spec[1], spec[2]))
+            elif kind == "normal":
+                values[trait] = float(np.clip(rng.normal(spec[1], spec[2]), spec[3], spec[4]))
+            elif kind == "bernoulli":
+                values[trait] = bool(rng.random() < spec[1])
+            elif kind == "offset":
+                values[trait] = tuple(float(v) for v in rng.normal(0.0, spec[1], 3))
+        return replace(SimUser(**values), **self.overrides)
+
+
+def _preset_key(name: str) -> int:
+    return sum((i + 1) * ord(c) for i, c in enumerate(name))

@@ -1,0 +1,333 @@
+"""Gestures, simulated users and recorded motion, through the humanoid and the tracker."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from gesturebot.recognition import Recognizer, dtw_distance
+from gesturebot.recognition.thresholds import threshold
+from gesturebot.sensing import JOINT_INDEX, JOINTS, SkeletonFrame
+from gesturebot.sensing.features import hands_minus_torso
+from gesturebot.sensing.recording import (
+    RecordingError,
+    Segment,
+    read_recording,
+    write_recording,
+)
+from gesturebot.sensing.rosbag import mirror_name, read_tf_bag, write_tf_bag
+from gesturebot.sim import TrackerConfig, World
+from gesturebot.sim.gestures import CONFUSABLE, GESTURES, PAPER_GESTURES, POSES, gesture
+from gesturebot.sim.humanoid import ANGLE_LIMITS, BodyProportions
+from gesturebot.sim.kinematics import arm_fk, arm_ik
+from gesturebot.sim.mocap import load_clip
+from gesturebot.sim.session import watch
+from gesturebot.sim.users import PRESETS, Population, SimUser
+
+
+def stage(height=1.75, seed=0, config=None, render=True):
+    world = World(seed=seed)
+    robot = world.add_turtlebot()
+    human = world.add_humanoid(height, x=3.6, y=0.0)
+    tracker = world.add_tracker(robot, config or TrackerConfig(calibration_delay=0.5),
+                                render=render)  # fmt: skip
+    world.run(1.0)
+    return world, human, tracker
+
+
+@pytest.fixture(scope="module")
+def ideal_takes():
+    """Two executions of every gesture by the ideal user, seen through the default
+    tracker (noise, occlusion from the rendered images)."""
+    world, human, tracker = stage()
+    rng = np.random.default_rng(0)
+    user = SimUser()
+    with world:
+        return {name: [watch(world, human, tracker, user.perform(name, rng)) for _ in range(2)]
+                for name in GESTURES}  # fmt: skip
+
+
+def test_every_gesture_demonstrated_once_is_recognised_through_the_tracker(ideal_takes):
+    rec = Recognizer()
+    for name, (demo, _) in ideal_takes.items():
+        assert demo.features is not None, f"the tracker lost the user during {name}"
+        rec.teach(name, demo.features)
+    for name, (_, again) in ideal_takes.items():
+        result = rec.classify(again.features)
+        assert result.accepted and result.label == name, (name, result.label, result.cost)
+
+
+@pytest.mark.parametrize("left_out", PAPER_GESTURES)
+def test_a_paper_gesture_is_rejected_when_only_the_other_three_are_known(ideal_takes, left_out):
+    rec = Recognizer()
+    for name in PAPER_GESTURES:
+        if name != left_out:
+            rec.teach(name, ideal_takes[name][0].features)
+    result = rec.classify(ideal_takes[left_out][1].features)
+    assert not result.accepted and result.label is None
+    assert min(result.costs.values()) > 1.0
+
+
+def test_confusable_pairs_are_closer_than_unrelated_gestures(ideal_takes):
+    def j(a, b):
+        tmpl = ideal_takes[b][0].features
+        return dtw_distance(ideal_takes[a][1].features, tmpl, 10) / threshold(tmpl)
+
+    for a, b in CONFUSABLE:
+        assert j(a, b) < j(a, "turn_back_and_forth") or a == "turn_back_and_forth"
+
+
+def test_the_same_seed_gives_the_same_users_and_the_same_motion_bit_for_bit():
+    assert Population("novice", seed=4).draw(6) == Population("novice", seed=4).draw(6)
+    assert Population("novice", seed=4).draw(6) != Population("novice", seed=5).draw(6)
+    user = Population("nervous", seed=1).draw(1)[0]
+    a = user.perform("wave", np.random.default_rng(9))
+    b = user.perform("wave", np.random.default_rng(9))
+    assert a.times.tobytes() == b.times.tobytes()
+    for name in a.angles:
+        assert a.angles[name].tobytes() == b.angles[name].tobytes()
+
+    def seen(seed):
+        world, human, tracker = stage(seed=seed, config=TrackerConfig(occlusion=False,
+                                      calibration_delay=0.3), render=False)  # fmt: skip
+        with world:
+            take = watch(world, human, tracker, user.perform("wave", np.random.default_rng(9)))
+            return np.stack([f.positions for f in take.frames])
+
+    assert seen(2).tobytes() == seen(2).tobytes()
+
+
+def test_user_traits_change_the_motion_as_documented():
+    rng = np.random.default_rng
+    slow = SimUser(tempo=0.6).perform("move_right", rng(0))
+    fast = SimUser(tempo=1.6).perform("move_right", rng(0))
+    assert slow.segment[1] - slow.segment[0] > 2 * (fast.segment[1] - fast.segment[0])
+    assert SimUser(hesitation=2.0).perform("move_right", rng(3)).segment[0] > 0.3
+
+    def reach(perf, body):  # the right hand's largest lateral excursion, m
+        _, hand = arm_fk(body, "right", *(perf.angles[f"right_{n}"] for n in
+                         ("shoulder_flexion", "shoulder_abduction", "shoulder_rotation",
+                          "elbow_flexion")))  # fmt: skip
+        return np.ptp(hand[:, 1])
+
+    body = BodyProportions.from_height(1.75)
+    wide = SimUser(wide_probability=1.0).perform("move_right", rng(0))
+    assert wide.wide and reach(wide, body) > 1.2 * reach(
+        SimUser().perform("move_right", rng(0)), body
+    )
+    glitchy = SimUser(glitch_probability=1.0)
+    assert glitchy.perform("move_right", rng(0), training=True).glitch is not None
+    assert glitchy.perform("move_right", rng(0)).glitch is None  # only the training take
+
+
+def test_static_poses_are_held_sloppily_by_sloppy_users():
+    rng = np.random.default_rng(0)
+    neat = SimUser().pose("t_pose", rng)
+    assert neat["left_shoulder_abduction"] == pytest.approx(math.pi / 2)
+    sloppy = [SimUser(pose_sloppiness=0.2).pose("t_pose", rng)["left_shoulder_abduction"]
+              for _ in range(50)]  # fmt: skip
+    assert 0.1 < np.std(sloppy) < 0.3
+    assert set(POSES) == {"idle", "t_pose", "attention"}
+
+
+def test_unknown_names_are_refused_with_the_known_ones():
+    with pytest.raises(KeyError, match="known: move_right"):
+        gesture("moonwalk")
+    with pytest.raises(KeyError, match="known: ideal"):
+        Population("sleepy")
+    with pytest.raises(KeyError, match="unknown pose"):
+        SimUser().pose("salute", np.random.default_rng(0))
+    with pytest.raises(KeyError, match="unknown user traits"):
+        Population("novice", overrides={"charisma": 3})
+    with pytest.raises(ValueError, match="tempo"):
+        SimUser(tempo=5.0)
+    assert len(GESTURES) >= 14 and set(PAPER_GESTURES) <= set(GESTURES)
+    assert set(PRESETS) >= {"ideal", "novice", "expert", "nervous"}
+
+
+@given(st.floats(-0.5, 2.5), st.floats(-0.3, 2.5), st.floats(-1.2, 1.2), st.floats(0.05, 2.5))
+def test_arm_ik_reaches_what_arm_fk_reached(f, a, r, e):
+    body = BodyProportions.from_height(1.6)
+    _, hand = arm_fk(body, "left", f, a, r, e)
+    angles = arm_ik(body, "left", hand)
+    _, again = arm_fk(body, "left", *angles.values())
+    np.testing.assert_allclose(again, hand, atol=1e-9)
+    for name, v in angles.items():
+        lo, hi = ANGLE_LIMITS[name]
+        assert lo - 1e-9 <= v[0] <= hi + 1e-9
+
+
+def test_arm_fk_is_the_humanoids_own():
+    rng = np.random.default_rng(1)
+    body = BodyProportions.from_height(1.75)
+    with World() as world:
+        human = world.add_humanoid(1.75, x=0.0, y=0.0, yaw=0.0)
+        for _ in range(10):
+            ang = {f"right_{n}": float(rng.uniform(lo, hi)) for n, (lo, hi) in
+                   (("shoulder_flexion", (-0.5, 2.5)), ("shoulder_abduction", (-0.3, 2.0)),
+                    ("shoulder_rotation", (-1.2, 1.2)), ("elbow_flexion", (0.0, 2.4)))}  # fmt: skip
+            human.set_angles(ang)
+            elbow, hand = arm_fk(body, "right", *ang.values())
+            base = np.array([0.0, 0.0, body.hip_height])
+            p = human.joint_positions()
+            np.testing.assert_allclose(hand[0] + base, p[JOINT_INDEX["right_hand"]], atol=1e-5)
+            np.testing.assert_allclose(elbow[0] + base, p[JOINT_INDEX["right_elbow"]], atol=1e-5)
+
+
+# -- recordings ------------------------------------------------------------------------
+
+
+def test_a_take_written_and_read_back_is_equal(ideal_takes, tmp_path):
+    take = ideal_takes["wave"][0]
+    uid = take.frames[0].user_id
+    path = write_recording(tmp_path / "wave.jsonl", take.frames,
+                           [Segment("wave", uid, *take.segment)], source="test")  # fmt: skip
+    rec = read_recording(path, strict=True)
+    assert rec.problems == [] and rec.header["source"] == "test"
+    assert len(rec.frames) == len(take.frames)
+    for a, b in zip(rec.frames, take.frames, strict=True):
+        assert a.stamp == b.stamp and a.user_id == b.user_id
+        assert a.positions.tobytes() == b.positions.tobytes()
+        assert a.confidence.tobytes() == b.confidence.tobytes()
+    ((_segment, frames),) = list(rec.takes())
+    np.testing.assert_array_equal(hands_minus_torso(frames, *take.segment), take.features)
+
+
+def _frames(n=6, user=1):
+    rng = np.random.default_rng(0)
+    return [SkeletonFrame(k / 30, user, rng.normal(size=(15, 3)), np.ones(15)) for k in range(n)]
+
+
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        (lambda lines: [*lines[:-1], lines[-1][: len(lines[-1]) // 2]], "truncated"),
+        (lambda lines: [*lines[:3], lines[4], lines[3], *lines[5:]], "backwards"),
+        (lambda lines: [*lines[:2], lines[2].replace('"c":[1.0,', '"c":['), *lines[3:]],
+         "missing joints"),
+        (None, "NaN"),  # built below: a position replaced by NaN
+    ],
+)  # fmt: skip
+def test_damaged_recordings_are_reported_with_file_and_line_and_skipped(tmp_path, damage, message):
+    path = write_recording(tmp_path / "take.jsonl", _frames())
+    text = path.read_text()
+    lines = text.rstrip("\n").split("\n")
+    if message == "NaN":  # replace the first position of frame 3 (line 4+1) by NaN
+        import json
+
+        obj = json.loads(lines[4])
+        obj["p"][0] = float("nan")
+        lines[4] = json.dumps(obj)
+    else:
+        lines = damage(lines)
+    path.write_text("\n".join(lines) + ("\n" if message != "truncated" else ""))
+    with pytest.raises(RecordingError, match=r"take\.jsonl:\d+:"):
+        read_recording(path, strict=True)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        rec = read_recording(path)
+    assert len(rec.problems) == 1 and caught
+    assert str(path) in str(caught[0].message)
+    assert len(rec.frames) == 5  # every other frame survives
+
+
+def test_a_file_that_is_not_a_recording_is_refused(tmp_path):
+    bad = tmp_path / "x.jsonl"
+    bad.write_text('{"hello": 1}\n')
+    with pytest.raises(RecordingError, match="not a gesturebot-skeleton"):
+        read_recording(bad)
+    with pytest.raises(RecordingError, match="cannot read"):
+        read_recording(tmp_path / "missing.jsonl")
+
+
+# -- ROS bags -----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("fmt", ["ros1", "mcap"])
+def test_a_bag_written_by_the_project_is_read_by_rosbags_with_openni_tracker_frames(tmp_path, fmt):
+    from rosbags.highlevel import AnyReader
+
+    frames = _frames(4, user=2)
+    path = write_tf_bag(tmp_path / ("t.bag" if fmt == "ros1" else "t_mcap"), frames, fmt)
+    with AnyReader([path]) as reader:
+        (conn,) = [c for c in reader.connections if c.topic == "/tf"]
+        assert conn.msgtype == "tf2_msgs/msg/TFMessage"
+        msgs = [reader.deserialize(raw, conn.msgtype) for _, _, raw in reader.messages()]
+    assert len(msgs) == 4
+    first = {t.child_frame_id: t for t in msgs[0].transforms}
+    assert set(first) == {f"{mirror_name(j)}_2" for j in JOINTS}
+    assert all(t.header.frame_id == "openni_depth_frame" for t in first.values())
+    # mirrored, as openni_tracker publishes: the user's left hand is its "right_hand"
+    lh = frames[0].positions[JOINT_INDEX["left_hand"]]
+    tr = first["right_hand_2"].transform.translation
+    assert (tr.x, tr.y, tr.z) == tuple(lh)
+    back = read_tf_bag(path)  # and un-mirrored on the way in
+    assert len(back) == 4
+    for a, b in zip(back, frames, strict=True):
+        np.testing.assert_array_equal(a.positions, b.positions)
+        assert a.user_id == 2 and a.stamp == pytest.approx(b.stamp, abs=1e-9)
+
+
+def test_mirroring_names():
+    assert mirror_name("left_hand") == "right_hand"
+    assert mirror_name("right_knee") == "left_knee"
+    assert mirror_name("torso") == "torso"
+
+
+# -- motion capture -----------------------------------------------------------------------
+
+
+def test_a_deepmimic_clip_plays_and_moves_the_tracked_hands():
+    perf = load_clip("punch")
+    config = TrackerConfig(occlusion=False, calibration_delay=0.3)
+    world, human, tracker = stage(render=False, config=config)
+    with world:
+        take = watch(world, human, tracker, perf)
+        hands = np.stack([f.positions[[JOINT_INDEX["left_hand"], JOINT_INDEX["right_hand"]]]
+                          for f in take.frames])  # fmt: skip
+    assert len(take.frames) > 0.8 * perf.duration * 30
+    assert hands[:, 1].std(axis=0).max() > 0.1  # the punching hand moves by decimetres
+    with pytest.raises(KeyError, match="installed"):
+        load_clip("moonwalk")
+
+
+def test_a_walking_clip_moves_the_person_on_the_ground():
+    perf = load_clip("walk", loops=2)
+    assert perf.base is not None and perf.base[-1, 0] > 1.5  # walks forward, metres
+    with World() as world:
+        human = world.add_humanoid(1.75, x=0.0, y=0.0, yaw=math.pi / 2)  # facing +y
+        human.script = perf.script(world.time, human.pose())
+        world.run(perf.duration)
+        x, y, _ = human.pose()
+        assert y > 1.5 and abs(x) < 0.8
+
+
+def test_a_recording_replays_as_a_skeleton_source_and_through_the_humanoid(ideal_takes, tmp_path):
+    from gesturebot.sensing import ReplaySource, SkeletonSource
+    from gesturebot.sim.mocap import performance_from_frames
+
+    take = ideal_takes["rotate_in_circle"][0]
+    rec = read_recording(write_recording(tmp_path / "c.jsonl", take.frames), strict=True)
+    now = [take.frames[0].stamp - 1.0]
+    source = ReplaySource(rec.frames, clock=lambda: now[0])
+    assert isinstance(source, SkeletonSource) and source.poll() == []
+    now[0] = take.frames[10].stamp
+    assert [f.stamp for f in source.poll()] == [f.stamp for f in take.frames[:11]]
+    now[0] = 1e9
+    assert len(source.poll()) == len(take.frames) - 11 and source.done
+    # played through the humanoid and seen again by the tracker: the same gesture
+    perf = performance_from_frames(rec.frames, label="replay")
+    world, human, tracker = stage(seed=3)
+    with world:
+        again = watch(world, human, tracker, perf)
+    start = again.frames[0].stamp
+    t0 = take.frames[0].stamp
+    feats = hands_minus_torso(again.frames, start + (take.segment[0] - t0),
+                              start + (take.segment[1] - t0))  # fmt: skip
+    j = dtw_distance(feats, take.features, 10) / threshold(take.features)
+    assert j < 0.5
