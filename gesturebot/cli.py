@@ -15,6 +15,10 @@ Subcommands:
 ``gesturebot picture``
     A PNG of the simulated scene and of the robot's depth image with the tracked
     skeletons (:mod:`gesturebot.sim.picture`).
+``gesturebot users-table``
+    The paper's Table II measured on simulated users (:mod:`gesturebot.sim.table`).
+``gesturebot run SCENARIO``
+    A scenario end to end, with its report (:mod:`gesturebot.sim.report`): the main job.
 """
 
 from __future__ import annotations
@@ -161,7 +165,33 @@ def build_parser() -> argparse.ArgumentParser:
     table.add_argument("--no-render", dest="render", action="store_false",
                        help="tracker from geometry (no depth rendering, no occlusion)")  # fmt: skip
     table.set_defaults(func=_users_table)
+
+    run = sub.add_parser(
+        "run",
+        help="run a scenario headless (e.g. scenarios/paper_study.yaml) and write its report",
+        description="Simulated users teach and command the simulated robot as the scenario "
+        "says; writes report.json, report.md, fig4.png, table2.png and events.jsonl, and "
+        "prints Table I and Table II beside the paper's.",
+    )
+    run.add_argument("scenario", help="a scenario file (YAML), e.g. scenarios/paper_study.yaml")
+    run.add_argument("--out", help="report folder (default runs/<scenario name>)")
+    run.add_argument("--seed", type=int, help="override the scenario's seed")
+    run.add_argument("--users", type=int, help="override the number of users")
+    run.add_argument("--workers", type=int, help="processes (default: all cores)")
+    run.set_defaults(func=_run)
     return parser
+
+
+def _run(args: argparse.Namespace) -> int:
+    from .sim.report import main_run
+
+    if args.seed is not None and args.seed < 0:
+        raise SystemExit("gesturebot run: --seed must be ≥ 0")
+    if args.users is not None and args.users < 1:
+        raise SystemExit("gesturebot run: --users must be ≥ 1")
+    if args.workers is not None and args.workers < 1:
+        raise SystemExit("gesturebot run: --workers must be ≥ 1")
+    return main_run(args)
 
 
 def _users_table(args: argparse.Namespace) -> int:
@@ -209,7 +239,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    if getattr(args, "users", 1) < 1:
+    users = getattr(args, "users", 1)
+    if users is not None and users < 1:
         parser.error("--users must be at least 1")
     return int(args.func(args))
 

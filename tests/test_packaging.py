@@ -191,6 +191,10 @@ def test_sensing_and_interaction_need_only_numpy(package):
                     "source",
                     "features",
                     "recording",
+                    "poses",
+                    "controller",
+                    "behaviours",
+                    "sensing",
                 }
                 continue
             elif isinstance(node, ast.ImportFrom):

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["CONFUSABLE", "GESTURES", "PAPER_GESTURES", "POSES", "Gesture", "gesture"]
+__all__ = ["CONFUSABLE", "EVERYDAY", "GESTURES", "PAPER_GESTURES", "POSES", "Gesture", "gesture"]
 
 #: The paper's four gestures, in the order of its tables.
 PAPER_GESTURES = ("move_right", "move_left", "turn_back_and_forth", "rotate_in_circle")
@@ -155,18 +155,39 @@ CONFUSABLE: tuple[tuple[str, str], ...] = (
     ("swipe_up", "wave"),
 )
 
+#: Everyday motions that are not gestures (for counting false positives): a user
+#: scratching the head, stretching, checking a watch, folding the arms, hands on hips.
+EVERYDAY: dict[str, Gesture] = {g.name: g for g in [
+    Gesture("scratch_head", 2.0, _right(_repeat((0.05, -0.12, 0.62), (0.0, -0.08, 0.58), 3)),
+            "the right hand scratches the top of the head"),
+    Gesture("stretch", 2.5, lambda ph, fluid: {"right": keyframes(
+        [(0.1, -0.3, 0.3), (0.0, -0.25, 0.85), (0.1, -0.3, 0.3)], ph, fluid),
+        "left": _mirror(keyframes([(0.1, -0.3, 0.3), (0.0, -0.25, 0.85), (0.1, -0.3, 0.3)],
+                                  ph, fluid))}, "both arms stretch up over the head"),
+    Gesture("check_watch", 2.0, _left([(0.3, -0.05, 0.0), (0.3, -0.05, 0.02)]),
+            "the left forearm comes up in front to read a watch"),
+    Gesture("fold_arms", 2.5, lambda ph, fluid: {"right": np.repeat(
+        np.array([[0.22, 0.08, 0.05]]), len(ph), 0), "left": np.repeat(
+        np.array([[0.25, -0.08, 0.02]]), len(ph), 0)}, "the arms are folded across the chest"),
+    Gesture("hands_on_hips", 2.0, lambda ph, fluid: {"right": np.repeat(
+        np.array([[0.0, -0.28, -0.2]]), len(ph), 0), "left": np.repeat(
+        np.array([[0.0, 0.28, -0.2]]), len(ph), 0)}, "hands on the hips"),
+]}  # fmt: skip
+
 #: Static poses as joint angles (radians).
 POSES: dict[str, dict[str, float]] = {
     "idle": {"left_shoulder_abduction": 0.06, "right_shoulder_abduction": 0.06},
     "t_pose": {"left_shoulder_abduction": np.pi / 2, "right_shoulder_abduction": np.pi / 2},
-    "attention": {"left_shoulder_abduction": 2.7, "left_elbow_flexion": 0.3,
+    # the left hand raised beside the head (higher, it leaves the Kinect's view at 3.6 m)
+    "attention": {"left_shoulder_abduction": 2.1, "left_elbow_flexion": 1.3,
                   "right_shoulder_abduction": 0.06},
 }  # fmt: skip
 
 
 def gesture(name: str) -> Gesture:
     """The gesture called ``name``; unknown names raise KeyError listing the known ones."""
-    try:
-        return GESTURES[name]
-    except KeyError:
-        raise KeyError(f"unknown gesture {name!r}; known: {', '.join(GESTURES)}") from None
+    found = GESTURES.get(name) or EVERYDAY.get(name)
+    if found is None:
+        raise KeyError(f"unknown gesture {name!r}; known: {', '.join(GESTURES)} "
+                       f"(and everyday motions: {', '.join(EVERYDAY)})")  # fmt: skip
+    return found

@@ -42,7 +42,7 @@ from .gestures import POSES, gesture
 from .humanoid import ANGLE_LIMITS, ANGLES, BodyProportions
 from .kinematics import arm_ik, torso_offset
 
-__all__ = ["PRESETS", "Glitch", "Performance", "Population", "SimUser"]
+__all__ = ["PRESETS", "Glitch", "Performance", "Population", "SimUser", "sequence"]
 
 POSE_HZ = 30.0
 _ADULT = 1.75
@@ -186,7 +186,7 @@ class SimUser:
         move = g.duration / tempo
         approach = 0.45 / tempo
         ret = 0.45 / tempo
-        lead, tail = 0.3, 1.0  # idle before and after: the recorder needs its idle second
+        lead, tail = 0.3, 1.5  # idle before and after: the recorder needs its idle second
         t_start = lead + hesitation
         t_path = t_start + approach
         t_hold = t_path + move
@@ -362,3 +362,54 @@ class Population:
 
 def _preset_key(name: str) -> int:
     return sum((i + 1) * ord(c) for i, c in enumerate(name))
+
+
+def sequence(user: SimUser, steps: list[tuple], rng: np.random.Generator) -> Performance:
+    """Static poses and gestures one after the other, as one performance.
+
+    ``steps``: ``("pose", name, hold_s)`` — move to the pose (0.6 s at nominal tempo, eased
+    in joint space) and hold it; ``("gesture", name, training)`` — one execution of the
+    gesture (from and back to idle). The result's ``segment`` and ``glitch`` are those of
+    the last gesture, in the sequence's time; its label is that gesture's name.
+    """
+    dt = 1.0 / POSE_HZ
+    names = list(ANGLES)
+    current = user.pose("idle", rng)
+    chunks: list[np.ndarray] = [np.array([[current[n] for n in names]])]
+    segment, glitch, label, wide = (0.0, 0.0), None, "poses", False
+
+    def move_to(target: dict[str, float], seconds: float) -> None:
+        a = np.array([current[n] for n in names])
+        b = np.array([target[n] for n in names])
+        k = max(1, round(seconds / dt))
+        u = (1.0 - np.cos(np.pi * np.arange(1, k + 1) / k)) / 2.0
+        chunks.append(a[None] * (1 - u)[:, None] + b[None] * u[:, None])
+
+    for step in steps:
+        kind = step[0]
+        if kind == "pose":
+            _, name, hold = step
+            target = user.pose(name, rng)
+            move_to(target, 0.6 / user.tempo)
+            current = target
+            k = max(1, round(hold / dt))
+            chunks.append(np.repeat(chunks[-1][-1:], k, axis=0))
+        elif kind == "gesture":
+            _, name, training = step
+            perf = user.perform(name, rng, training=training)
+            first = {n: float(perf.angles[n][0]) for n in names}
+            move_to(first, 0.5 / user.tempo)
+            offset = sum(len(c) for c in chunks) * dt
+            chunks.append(np.stack([perf.angles[n] for n in names], axis=1))
+            current = {n: float(perf.angles[n][-1]) for n in names}
+            segment = (offset + perf.segment[0], offset + perf.segment[1])
+            label, wide = name, perf.wide
+            glitch = perf.glitch
+            if glitch is not None:
+                glitch = replace(glitch, start=glitch.start + offset)
+        else:
+            raise ValueError(f"unknown step {kind!r}: use 'pose' or 'gesture'")
+    table = np.concatenate(chunks, axis=0)
+    times = np.arange(len(table)) * dt
+    return Performance(label, times, {n: table[:, i] for i, n in enumerate(names)}, segment,
+                       glitch, wide)  # fmt: skip

@@ -1,0 +1,213 @@
+"""Scenario files: YAML, validated against a schema, with errors that name the key and line.
+
+A scenario says what world to build, which people to put in it, what they do, how the
+recogniser is set up, and the seed. See docs/scenarios.md for every key; the files in
+``scenarios/`` are the examples. Loading checks every key (unknown keys are errors, with
+the closest known names), every type and range, and reports problems as
+``file:line: section.key: message``.
+"""
+
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+__all__ = ["SCHEMA", "Scenario", "ScenarioError", "load_scenario"]
+
+
+class ScenarioError(ValueError):
+    """A scenario file that does not validate; the message names the file, line and key."""
+
+
+# key: (type, default, check or None, help). Types: int, float, bool, str, list, dict.
+SCHEMA: dict[str, dict[str, tuple]] = {
+    "": {
+        "name": (str, "scenario", None, "a name for the report"),
+        "seed": (int, 0, lambda v: v >= 0, "the seed of everything random"),
+        "description": (str, "", None, "free text"),
+    },
+    "world": {
+        "physics_hz": (float, 240.0, lambda v: 30 <= v <= 2000, "physics steps per second"),
+        "render": (bool, True, None, "render depth + segmentation (occlusion) or not"),
+        "camera_width": (int, 160, lambda v: 8 <= v <= 1024, "depth image width, px"),
+        "camera_height": (int, 120, lambda v: 8 <= v <= 1024, "depth image height, px"),
+        "behaviours": (bool, True, None, "run the recognised behaviours (the robot moves)"),
+    },
+    "tracker": {
+        "calibration_delay": (float, 3.0, lambda v: v >= 0, "s"),
+        "noise": (bool, True, None, "Kinect depth noise"),
+        "rotation_loss": (bool, True, None, "lose users while turning fast"),
+    },
+    "recognizer": {
+        "band": (int, 10, lambda v: v >= -1, "Sakoe-Chiba R (-1: none)"),
+        "max_examples": (int, 5, lambda v: v >= 1, "examples kept per gesture"),
+        "rule": (str, "paper", None, "acceptance rule by name"),
+    },
+    "users": {
+        "preset": (str, "novice", None, "user preset: ideal, expert, novice, nervous"),
+        "count": (int, 10, lambda v: 1 <= v <= 10000, "how many users (one world each)"),
+        "distance": (float, 3.9, lambda v: 0.8 <= v <= 4.4, "m from the robot"),
+        "lateral": (float, 0.0, lambda v: abs(v) <= 3.0, "m to the robot's left"),
+        "heading_deg": (float, 0.0, lambda v: abs(v) <= 180, "0: facing the robot"),
+        "overrides": (dict, {}, None, "user traits fixed for everyone"),
+    },
+    "protocol": {
+        "teach": (
+            list,
+            ["move_right", "move_left", "turn_back_and_forth", "rotate_in_circle"],
+            None,
+            "gestures taught once each, in order; each means the behaviour of the "
+            "same name unless 'behaviours' maps it",
+        ),
+        "behaviour_of": (dict, {}, None, "gesture -> behaviour, where they differ"),
+        "commands_each": (int, 4, lambda v: v >= 0, "commands per taught gesture"),
+        "order": (
+            str,
+            "shuffled",
+            lambda v: v in ("shuffled", "blocked"),
+            "'shuffled' or 'blocked' (all commands of a gesture together)",
+        ),
+        "everyday_each": (int, 0, lambda v: v >= 0, "non-gesture motions per user"),
+        "everyday_armed": (
+            bool,
+            False,
+            None,
+            "make them after the attention pose (the harshest case) instead of at rest",
+        ),
+        "everyday": (
+            list,
+            ["scratch_head", "stretch", "check_watch", "fold_arms", "hands_on_hips"],
+            None,
+            "the everyday motions to draw from",
+        ),
+    },
+    "bystanders": {
+        "count": (int, 0, lambda v: 0 <= v <= 5, "people walking about in view"),
+        "distance": (float, 2.8, lambda v: 0.8 <= v <= 4.4, "m from the robot"),
+    },
+}
+
+
+@dataclass
+class Scenario:
+    """A validated scenario: ``values[section][key]`` with every default filled in."""
+
+    path: str
+    values: dict[str, dict] = field(default_factory=dict)
+
+    def __getitem__(self, section: str) -> dict:
+        return self.values[section]
+
+    @property
+    def name(self) -> str:
+        return self.values[""]["name"]
+
+    @property
+    def seed(self) -> int:
+        return self.values[""]["seed"]
+
+
+def _line(node) -> int:
+    return node.start_mark.line + 1
+
+
+def load_scenario(path: str | Path, seed: int | None = None) -> Scenario:
+    """Read and validate a scenario file; ``seed`` overrides the file's."""
+    import yaml
+
+    path = Path(path)
+    name = str(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ScenarioError(f"{name}: cannot read: {exc}") from exc
+    try:
+        root = yaml.compose(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f":{mark.line + 1}" if mark else ""
+        raise ScenarioError(f"{name}{where}: not valid YAML: {exc}") from exc
+    values = {sec: {k: spec[1] for k, spec in keys.items()} for sec, keys in SCHEMA.items()}
+    if root is None:
+        raise ScenarioError(f"{name}:1: empty scenario")
+    if not isinstance(root, yaml.MappingNode):
+        raise ScenarioError(f"{name}:{_line(root)}: a scenario is a mapping of sections")
+    loader = yaml.SafeLoader("")
+    for knode, vnode in root.value:
+        key = knode.value
+        if key in SCHEMA and key != "":
+            if not isinstance(vnode, yaml.MappingNode):
+                raise ScenarioError(f"{name}:{_line(vnode)}: {key}: expected a mapping")
+            for k2, v2 in vnode.value:
+                _set(name, key, k2, v2, values, loader)
+        elif key in SCHEMA[""]:
+            _set(name, "", knode, vnode, values, loader)
+        else:
+            known = [k for k in SCHEMA if k] + list(SCHEMA[""])
+            hint = difflib.get_close_matches(key, known, 1)
+            raise ScenarioError(
+                f"{name}:{_line(knode)}: unknown key {key!r}"
+                + (f" (did you mean {hint[0]!r}?)" if hint else "")
+                + f"; known: {', '.join(known)}"
+            )
+    if seed is not None:
+        values[""]["seed"] = int(seed)
+    _check_names(name, values)
+    return Scenario(name, values)
+
+
+def _set(name: str, section: str, knode, vnode, values: dict, loader) -> None:
+    key = knode.value
+    where = f"{name}:{_line(knode)}: {section + '.' if section else ''}{key}"
+    spec = SCHEMA[section].get(key)
+    if spec is None:
+        hint = difflib.get_close_matches(key, list(SCHEMA[section]), 1)
+        raise ScenarioError(
+            f"{where}: unknown key"
+            + (f" (did you mean {hint[0]!r}?)" if hint else "")
+            + f"; known: {', '.join(SCHEMA[section])}"
+        )
+    kind, _, check, help_ = spec
+    value = loader.construct_object(vnode, deep=True)
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
+        raise ScenarioError(f"{where}: expected {kind.__name__} ({help_}), got {value!r}")
+    if check is not None and not check(value):
+        raise ScenarioError(f"{where}: {value!r} is out of range ({help_})")
+    values[section][key] = value
+
+
+def _check_names(name: str, values: dict) -> None:
+    from .interaction.behaviours import BEHAVIOURS
+    from .sim.gestures import EVERYDAY, GESTURES
+    from .sim.users import PRESETS, SimUser
+
+    p = values["protocol"]
+    for g in p["teach"]:
+        if g not in GESTURES:
+            raise ScenarioError(
+                f"{name}: protocol.teach: unknown gesture {g!r}; known: {', '.join(GESTURES)}"
+            )
+    for g in p["everyday"]:
+        if g not in EVERYDAY:
+            raise ScenarioError(
+                f"{name}: protocol.everyday: unknown motion {g!r}; known: {', '.join(EVERYDAY)}"
+            )
+    for g in p["teach"]:
+        b = p["behaviour_of"].get(g, g)
+        if b not in BEHAVIOURS:
+            raise ScenarioError(
+                f"{name}: protocol: gesture {g!r} means behaviour {b!r}, which "
+                f"does not exist; known: {', '.join(BEHAVIOURS)}"
+            )
+    if values["users"]["preset"] not in PRESETS:
+        raise ScenarioError(
+            f"{name}: users.preset: unknown preset "
+            f"{values['users']['preset']!r}; known: {', '.join(PRESETS)}"
+        )
+    try:
+        SimUser(**values["users"]["overrides"])
+    except (TypeError, ValueError) as exc:
+        raise ScenarioError(f"{name}: users.overrides: {exc}") from exc

@@ -1,0 +1,243 @@
+"""``gesturebot run SCENARIO``: run a scenario and write its report.
+
+Writes into ``--out`` (default ``runs/<scenario name>``): ``report.json`` (every figure),
+``report.md`` (the tables, beside the paper's numbers), ``fig4.png`` (cost of the right
+gesture against the number of its stored examples), ``table2.png`` (the cost matrix as a
+heat map) and ``events.jsonl`` (the controller's event log).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .picture import _line_plot, write_png
+from .study import PAPER_TABLE_I, StudyResult, run_study
+from .table import PAPER_TABLE_II
+
+__all__ = ["main_run", "report_dict", "report_markdown"]
+
+PAPER_FIG4 = "falls as examples accumulate (paper Fig. 4)"
+PAPER4 = ["move_right", "move_left", "turn_back_and_forth", "rotate_in_circle"]
+
+
+def report_dict(result: StudyResult, gestures: list[str], wall: float | None = None) -> dict:
+    rates = result.rates()
+    t2 = result.table_ii(gestures)
+    diag = np.diag(t2)
+    off = t2[~np.eye(len(t2), dtype=bool)]
+    per_user = {}
+    for c in result.commands:
+        if c.expected is None:
+            continue
+        d = per_user.setdefault(c.user, {"commands": 0, "tp": 0, "fp": 0, "fn": 0})
+        d["commands"] += 1
+        d[c.outcome] += 1
+    everyday = [c for c in result.commands if c.expected is None]
+    return {
+        "scenario": result.scenario,
+        "seed": result.seed,
+        "users": result.users,
+        "table_i": {"ours": rates, "paper": PAPER_TABLE_I},
+        "table_ii": {
+            "gestures": gestures,
+            "ours": _nan_to_none(t2.tolist()),
+            "paper": PAPER_TABLE_II.tolist() if len(gestures) == 4 else None,
+            "intra_mean": _num(np.nanmean(diag)) if diag.size else None,
+            "inter_mean": _num(np.nanmean(off)) if off.size else None,
+        },
+        "fig4": {g: {str(k): v for k, v in d.items()} for g, d in result.fig4().items()},
+        "per_user": {str(u): d for u, d in sorted(per_user.items())},
+        "taught": {str(u): g for u, g in result.taught.items()},
+        "everyday": {
+            "motions": len(everyday),
+            "false_positives": sum(c.outcome == "fp" for c in everyday),
+            "seconds": result.everyday_seconds,
+            "false_positives_per_hour": result.everyday_false_positives_per_hour(),
+        },
+        "tracking": {"user_lost": result.user_lost, "reacquired": result.reacquired},
+        "simulated_seconds": result.simulated_seconds,
+        "wall_seconds": wall,
+        "commands": [
+            {
+                k: (_num(v) if isinstance(v, float) else v)
+                for k, v in c.__dict__.items()
+                if k != "costs"
+            }
+            | {"costs": {k: _num(v) for k, v in c.costs.items()}}
+            for c in result.commands
+        ],
+    }
+
+
+def _mean(values: np.ndarray) -> float | None:
+    finite = values[np.isfinite(values)]
+    return float(finite.mean()) if finite.size else None
+
+
+def _num(v):
+    return None if v is None or not math.isfinite(v) else float(v)
+
+
+def _nan_to_none(rows):
+    return [[_num(v) for v in row] for row in rows]
+
+
+def report_markdown(rep: dict) -> str:
+    t1 = rep["table_i"]
+    lines = [f"# {rep['scenario']} (seed {rep['seed']}, {rep['users']} users)", ""]
+    o = t1["ours"]
+    lines += [
+        "## Table I: commands",
+        "",
+        "| | ours | paper |",
+        "| --- | --- | --- |",
+        f"| commands | {o['commands']} | 160 |",
+    ]
+    for key in ("true_positive", "false_negative", "false_positive"):
+        lines.append(f"| {key.replace('_', ' ')} | {_pct(o[key])} | {_pct(t1['paper'][key])} |")
+    t2 = rep["table_ii"]
+    g = t2["gestures"]
+    lines += [
+        "",
+        "## Table II: mean J (rows executed, columns known; paper in brackets)",
+        "",
+        "| | " + " | ".join(f"{i + 1} {n}" for i, n in enumerate(g)) + " |",
+        "| --- |" + " --- |" * len(g),
+    ]
+    for i, name in enumerate(g):
+        cells = []
+        for j in range(len(g)):
+            v = t2["ours"][i][j]
+            cell = "–" if v is None else f"{v:.2f}"
+            if t2["paper"]:
+                cell += f" [{t2['paper'][i][j]:.2f}]"
+            cells.append(f"**{cell}**" if i == j else cell)
+        lines.append(f"| {i + 1} {name} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        f"Intra-class mean {t2['intra_mean']:.2f}, inter-class mean "
+        f"{t2['inter_mean']:.2f} (paper: 0.54 and 1.36)."
+        if t2["intra_mean"] is not None
+        else "",
+        "",
+        "## Fig. 4: J of the right gesture by stored examples",
+        "",
+        "| gesture | " + " | ".join(str(k) for k in range(1, 6)) + " |",
+        "| --- |" + " --- |" * 5,
+    ]
+    for name, d in rep["fig4"].items():
+        lines.append(
+            f"| {name} | "
+            + " | ".join(f"{d[str(k)]:.2f}" if str(k) in d else "–" for k in range(1, 6))
+            + " |"
+        )
+    lines += [
+        "",
+        "The paper's Fig. 4: the cost " + PAPER_FIG4 + ".",
+        "",
+        "## Per user",
+        "",
+        "| user | commands | true positives | false negatives | false positives |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for u, d in rep["per_user"].items():
+        lines.append(f"| {u} | {d['commands']} | {d['tp']} | {d['fn']} | {d['fp']} |")
+    ev = rep["everyday"]
+    if ev["motions"]:
+        fph = ev["false_positives_per_hour"]
+        lines += [
+            "",
+            f"Everyday (non-gesture) motions: {ev['motions']}, false positives "
+            f"{ev['false_positives']} ({fph:.1f} per hour of such motion).",
+        ]
+    tr = rep["tracking"]
+    lines += [
+        "",
+        f"Tracking: the user was lost {tr['user_lost']} times (mostly while the robot "
+        f"turned) and re-acquired {tr['reacquired']} times.",
+        f"Simulated {rep['simulated_seconds']:.0f} s"
+        + (f" in {rep['wall_seconds']:.0f} s of wall time." if rep["wall_seconds"] else "."),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _pct(v) -> str:
+    return "–" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{100 * v:.1f} %"
+
+
+def _figures(rep: dict, out: Path) -> None:
+    fig4 = rep["fig4"]
+    if fig4:
+        series = np.full((5, len(fig4)), np.nan)
+        for k, d in enumerate(fig4.values()):
+            for n, v in d.items():
+                if 1 <= int(n) <= 5:
+                    series[int(n) - 1, k] = v
+        filled = np.where(np.isnan(series), np.nanmean(series), series)
+        write_png(out / "fig4.png", _line_plot(filled - 0.8, size=(240, 360)))
+    t2 = np.array([[np.nan if v is None else v for v in row] for row in rep["table_ii"]["ours"]])
+    if t2.size:
+        cell = 60
+        img = np.full((cell * len(t2), cell * len(t2), 3), 255, dtype=np.uint8)
+        for i in range(len(t2)):
+            for j in range(len(t2)):
+                v = t2[i, j]
+                if np.isnan(v):
+                    continue
+                u = min(max(v / 2.5, 0.0), 1.0)  # 0 (white-blue) … 2.5 (dark red)
+                colour = (int(255 * u), int(255 * (1 - abs(u - 0.4))), int(255 * (1 - u)))
+                img[i * cell + 2 : (i + 1) * cell - 2, j * cell + 2 : (j + 1) * cell - 2] = colour
+        write_png(out / "table2.png", img)
+
+
+def main_run(args) -> int:
+    from ..scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario, seed=args.seed)
+    except ScenarioError as exc:
+        print(f"gesturebot run: {exc}", file=sys.stderr)
+        return 2
+    if args.users is not None:
+        scenario.values["users"]["count"] = args.users
+    out = Path(args.out or Path("runs") / scenario.name)
+    n = scenario["users"]["count"]
+    print(
+        f"gesturebot run {args.scenario}: {n} users, seed {scenario.seed}, report in {out}",
+        flush=True,
+    )
+    start = time.perf_counter()
+
+    tty = sys.stdout.isatty()
+
+    def progress(done: int, total: int) -> None:
+        bar = "#" * round(30 * done / total)
+        line = f"  [{bar:<30}] {done}/{total} users  {time.perf_counter() - start:5.0f} s"
+        if tty:  # one line, redrawn
+            print("\r" + line, end="" if done < total else "\n", flush=True)
+        else:  # a log: one line per user
+            print(line, flush=True)
+
+    result = run_study(scenario, out, progress, workers=args.workers)
+    wall = time.perf_counter() - start
+    rep = report_dict(result, list(scenario["protocol"]["teach"]), wall)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "report.json").write_text(json.dumps(rep, indent=1, sort_keys=True) + "\n")
+    md = report_markdown(rep)
+    (out / "report.md").write_text(md)
+    _figures(rep, out)
+    # the console gets Table I and Table II
+    text = md.split("## Fig. 4")[0]
+    print(text.rstrip() + "\n")
+    print(
+        f"wrote {out / 'report.md'}, report.json, fig4.png, table2.png, events.jsonl "
+        f"({wall:.0f} s wall)"
+    )
+    return 0

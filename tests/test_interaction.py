@@ -1,0 +1,358 @@
+"""The interaction loop: pose detectors, the controller's state machine, behaviours,
+scenario files, and a reduced, seeded run of the paper's study."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gesturebot.interaction import DriveLimits
+from gesturebot.interaction.behaviours import BEHAVIOURS, Behaviour, Turn, make, register
+from gesturebot.interaction.controller import ControllerConfig, InteractionController
+from gesturebot.interaction.poses import detect_pose
+from gesturebot.recognition import Recognizer
+from gesturebot.scenario import ScenarioError, load_scenario
+from gesturebot.sensing import SkeletonFrame
+from gesturebot.sim import TrackerConfig, World
+from gesturebot.sim.gestures import POSES
+from gesturebot.sim.report import report_dict
+from gesturebot.sim.study import run_study
+from gesturebot.sim.users import SimUser
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def seen_pose(height, angles, x=3.9):
+    """What an ideal tracker reports of a person of ``height`` holding ``angles``."""
+    with World() as world:
+        robot = world.add_turtlebot()
+        human = world.add_humanoid(height, x=x)
+        tracker = world.add_tracker(robot, TrackerConfig.ideal(), render=False)
+        human.set_angles(angles)
+        world.run(0.1)
+        return tracker.poll()[-1]
+
+
+@pytest.mark.parametrize("height", [1.2, 1.75, 2.0])
+def test_static_poses_are_detected_at_every_body_size(height):
+    for name in ("t_pose", "attention", "idle"):
+        assert detect_pose(seen_pose(height, POSES[name])) == name
+    mid_gesture = {"right_shoulder_abduction": 1.0, "right_elbow_flexion": 1.2}
+    assert detect_pose(seen_pose(height, mid_gesture)) is None
+
+
+def test_the_attention_pose_is_seen_by_the_kinect_of_a_tall_user():
+    # the raised hand must stay inside the 43° vertical view at the study's 3.9 m
+    with World() as world:
+        robot = world.add_turtlebot()
+        human = world.add_humanoid(2.0, x=3.9)
+        tracker = world.add_tracker(robot, TrackerConfig(calibration_delay=0.2))
+        human.set_angles(POSES["attention"])
+        world.run(1.0)
+        frame = tracker.poll()[-1]
+    assert detect_pose(frame) == "attention"
+    assert frame.confidence[5] == 1.0  # the left hand is tracked, not estimated
+
+
+# -- the state machine, on frames composed from a few real skeletons -------------------
+
+
+@pytest.fixture(scope="module")
+def skeletons():
+    out = {name: seen_pose(1.75, POSES[name]).positions for name in ("idle", "t_pose",
+                                                                      "attention")}  # fmt: skip
+    for k, a in enumerate(np.linspace(0.2, 1.6, 8)):
+        out[f"g{k}"] = seen_pose(1.75, {"right_shoulder_abduction": float(a),
+                                        "right_elbow_flexion": 1.0}).positions  # fmt: skip
+    return out
+
+
+class Script:
+    """Frames at 30 Hz made by holding and blending the reference skeletons."""
+
+    def __init__(self, skeletons, user=1):
+        self.s, self.t, self.user, self.frames = skeletons, 0.0, user, []
+
+    def hold(self, name, seconds):
+        for _ in range(round(seconds * 30)):
+            self.t += 1 / 30
+            self.frames.append(SkeletonFrame(self.t, self.user, self.s[name], np.ones(15)))
+        return self
+
+    def gesture(self, seconds, user=None):
+        n = round(seconds * 30)
+        keys = [f"g{k}" for k in range(8)]
+        for i in range(n):
+            self.t += 1 / 30
+            phase = 7 * (0.5 - 0.5 * math.cos(2 * math.pi * i / max(n - 1, 1)))
+            k = min(int(phase), 6)
+            w = phase - k
+            p = self.s[keys[k]] * (1 - w) + self.s[keys[k + 1]] * w
+            self.frames.append(SkeletonFrame(self.t, user or self.user, p, np.ones(15)))
+        return self
+
+    def gap(self, seconds):
+        self.t += seconds
+        return self
+
+
+def run(controller, frames):
+    events = []
+    for f in frames:
+        events += controller.feed(f)
+    return events
+
+
+def controller(answer="wave", log=None):
+    rec = Recognizer(exact_costs=True)
+    return InteractionController(rec, ["wave", "move_right"], ask=lambda options: answer,
+                                 log=log)  # fmt: skip
+
+
+def kinds(events):
+    return [e.kind for e in events]
+
+
+def test_teaching_then_commanding_runs_the_whole_cycle(skeletons):
+    c = controller()
+    teach = Script(skeletons).hold("idle", 0.5).hold("t_pose", 1.3).hold("idle", 0.5)
+    teach.gesture(2.0).hold("idle", 1.3)
+    events = run(c, teach.frames)
+    assert kinds(events) == ["teaching_started", "recording_started", "recorded", "labelled"]
+    assert events[-1].label == "wave" and "wave" in c.recognizer
+    recorded = events[2]
+    assert 1.9 <= recorded.duration <= 2.2  # the trailing idle second is trimmed off
+    cmd = Script(skeletons)
+    cmd.t = teach.t
+    cmd.hold("attention", 1.2).hold("idle", 0.4).gesture(2.0).hold("idle", 1.3)
+    events = run(c, cmd.frames)
+    assert kinds(events) == ["command_started", "recording_started", "recorded", "recognised",
+                             "behaviour_started"]  # fmt: skip
+    assert events[3].label == "wave" and events[3].cost < 0.2
+    assert c.state == "behaving"
+    assert run(c, Script(skeletons).hold("t_pose", 2.0).frames) == []  # ignored while behaving
+    assert kinds(c.behaviour_finished(cmd.t + 5, "wave")) == ["behaviour_finished"]
+    assert c.state == "waiting"
+
+
+def test_a_command_nobody_taught_is_rejected(skeletons):
+    c = controller()
+    c.recognizer.teach("move_right", np.cumsum(np.full((30, 6), 0.05), axis=0))
+    cmd = Script(skeletons).hold("attention", 1.2).hold("idle", 0.4).gesture(2.0).hold("idle", 1.3)
+    events = run(c, cmd.frames)
+    assert kinds(events)[-1] == "rejected" and events[-1].cost > 1.0
+
+
+@pytest.mark.parametrize("seconds, reason", [(0.5, "too short"), (11.5, "too long")])
+def test_gestures_too_short_or_too_long_are_refused(skeletons, seconds, reason):
+    c = controller()
+    s = Script(skeletons).hold("t_pose", 1.2).hold("idle", 0.4).gesture(seconds).hold("idle", 1.3)
+    events = run(c, s.frames)
+    refused = [e for e in events if e.kind == "refused"]
+    assert refused and refused[0].reason == reason
+    assert "wave" not in c.recognizer and c.state == "waiting"
+
+
+def test_a_user_lost_mid_gesture_ends_the_recording(skeletons):
+    c = controller()
+    s = Script(skeletons).hold("t_pose", 1.2).hold("idle", 0.4).gesture(1.0)
+    events = run(c, s.frames)
+    assert c.state == "recording"
+    lost = c.tick(s.t + 0.8)  # the tracker has been silent for 0.8 s
+    assert kinds(lost) == ["user_lost"] and c.state == "waiting"
+    # a short drop-out (under max_gap) is bridged instead
+    c2 = controller()
+    s2 = Script(skeletons).hold("t_pose", 1.2).hold("idle", 0.4).gesture(1.0).gap(0.3)
+    s2.gesture(1.0).hold("idle", 1.3)
+    assert "labelled" in kinds(run(c2, s2.frames))
+    del events
+
+
+def test_an_arming_pose_held_without_a_gesture_times_out(skeletons):
+    c = InteractionController(Recognizer(), ["wave"], ask=lambda o: "wave",
+                              config=ControllerConfig(arm_timeout=3.0))  # fmt: skip
+    events = run(c, Script(skeletons).hold("t_pose", 5.0).frames)
+    assert kinds(events) == ["teaching_started", "timeout"]
+    assert events[-1].reason == "no rest after the pose"
+
+
+def test_another_users_frames_do_not_disturb_the_user_being_served(skeletons):
+    c = controller()
+    s = Script(skeletons).hold("t_pose", 1.2).hold("idle", 0.4).gesture(2.0).hold("idle", 1.3)
+    other = Script(skeletons, user=7).hold("attention", len(s.frames) / 30)
+    mixed = sorted(s.frames + other.frames, key=lambda f: (f.stamp, f.user_id))
+    events = run(c, mixed)
+    assert kinds(events) == ["teaching_started", "recording_started", "recorded", "labelled"]
+    assert all(e.user in (1, None) for e in events)
+
+
+def test_every_event_is_logged_as_a_json_line(skeletons, tmp_path):
+    path = tmp_path / "events.jsonl"
+    with path.open("w") as log:
+        c = controller(log=log)
+        run(c, Script(skeletons).hold("t_pose", 1.2).hold("idle", 0.4).gesture(2.0)
+            .hold("idle", 1.3).frames)  # fmt: skip
+    lines = [json.loads(line) for line in path.read_text().splitlines()]
+    assert [d["kind"] for d in lines] == ["teaching_started", "recording_started", "recorded",
+                                          "labelled"]  # fmt: skip
+    assert all("time" in d for d in lines)
+
+
+# -- behaviours ---------------------------------------------------------------------------
+
+
+def drive(name):
+    with World(seed=1) as world:
+        robot = world.add_turtlebot()
+        behaviour = make(name)
+        yaws, path = [], []
+        while behaviour.step(robot):
+            world.run(0.1)
+            x, y, yaw = robot.true_pose()
+            yaws.append(yaw)
+            path.append((x, y))
+        world.run(0.5)
+        return robot.true_pose(), np.unwrap(yaws), np.array(path), behaviour
+
+
+def test_move_right_and_move_left_really_move_the_robot_sideways():
+    for name, side in (("move_right", -1), ("move_left", 1)):
+        (x, y, yaw), yaws, _, b = drive(name)
+        assert not b.timed_out
+        assert side * y == pytest.approx(0.5, abs=0.05)  # 0.5 m to that side
+        assert abs(x) < 0.05 and abs(math.degrees(yaw)) < 5  # facing as before
+        assert np.degrees(side * yaws).max() == pytest.approx(90, abs=6)
+
+
+def test_turn_back_and_forth_turns_both_ways_and_comes_back():
+    (x, y, yaw), yaws, _, _ = drive("turn_back_and_forth")
+    assert np.degrees(yaws.max()) == pytest.approx(45, abs=5)
+    assert np.degrees(yaws.min()) == pytest.approx(-45, abs=5)
+    assert math.hypot(x, y) < 0.03 and abs(math.degrees(yaw)) < 5
+
+
+def test_rotate_in_circle_drives_a_full_circle():
+    (x, y, _), yaws, path, _ = drive("rotate_in_circle")
+    assert math.degrees(yaws[-1] - yaws[0]) == pytest.approx(360, abs=20)
+    centre = path.mean(axis=0)
+    radius = np.linalg.norm(path - centre, axis=1)
+    assert radius.mean() == pytest.approx(0.4, abs=0.05)  # 0.2 m/s at 0.5 rad/s
+    assert math.hypot(x, y) < 0.15  # back near where it started
+    assert DriveLimits().max_turn_rate > 0.5
+
+
+def test_users_can_register_their_own_behaviours():
+    register("spin_twice", lambda: Behaviour("spin_twice", [Turn(2 * math.pi), Turn(2 * math.pi)]))
+    try:
+        assert make("spin_twice").name == "spin_twice"
+        with pytest.raises(ValueError, match="exists"):
+            register("spin_twice", lambda: Behaviour("x", []))
+    finally:
+        del BEHAVIOURS["spin_twice"]
+    with pytest.raises(KeyError, match="known: move_right"):
+        make("fetch_soda")
+
+
+# -- scenarios ----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["paper_study", "long_term", "bystanders", "moving_robot"])
+def test_the_shipped_scenarios_validate(name):
+    sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
+    assert sc.name == name and sc["users"]["count"] >= 1
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("users:\n  count: 3\n  populaton: 4\n", r":3: users\.populaton: unknown key"),
+        ("users:\n  count: three\n", r":2: users\.count: expected int"),
+        ("seed: -1\n", r":1: seed: -1 is out of range"),
+        ("wrld:\n  render: true\n", r":1: unknown key 'wrld' \(did you mean 'world'\?\)"),
+        ("protocol:\n  teach: [moonwalk]\n", r"protocol\.teach: unknown gesture 'moonwalk'"),
+        ("users: [1, 2]\n", r":1: users: expected a mapping"),
+        ("users:\n  overrides: {tempo: 9}\n", r"users\.overrides: SimUser\.tempo"),
+        ("a: [\n", r"not valid YAML"),
+    ],
+)
+def test_bad_scenarios_name_the_line_and_the_key(tmp_path, text, message):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario(path)
+
+
+# -- a reduced, seeded study ----------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def small_study(tmp_path_factory):
+    path = tmp_path_factory.mktemp("scn") / "small.yaml"
+    path.write_text(
+        "name: small\nseed: 3\nusers: {preset: novice, count: 2}\n"
+        "protocol: {commands_each: 1, everyday_each: 1}\n"
+    )
+    out = tmp_path_factory.mktemp("out")
+    sc = load_scenario(path)
+    return sc, run_study(sc, out, workers=2), out
+
+
+def test_a_reduced_paper_study_recognises_the_commands(small_study):
+    sc, result, out = small_study
+    rates = result.rates()
+    assert rates["commands"] == 8
+    assert rates["true_positive"] >= 0.75 and rates["false_positive"] == 0.0
+    assert all(len(t) == 4 for t in result.taught.values())  # every gesture was taught
+    t2 = result.table_ii(list(sc["protocol"]["teach"]))
+    assert np.nanmean(np.diag(t2)) < 1.0 < np.nanmean(t2[~np.eye(4, dtype=bool)])
+    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    done = {e["kind"] for e in events}
+    assert {"teaching_started", "labelled", "command_started", "recognised",
+            "behaviour_started", "behaviour_finished"} <= done  # fmt: skip
+
+
+def test_the_same_seed_gives_the_same_report_on_any_number_of_cores(small_study):
+    sc, result, _ = small_study
+    again = run_study(sc, None, workers=1)
+    a = report_dict(result, list(sc["protocol"]["teach"]))
+    b = report_dict(again, list(sc["protocol"]["teach"]))
+    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
+def test_the_run_command_writes_the_report(tmp_path, capsys):
+    from gesturebot.cli import main
+
+    path = tmp_path / "tiny.yaml"
+    path.write_text("name: tiny\nusers: {count: 1}\nworld: {render: false}\n"
+                    "protocol: {teach: [wave, point], commands_each: 1,"
+                    " behaviour_of: {wave: move_left, point: move_right}}\n")  # fmt: skip
+    out = tmp_path / "report"
+    assert main(["run", str(path), "--out", str(out)]) == 0
+    for f in ("report.json", "report.md", "fig4.png", "table2.png", "events.jsonl"):
+        assert (out / f).is_file(), f
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["table_i"]["ours"]["commands"] == 2
+    assert "Table I" in capsys.readouterr().out
+    assert main(["run", str(tmp_path / "missing.yaml")]) == 2
+
+
+def test_a_simulated_user_answers_with_the_behaviour_of_the_gesture():
+    assert SimUser().pose("attention", np.random.default_rng(0))["left_shoulder_abduction"] > 2
+
+
+def test_the_scenario_guide_lists_every_key():
+    from gesturebot.scenario import SCHEMA
+
+    text = (ROOT / "docs" / "scenarios.md").read_text()
+    for section, keys in SCHEMA.items():
+        for key in keys:
+            name = f"{section}.{key}" if section else key
+            assert (
+                f"`{name}`" in text
+                or f"`{section}.{key}`, " in text
+                or (f"{section}.{key}" in text)
+            ), name
