@@ -356,3 +356,16 @@ def test_the_scenario_guide_lists_every_key():
                 or f"`{section}.{key}`, " in text
                 or (f"{section}.{key}" in text)
             ), name
+
+
+def test_a_person_at_a_console_picks_the_behaviour_from_a_numbered_list():
+    from gesturebot.interaction.controller import ask_console
+
+    answers = iter(["7", "x", "2"])
+    shown = []
+    pick = ask_console(["move_right", "move_left"], read=lambda prompt: next(answers),
+                       write=shown.append)  # fmt: skip
+    assert pick == "move_left"
+    assert shown[:2] == ["  1. move_right", "  2. move_left"]
+    assert any("please answer" in line for line in shown)
+    assert ask_console(["a"], read=lambda prompt: "", write=shown.append) is None

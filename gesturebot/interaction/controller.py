@@ -34,7 +34,7 @@ from ..sensing.features import hands_minus_torso
 from ..sensing.skeleton import SkeletonFrame
 from .poses import PoseThresholds, detect_pose
 
-__all__ = ["ControllerConfig", "Event", "InteractionController"]
+__all__ = ["ControllerConfig", "Event", "InteractionController", "ask_console"]
 
 
 @dataclass(frozen=True)
@@ -296,3 +296,18 @@ class InteractionController:
             events.append(Event("rejected", t, user, cost=float(r.cost), costs=costs))
         self._reset()
         return events
+
+
+def ask_console(options: list[str], read: Callable[[str], str] = input,
+                write: Callable[[str], None] = print) -> str | None:  # fmt: skip
+    """Ask a person at a console which behaviour a taught gesture means: a numbered list,
+    answered with a number (empty or "0": discard the gesture). Re-asks on bad answers."""
+    for k, name in enumerate(options, start=1):
+        write(f"  {k}. {name}")
+    while True:
+        answer = read("Which behaviour does this gesture mean? (number, 0 to discard) ").strip()
+        if answer in ("", "0"):
+            return None
+        if answer.isdigit() and 1 <= int(answer) <= len(options):
+            return options[int(answer) - 1]
+        write(f"  please answer 1–{len(options)}, or 0")
