@@ -47,9 +47,9 @@ def report_dict(result: StudyResult, gestures: list[str], wall: float | None = N
         "table_ii": {
             "gestures": gestures,
             "ours": _nan_to_none(t2.tolist()),
-            "paper": PAPER_TABLE_II.tolist() if len(gestures) == 4 else None,
-            "intra_mean": _num(np.nanmean(diag)) if diag.size else None,
-            "inter_mean": _num(np.nanmean(off)) if off.size else None,
+            "paper": PAPER_TABLE_II.tolist() if gestures == PAPER4 else None,
+            "intra_mean": _mean(diag),
+            "inter_mean": _mean(off),
         },
         "fig4": {g: {str(k): v for k, v in d.items()} for g, d in result.fig4().items()},
         "per_user": {str(u): d for u, d in sorted(per_user.items())},
@@ -121,9 +121,11 @@ def report_markdown(rep: dict) -> str:
         lines.append(f"| {i + 1} {name} | " + " | ".join(cells) + " |")
     lines += [
         "",
-        f"Intra-class mean {t2['intra_mean']:.2f}, inter-class mean "
-        f"{t2['inter_mean']:.2f} (paper: 0.54 and 1.36)."
-        if t2["intra_mean"] is not None
+        (
+            f"Intra-class mean {t2['intra_mean']:.2f}, inter-class mean "
+            f"{t2['inter_mean']:.2f}" + (" (paper: 0.54 and 1.36)." if t2["paper"] else ".")
+        )
+        if t2["intra_mean"] is not None and t2["inter_mean"] is not None
         else "",
         "",
         "## Fig. 4: J of the right gesture by stored examples",
