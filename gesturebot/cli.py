@@ -179,7 +179,33 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--users", type=int, help="override the number of users")
     run.add_argument("--workers", type=int, help="processes (default: all cores)")
     run.set_defaults(func=_run)
+
+    agents = sub.add_parser(
+        "env-agents",
+        help="returns of the example agents on the gymnasium environments, fixed seeds",
+    )
+    agents.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 (default 3)")
+    agents.set_defaults(func=_env_agents)
+    benv = sub.add_parser("bench-env", help="steps per second of the gymnasium environments")
+    benv.add_argument("--steps", type=int, default=600, help="steps per run (default 600)")
+    benv.set_defaults(func=_bench_env)
     return parser
+
+
+def _env_agents(args: argparse.Namespace) -> int:
+    from .envs.agents import main_env_agents
+
+    if args.seeds < 1:
+        raise SystemExit("gesturebot env-agents: --seeds must be ≥ 1")
+    return main_env_agents(args)
+
+
+def _bench_env(args: argparse.Namespace) -> int:
+    from .envs.agents import main_bench_env
+
+    if args.steps < 1:
+        raise SystemExit("gesturebot bench-env: --steps must be ≥ 1")
+    return main_bench_env(args)
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -81,8 +81,16 @@ def test_the_core_source_imports_only_numpy_numba_and_the_standard_library():
 
 
 def test_importing_gesturebot_is_cheap():
-    proc = run_python("import sys, gesturebot; print('numpy' in sys.modules)")
-    assert proc.returncode == 0 and proc.stdout.strip() == "False"
+    """It registers the gymnasium envs (importing gymnasium, and with it numpy), nothing
+    more: no numba, no PyBullet, none of the project's heavier parts."""
+    code = ("import sys, json, gesturebot, gymnasium\n"
+            "print(json.dumps({m: m in sys.modules for m in ('numba', 'pybullet', "
+            "'gesturebot.recognition', 'gesturebot.sim', 'gesturebot.envs.gesturebot_env')})"
+            " + ' ' + str('gesturebot/GestureBot-v0' in gymnasium.registry))")  # fmt: skip
+    proc = run_python(code)
+    assert proc.returncode == 0, proc.stderr
+    loaded, registered = proc.stdout.strip().rsplit(" ", 1)
+    assert not any(json.loads(loaded).values()) and registered == "True"
 
 
 CACHE_PROBE = """

@@ -616,14 +616,27 @@ class Recognizer:
         result = self.classify(seq)
         if not (learn and result.accepted and result.label is not None):
             return result
-        label = result.label
+        ref = self._learn(result.label, seq, result.cost)
+        return result if ref is None else replace(result, learned=ref)
+
+    def learn(self, label: str, sequence: np.typing.ArrayLike, cost: float = math.nan):
+        """Keep ``sequence`` as a learned example of the known gesture ``label``, as
+        :meth:`recognize` does after accepting it — for callers that make the decision
+        themselves (e.g. a learned acceptance rule). Returns the example's reference, or
+        None when nothing is kept (``max_examples == 1``). Unknown labels raise KeyError."""
+        if label not in self._memory:
+            raise KeyError(f"unknown gesture {label!r}; known: {', '.join(self._memory)}")
+        seq = self._check_sequence(sequence, "the input")
+        return self._learn(label, seq, float(cost))
+
+    def _learn(self, label: str, seq: np.ndarray, cost: float):
         examples = self._memory[label]
-        new = Example(self._next_id, label, seq, "learned", float(self._clock()), result.cost)
+        new = Example(self._next_id, label, seq, "learned", float(self._clock()), cost)
         set_aside: Example | None = None
         if len(examples) >= self._max_examples:
             candidates = [e for e in examples if e.source == "learned"]
             if not candidates:  # max_examples == 1: only the demonstration fits
-                return result
+                return None
             set_aside = choose_replaced(self._replacement, candidates, new, as_band(self._band))
         if self._library is not None:
             self._library._write_learned(
@@ -638,7 +651,7 @@ class Recognizer:
         self._thresholds[new.id] = self.threshold_of(new)
         self._store_add(new)
         self._next_id += 1
-        return replace(result, learned=ExampleRef(label, new.id, examples.index(new)))
+        return ExampleRef(label, new.id, examples.index(new))
 
     # ------------------------------------------------------------------ persistence
     @classmethod

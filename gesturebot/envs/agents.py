@@ -1,0 +1,165 @@
+"""Example agents for the environments, their returns over fixed seeds, and the
+environments' speed (``gesturebot env-agents``, ``gesturebot bench-env``).
+
+* GestureBot-v0: a **random** agent (uniform actions) and a **scripted** agent that reads
+  the commanded gesture from the observation (the one-hot and the "command active" flag)
+  and runs that behaviour closed-loop on the observed odometry — using nothing but the
+  observation.
+* GestureRecognition-v0: a random agent, the paper's rule (the lowest J if < 1), and
+  "accept always" (the lowest J, whatever it is).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..interaction.base import BaseDriver, DriveLimits, Odometry
+from ..interaction.behaviours import make
+
+__all__ = ["ScriptedAgent", "evaluate", "main_bench_env", "main_env_agents"]
+
+SEEDS = (0, 1, 2)
+
+
+class _ObservedDriver(BaseDriver):
+    def __init__(self) -> None:
+        self.limits = DriveLimits()
+        self.odom = Odometry(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        self.cmd = (0.0, 0.0)
+
+    def command(self, v: float, omega: float) -> None:
+        self.cmd = (v, omega)
+
+    def odometry(self) -> Odometry:
+        return self.odom
+
+
+class ScriptedAgent:
+    """Runs the commanded behaviour, from the observation alone (vector observation)."""
+
+    def __init__(self, gestures: list[str]) -> None:
+        self.gestures = gestures
+        self.driver = _ObservedDriver()
+        self.behaviour = None
+        self.label: str | None = None
+        self.t = 0.0
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        self.t += 0.1
+        x, y, c, s, v, w = (float(u) for u in obs[:6])
+        self.driver.odom = Odometry(self.t, x, y, float(np.arctan2(s, c)), v, w)
+        active = obs[16] > 0.5
+        onehot = obs[22 : 22 + len(self.gestures)]
+        label = self.gestures[int(np.argmax(onehot))] if active and onehot.max() > 0.5 else None
+        if label is None:
+            self.behaviour, self.label = None, None
+            return np.zeros(2, dtype=np.float32)
+        if label != self.label:
+            self.behaviour, self.label = make(label), label
+        if self.behaviour is not None and not self.behaviour.step(self.driver):
+            self.behaviour = None
+        cmd = self.driver.cmd if self.behaviour else (0.0, 0.0)
+        lim = self.driver.limits  # the action space is normalised to the limits
+        return np.asarray((cmd[0] / lim.max_speed, cmd[1] / lim.max_turn_rate), dtype=np.float32)
+
+
+def evaluate(env_id: str, make_agent, seeds=SEEDS, **kwargs) -> list[float]:
+    """The return of ``make_agent(env)`` on ``env_id`` for each seed."""
+    import gymnasium as gym
+
+    returns = []
+    for seed in seeds:
+        env = gym.make(env_id, **kwargs)
+        env.action_space.seed(seed)
+        agent = make_agent(env)
+        obs, _ = env.reset(seed=seed)
+        total, done = 0.0, False
+        while not done:
+            obs, r, term, trunc, _ = env.step(agent(obs))
+            total += float(r)
+            done = term or trunc
+        env.close()
+        returns.append(total)
+    return returns
+
+
+def main_env_agents(args) -> int:
+    import gesturebot  # noqa: F401 - registers the envs
+
+    from .recognition_env import paper_rule
+
+    gestures = ["move_right", "move_left", "turn_back_and_forth", "rotate_in_circle"]
+    rows = [
+        ("GestureBot-v0", "random", lambda env: lambda obs: env.action_space.sample()),
+        ("GestureBot-v0", "scripted", lambda env: ScriptedAgent(gestures)),
+        ("GestureRecognition-v0", "random", lambda env: lambda obs: env.action_space.sample()),
+        ("GestureRecognition-v0", "paper rule", lambda env: lambda obs: paper_rule(obs, 4)),
+        (
+            "GestureRecognition-v0",
+            "accept always",
+            lambda env: lambda obs: int(np.argmin(obs[:4])) + 1,
+        ),
+    ]
+    seeds = tuple(range(args.seeds))
+    print(f"returns over seeds {list(seeds)}", flush=True)
+    print(f"  {'env':<24}{'agent':<15}{'mean':>9}   per seed")
+    for env_name, agent, factory in rows:
+        rets = evaluate(f"gesturebot/{env_name}", factory, seeds)
+        print(
+            f"  {env_name:<24}{agent:<15}{np.mean(rets):9.1f}   "
+            + ", ".join(f"{r:.1f}" for r in rets),
+            flush=True,
+        )
+    return 0
+
+
+def _steps_per_second(env_id: str, steps: int, vector: int = 0, **kwargs) -> float:
+    import gymnasium as gym
+
+    if vector:
+        envs = gym.make_vec(env_id, num_envs=vector, vectorization_mode="async", **kwargs)
+        envs.reset(seed=0)
+        envs.action_space.seed(0)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            envs.step(envs.action_space.sample())
+        dt = time.perf_counter() - t0
+        envs.close()
+        return steps * vector / dt
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        _, _, term, trunc, _ = env.step(env.action_space.sample())
+        if term or trunc:
+            env.reset()
+    dt = time.perf_counter() - t0
+    env.close()
+    return steps / dt
+
+
+def main_bench_env(args) -> int:
+    import gesturebot  # noqa: F401
+
+    n = args.steps
+    print(f"env steps per second ({n} steps per run, resets excluded at the start)", flush=True)
+    cases = [
+        ("GestureBot-v0, no rendering", "gesturebot/GestureBot-v0", 0, {}),
+        (
+            "GestureBot-v0, depth rendered",
+            "gesturebot/GestureBot-v0",
+            0,
+            {"config": {"render_depth": True}},
+        ),
+        ("GestureBot-v0, no rendering, 2 async", "gesturebot/GestureBot-v0", 2, {}),
+        ("GestureRecognition-v0", "gesturebot/GestureRecognition-v0", 0, {}),
+        ("GestureRecognition-v0, 2 async", "gesturebot/GestureRecognition-v0", 2, {}),
+    ]
+    for label, env_id, vec, kw in cases:
+        sps = _steps_per_second(env_id, n, vec, **kw)
+        goal = "  (goal ≥ 200 on one core)" if label == "GestureBot-v0, no rendering" else ""
+        print(f"  {label:<40}{sps:9.0f} steps/s{goal}", flush=True)
+    return 0

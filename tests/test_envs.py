@@ -1,0 +1,129 @@
+"""The gymnasium environments: first-class citizens (check_env, seeding, pickling, vector
+envs), and agents that do what the user asked are rewarded for it."""
+
+from __future__ import annotations
+
+import pickle
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import gesturebot  # noqa: F401 - registers the environments
+from gesturebot.envs.agents import ScriptedAgent, evaluate
+from gesturebot.envs.recognition_env import paper_rule
+
+BOT = "gesturebot/GestureBot-v0"
+REC = "gesturebot/GestureRecognition-v0"
+SHORT = {"commands": 2, "max_steps": 400}
+QUICK_REC = {"inputs": 6, "gestures": ["move_right", "rotate_in_circle"]}
+GESTURES = ["move_right", "move_left", "turn_back_and_forth", "rotate_in_circle"]
+
+
+@pytest.mark.parametrize("env_id, config", [(BOT, SHORT), (REC, QUICK_REC)])
+def test_check_env_passes_without_warnings(env_id, config):
+    env = gym.make(env_id, config=config)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped)
+    assert [str(w.message) for w in caught] == []
+    env.close()
+
+
+def rollout(env, actions):
+    out = []
+    for a in actions:
+        obs, r, term, trunc, info = env.step(a)
+        out.append((obs.tobytes(), r, term, trunc, info.get("commands_given")))
+        if term or trunc:
+            break
+    return out
+
+
+def test_same_seed_and_actions_give_identical_rollouts_even_after_pickling():
+    rng = np.random.default_rng(0)
+    actions = [rng.uniform(-1.0, 1.0, 2).astype(np.float32) for _ in range(60)]
+    a = gym.make(BOT, config=SHORT)
+    b = gym.make(BOT, config=SHORT)
+    oa, _ = a.reset(seed=5)
+    ob, _ = b.reset(seed=5)
+    assert oa.tobytes() == ob.tobytes()
+    first_a, first_b = rollout(a, actions[:30]), rollout(b, actions[:30])
+    assert first_a == first_b
+    c = pickle.loads(pickle.dumps(a.unwrapped))  # rebuilt from its seed and its actions
+    assert rollout(a, actions[30:]) == rollout(c, actions[30:])
+    other = gym.make(BOT, config=SHORT)
+    oo, _ = other.reset(seed=6)
+    assert oo.tobytes() != oa.tobytes() or rollout(other, actions[:30]) != first_a
+    for env in (a, b, c, other):
+        env.close()
+
+
+def test_the_recognition_env_replays_after_pickling():
+    env = gym.make(REC, config=QUICK_REC)
+    env.reset(seed=2)
+    env.step(1)
+    copy = pickle.loads(pickle.dumps(env.unwrapped))
+    for k in (0, 2, 1):
+        x, y = env.step(k), copy.step(k)
+        assert x[0].tobytes() == y[0].tobytes() and x[1:4] == y[1:4]
+
+
+def test_async_vector_envs_run():
+    envs = gym.make_vec(BOT, num_envs=2, vectorization_mode="async", config=SHORT)
+    obs, _ = envs.reset(seed=0)
+    assert obs.shape == (2, 26)
+    for _ in range(5):
+        obs, reward, *_ = envs.step(envs.action_space.sample())
+    assert reward.shape == (2,) and np.all(np.isfinite(reward))
+    envs.close()
+
+
+def test_the_scripted_agent_earns_more_than_the_random_agent():
+    random_returns = evaluate(BOT, lambda env: lambda obs: env.action_space.sample(), seeds=(0,),
+                              config=SHORT)  # fmt: skip
+    scripted = evaluate(BOT, lambda env: ScriptedAgent(GESTURES), seeds=(0,), config=SHORT)
+    assert scripted[0] > random_returns[0] + 50
+
+
+def test_the_paper_rule_beats_a_random_decision_rule():
+    paper = evaluate(REC, lambda env: lambda obs: paper_rule(obs, 2), seeds=(0, 1),
+                     config=QUICK_REC)  # fmt: skip
+    rand = evaluate(REC, lambda env: lambda obs: env.action_space.sample(), seeds=(0, 1),
+                    config=QUICK_REC)  # fmt: skip
+    assert np.mean(paper) > np.mean(rand)
+
+
+def test_reward_terms_are_reported_and_follow_the_docs():
+    env = gym.make(BOT, config=SHORT)
+    env.reset(seed=1)
+    _, r, _, _, info = env.step(np.array([1.0, 0.0], dtype=np.float32))
+    terms = info["reward_terms"]
+    assert set(terms) == {"follow", "complete", "tracked", "wrong_motion"}
+    assert r == pytest.approx(sum(terms.values()))
+    assert terms["wrong_motion"] < 0  # driving with no command active is wrong motion
+    env.close()
+
+
+@pytest.mark.parametrize("mode, shape", [("rgb_array", (240, 320, 3)), ("depth", (120, 160, 3))])
+def test_render_modes(mode, shape):
+    env = gym.make(BOT, config=SHORT, render_mode=mode)
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == shape and frame.dtype == np.uint8 and frame.any()
+    assert env.metadata["render_fps"] == 10
+    env.close()
+
+
+def test_configuration_merges_and_changes_at_reset():
+    with pytest.raises(KeyError, match="unknown config key 'speed'"):
+        gym.make(BOT, config={"speed": 3})
+    env = gym.make(BOT, config={**SHORT, "action_type": "discrete"})
+    assert isinstance(env.action_space, gym.spaces.Discrete) and env.action_space.n == 5
+    env.reset(seed=0, options={"config": {"observation": "dict"}})
+    assert isinstance(env.observation_space, gym.spaces.Dict)
+    obs, *_ = env.step(0)
+    assert env.observation_space.contains(obs)
+    env.close()
