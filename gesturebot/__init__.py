@@ -15,9 +15,9 @@ def _register_envs() -> None:
     # gymnasium 1.x has no entry-point plugins: register on import, if it is installed
     from importlib.util import find_spec
 
-    if find_spec("gymnasium") is None:
-        return
     try:
+        if find_spec("gymnasium") is None:
+            return
         from .envs import register_envs
 
         register_envs()
