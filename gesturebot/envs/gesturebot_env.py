@@ -9,8 +9,8 @@ controller segments and the recogniser decides, and the agent's action drives th
 
 Actions (``action_type``): ``"continuous"`` (default) — (v / 0.7 m/s, ω / π rad/s) in
 [−1, 1]², the Kobuki's limits normalised; ``"discrete"`` — 0 stay (stop), k ≥ 1 start
-the k-th behaviour of :data:`BEHAVIOUR_NAMES` (it then runs to its end, or until 0 or
-another behaviour is chosen).
+the k-th registered behaviour (``env.behaviour_names``, fixed when the env is made; it
+then runs to its end, or until 0 or another behaviour is chosen).
 
 Reward per step (each term in ``info["reward_terms"]``, weights in the config):
 
@@ -120,8 +120,9 @@ class GestureBotEnv(gym.Env):
         self._scale = np.array([lim.max_speed, lim.max_turn_rate])
         if cfg["action_type"] == "continuous":  # normalised: (v / v_max, ω / ω_max)
             self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        elif cfg["action_type"] == "discrete":
-            self.action_space = gym.spaces.Discrete(1 + len(BEHAVIOUR_NAMES))
+        elif cfg["action_type"] == "discrete":  # stay, or one of the registered behaviours
+            self.behaviour_names = tuple(BEHAVIOURS)
+            self.action_space = gym.spaces.Discrete(1 + len(self.behaviour_names))
         else:
             raise ValueError("action_type must be 'continuous' or 'discrete'")
         try:
@@ -348,8 +349,8 @@ class GestureBotEnv(gym.Env):
             raise ValueError(f"action must be 0–{self.action_space.n - 1}, got {action!r}")
         if k == 0:
             self._behaviour = None
-        elif self._behaviour is None or self._behaviour.name != BEHAVIOUR_NAMES[k - 1]:
-            self._behaviour = make(BEHAVIOUR_NAMES[k - 1])
+        elif self._behaviour is None or self._behaviour.name != self.behaviour_names[k - 1]:
+            self._behaviour = make(self.behaviour_names[k - 1])
         if self._behaviour is not None and not self._behaviour.step(self.robot):
             self._behaviour = None
         if self._behaviour is None:
