@@ -127,3 +127,36 @@ def test_configuration_merges_and_changes_at_reset():
     obs, *_ = env.step(0)
     assert env.observation_space.contains(obs)
     env.close()
+
+
+def test_an_episode_ends_only_after_its_last_command_was_carried_out():
+    env = gym.make(BOT, config={"commands": 1, "max_steps": 900})
+    obs, _ = env.reset(seed=0)
+    agent = ScriptedAgent(GESTURES)
+    info, steps, done = {}, 0, False
+    while not done:
+        obs, _, term, trunc, info = env.step(agent(obs))
+        steps += 1
+        done = term or trunc
+    assert term and steps > 50  # the command was performed, decided and carried out
+    assert info["last_decision"] is not None and info["commands_given"] == 1
+    env.close()
+
+
+def test_pickling_keeps_unseeded_resets_changed_configs_and_skips_bad_actions():
+    env = gym.make(BOT, config=SHORT).unwrapped
+    env.reset(seed=3)
+    env.reset(options={"config": {"distance": 3.0}})  # unseeded, and a new config
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([np.nan, 0.0], dtype=np.float32))
+    env.step(np.array([0.3, 0.1]))  # float64: replayed as float64
+    copy = pickle.loads(pickle.dumps(env))
+    assert copy.config["distance"] == 3.0 and copy.user == env.user
+    a = np.array([0.2, -0.4])
+    x, y = env.step(a), copy.step(a)
+    assert x[0].tobytes() == y[0].tobytes() and x[1] == y[1]
+    assert env.robot.true_pose() == copy.robot.true_pose()
+    # later resets continue the same random stream
+    assert env.reset()[0].tobytes() == copy.reset()[0].tobytes()
+    env.close()
+    copy.close()

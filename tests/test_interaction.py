@@ -369,3 +369,20 @@ def test_a_person_at_a_console_picks_the_behaviour_from_a_numbered_list():
     assert shown[:2] == ["  1. move_right", "  2. move_left"]
     assert any("please answer" in line for line in shown)
     assert ask_console(["a"], read=lambda prompt: "", write=shown.append) is None
+
+
+def test_frames_with_a_bad_stamp_are_refused_before_they_reach_the_loop():
+    with pytest.raises(ValueError, match="stamp"):
+        SkeletonFrame(float("nan"), 1, np.zeros((15, 3)), np.ones(15))
+
+
+def test_a_one_frame_recording_is_refused_not_raised(skeletons):
+    # the majority filter never lets a single frame start a recording; should one reach
+    # the end anyway (min_gesture=0), it is refused instead of raising in the loop
+    c = InteractionController(Recognizer(), ["wave"], ask=lambda o: "wave",
+                              config=ControllerConfig(min_gesture=0.0))  # fmt: skip
+    frame = SkeletonFrame(1.0, 1, skeletons["g3"], np.ones(15))
+    c.state, c.mode, c.user = "recording", "teach", 1
+    c._frames, c._idle_from = [frame], 0
+    events = c._finish(1.0)
+    assert kinds(events) == ["recorded", "refused"] and c.state == "waiting"

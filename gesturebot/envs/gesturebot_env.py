@@ -141,16 +141,23 @@ class GestureBotEnv(gym.Env):
             self.config = _merge(self._base_config, changes)
             self._configure()
         episode_seed = int(self.np_random.integers(2**31 - 1))
-        self._replay = (seed, deepcopy(options), [])
+        # what rebuilds this episode exactly (pickling): its seed, the config in force, the
+        # generator's state for later resets, and the actions since
+        self._replay = (
+            episode_seed,
+            deepcopy(self.config),
+            deepcopy(self.np_random.bit_generator.state),
+            [],
+        )
         self._build(episode_seed)
         return self.observer.observe(self), self._info({})
 
     def step(self, action):
         if self._world is None:
             raise RuntimeError("call reset() before step()")
+        v, omega = self._apply(action)  # raises on a bad action, which is then not recorded
         if self._replay is not None:
-            self._replay[2].append(np.array(action).tolist())
-        v, omega = self._apply(action)
+            self._replay[3].append(np.asarray(action).tolist())
         w = self.config["weights"]
         terms = {"follow": 0.0, "complete": 0.0, "tracked": 0.0, "wrong_motion": 0.0}
         lim = self.robot.limits
@@ -175,7 +182,12 @@ class GestureBotEnv(gym.Env):
             terms["tracked"] = w["tracked"]
         self._steps += 1
         reward = float(sum(terms.values()))
-        terminated = self._commands_done >= self.config["commands"] and self._reference is None
+        terminated = (
+            self._commands_done >= self.config["commands"]
+            and self._reference is None
+            and self.human.script is None
+            and self.controller.state == "waiting"
+        )  # the last command has been performed, decided and carried out
         truncated = self._steps >= self.config["max_steps"] and not terminated
         return self.observer.observe(self), reward, terminated, truncated, self._info(terms)
 
@@ -230,14 +242,16 @@ class GestureBotEnv(gym.Env):
         self.__init__(state["config"], state["render_mode"])
         replay = state["replay"]
         if replay is not None:
-            seed, options, actions = replay
-            self.reset(seed=seed, options=options)
+            episode_seed, config, rng_state, actions = replay
+            self.config = deepcopy(config)
+            self._configure()
+            self._np_random = np.random.Generator(np.random.PCG64())
+            self._np_random.bit_generator.state = deepcopy(rng_state)
+            self._replay = (episode_seed, deepcopy(config), deepcopy(rng_state), [])
+            self._build(episode_seed)
             for a in actions:
-                self.step(
-                    np.asarray(a, dtype=self.action_space.dtype)
-                    if self.config["action_type"] == "continuous"
-                    else int(a)
-                )
+                continuous = self.config["action_type"] == "continuous"
+                self.step(np.asarray(a, dtype=np.float64) if continuous else int(a))
 
     # -- internals --------------------------------------------------------------------------
     def _build(self, episode_seed: int) -> None:

@@ -81,8 +81,14 @@ class GestureRecognitionEnv(gym.Env):
         if changes:
             self.config = {**self._base_config, **changes}
             self._set_spaces()
-        self._replay = (seed, deepcopy(options), [])
-        self._make_episode(int(self.np_random.integers(2**31 - 1)))
+        episode_seed = int(self.np_random.integers(2**31 - 1))
+        self._replay = (
+            episode_seed,
+            deepcopy(self.config),
+            deepcopy(self.np_random.bit_generator.state),
+            [],
+        )
+        self._make_episode(episode_seed)
         self._i = 0
         return self._observe(), {"truth": self._inputs[0][0]}
 
@@ -93,7 +99,7 @@ class GestureRecognitionEnv(gym.Env):
         if not self.action_space.contains(k):
             raise ValueError(f"action must be 0–{self.action_space.n - 1}, got {action!r}")
         if self._replay is not None:
-            self._replay[2].append(k)
+            self._replay[3].append(k)
         truth, features = self._inputs[self._i]
         gestures = self.config["gestures"]
         known = truth in gestures
@@ -169,7 +175,13 @@ class GestureRecognitionEnv(gym.Env):
     def __setstate__(self, state):
         self.__init__(state["config"])
         if state["replay"] is not None:
-            seed, options, actions = state["replay"]
-            self.reset(seed=seed, options=options)
+            episode_seed, config, rng_state, actions = state["replay"]
+            self.config = deepcopy(config)
+            self._set_spaces()
+            self._np_random = np.random.Generator(np.random.PCG64())
+            self._np_random.bit_generator.state = deepcopy(rng_state)
+            self._replay = (episode_seed, deepcopy(config), deepcopy(rng_state), [])
+            self._make_episode(episode_seed)
+            self._i = 0
             for a in actions:
                 self.step(a)

@@ -250,7 +250,7 @@ class InteractionController:
         user, mode = self.user, self.mode
         duration = frames[-1].stamp - frames[0].stamp
         events = [Event("recorded", t, user, frames=len(frames), duration=duration)]
-        if not cfg.min_gesture - 1e-9 <= duration <= cfg.max_gesture + 1e-9:
+        if len(frames) < 2 or not cfg.min_gesture - 1e-9 <= duration <= cfg.max_gesture + 1e-9:
             events.append(
                 Event(
                     "refused",

@@ -14,6 +14,7 @@ Conventions (docs/architecture.md, DESIGN.md):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,6 +83,8 @@ class SkeletonFrame:
             raise ValueError(f"positions must be (15, 3), got {positions.shape}")
         if confidence.shape != (len(JOINTS),):
             raise ValueError(f"confidence must be (15,), got {confidence.shape}")
+        if not (isinstance(self.stamp, int | float | np.floating) and math.isfinite(self.stamp)):
+            raise ValueError(f"stamp must be a finite number of seconds, got {self.stamp!r}")
         if not np.all(np.isfinite(positions)):
             raise ValueError("positions must be finite (report a lost joint with confidence 0)")
         positions.setflags(write=False)
