@@ -21,18 +21,9 @@ from typing import TextIO
 
 import numpy as np
 
+from .paper import PAPER_TABLE_I, PAPER_TABLE_II
 from .recognition import DEFAULT_BAND, Recognizer
 from .synthetic import PAPER_GESTURES, perform, random_user
-
-PAPER_TABLE_I = {"true_positive": 0.925, "false_positive": 0.0, "false_negative": 0.075}
-PAPER_TABLE_II = np.array(
-    [
-        [0.48, 1.31, 1.17, 1.04],
-        [1.34, 0.47, 1.27, 1.73],
-        [1.41, 1.48, 0.61, 1.32],
-        [1.20, 1.75, 1.28, 0.58],
-    ]
-)
 
 
 @dataclass

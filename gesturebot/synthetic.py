@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .paper import PAPER_GESTURES
+
 __all__ = [
     "PAPER_GESTURES",
     "RATE_HZ",
@@ -37,7 +39,6 @@ __all__ = [
 #: Sampling rate of the paper's features (§IV).
 RATE_HZ = 10.0
 #: The paper's four gestures (§V.A), in the order of its tables.
-PAPER_GESTURES = ("move_right", "move_left", "turn_back_and_forth", "rotate_in_circle")
 
 # Hands hanging at the sides, body frame, metres from the torso joint.
 _REST_LEFT = np.array([0.05, 0.20, -0.42])

@@ -280,12 +280,12 @@ class GestureBotEnv(gym.Env):
         self._commanded: str | None = None
         self._last_frame = None
         self._last_decision: str | None = None  # "reject", a gesture, or None
+        self._decided_at: float | None = None  # when (s)
         self._behaviour = None  # discrete actions: the behaviour the agent runs
         self._steps = 0
         self._commands_done = 0
         self._script_end = 0.0
         self._intended: str | None = None
-        self._events = []
         # teaching, inside reset: the base stays still
         self._world.run(cfg["calibration_delay"] + 0.5)
         for g in cfg["gestures"]:
@@ -323,11 +323,10 @@ class GestureBotEnv(gym.Env):
         self._maybe_command()
 
     def _on_event(self, e) -> None:
-        self._events.append(e)
         if e.kind == "recognised":
-            self._last_decision = e.label
+            self._last_decision, self._decided_at = e.label, e.time
         elif e.kind == "rejected":
-            self._last_decision = "reject"
+            self._last_decision, self._decided_at = "reject", e.time
         if e.kind == "behaviour_started":
             self._commanded = e.label
             self._reference = make(e.label)

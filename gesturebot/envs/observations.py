@@ -68,10 +68,9 @@ class VectorObservation:
             o[7:10] = f.positions[J["torso"]]
             o[10:16] = f.hands_minus_torso()
         o[16] = float(env._reference is not None)
-        decided = [e for e in env._events if e.kind in ("recognised", "rejected")]
-        if decided:
-            o[17] = min(1.0, (env._world.time - decided[-1].time) / 10.0)
-            o[18] = float(decided[-1].kind == "rejected")
+        if env._decided_at is not None:  # kept by the env: no scan of the history per step
+            o[17] = min(1.0, (env._world.time - env._decided_at) / 10.0)
+            o[18] = float(env._last_decision == "reject")
         else:
             o[19] = 1.0
         o[20] = float(env.controller.state == "recording")

@@ -25,10 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["CONFUSABLE", "EVERYDAY", "GESTURES", "PAPER_GESTURES", "POSES", "Gesture", "gesture"]
+from ..paper import PAPER_GESTURES
 
-#: The paper's four gestures, in the order of its tables.
-PAPER_GESTURES = ("move_right", "move_left", "turn_back_and_forth", "rotate_in_circle")
+__all__ = ["CONFUSABLE", "EVERYDAY", "GESTURES", "PAPER_GESTURES", "POSES", "Gesture", "gesture"]
 
 
 @dataclass(frozen=True)

@@ -16,14 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ..paper import PAPER_GESTURES, PAPER_TABLE_I, PAPER_TABLE_II
 from .picture import _line_plot, write_png
-from .study import PAPER_TABLE_I, StudyResult, run_study
-from .table import PAPER_TABLE_II
+from .study import StudyResult, run_study
 
 __all__ = ["main_run", "report_dict", "report_markdown"]
 
 PAPER_FIG4 = "falls as examples accumulate (paper Fig. 4)"
-PAPER4 = ["move_right", "move_left", "turn_back_and_forth", "rotate_in_circle"]
 
 
 def report_dict(result: StudyResult, gestures: list[str], wall: float | None = None) -> dict:
@@ -47,7 +46,7 @@ def report_dict(result: StudyResult, gestures: list[str], wall: float | None = N
         "table_ii": {
             "gestures": gestures,
             "ours": _nan_to_none(t2.tolist()),
-            "paper": PAPER_TABLE_II.tolist() if gestures == PAPER4 else None,
+            "paper": PAPER_TABLE_II.tolist() if tuple(gestures) == PAPER_GESTURES else None,
             "intra_mean": _mean(diag),
             "inter_mean": _mean(off),
         },

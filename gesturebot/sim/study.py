@@ -28,14 +28,13 @@ from ..interaction.behaviours import face_user
 from ..interaction.behaviours import make as make_behaviour
 from ..interaction.controller import ControllerConfig, Event, InteractionController
 from ..recognition import Recognizer
+from ..recognition.engine import _workers  # the cores this process may use
 from ..scenario import Scenario
 from .camera import CameraSpec, DepthNoise
 from .tracker import TrackerConfig
 from .users import Population, SimUser, sequence
 
 __all__ = ["CommandResult", "StudyResult", "run_study"]
-
-PAPER_TABLE_I = {"true_positive": 0.925, "false_positive": 0.0, "false_negative": 0.075}
 
 
 @dataclass
@@ -348,15 +347,6 @@ def _run_user(scenario: Scenario, user: SimUser, u: int) -> dict:
     }
     s.world.close()
     return out
-
-
-def _workers() -> int:
-    import os
-
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
 
 
 def run_study(

@@ -17,18 +17,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..paper import PAPER_TABLE_II
 from ..recognition import dtw_distance
 from ..recognition.thresholds import threshold
 from .gestures import PAPER_GESTURES
 
 __all__ = ["PAPER_TABLE_II", "CostTable", "cost_table", "main_users_table"]
-
-PAPER_TABLE_II = np.array([
-    [0.48, 1.31, 1.17, 1.04],
-    [1.34, 0.47, 1.27, 1.73],
-    [1.41, 1.48, 0.61, 1.32],
-    [1.20, 1.75, 1.28, 0.58],
-])  # fmt: skip
 
 
 @dataclass
