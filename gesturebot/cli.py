@@ -19,6 +19,15 @@ Subcommands:
     The paper's Table II measured on simulated users (:mod:`gesturebot.sim.table`).
 ``gesturebot run SCENARIO``
     A scenario end to end, with its report (:mod:`gesturebot.sim.report`): the main job.
+``gesturebot live --ros``
+    The robot's node under ROS 1: openni_tracker's ``/tf`` in, ``Twist`` out
+    (:mod:`gesturebot.hardware.ros1`; docs/hardware.md).
+``gesturebot replay BAG``
+    A recorded bag through the full loop, without ROS (:mod:`gesturebot.hardware.replay`).
+``gesturebot record-take OUT``
+    A simulated user teaching and commanding a gesture, as a skeleton recording or a bag.
+``gesturebot bench-ros``
+    CPU use of the ROS node at 30 Hz (:mod:`gesturebot.hardware.bench`).
 """
 
 from __future__ import annotations
@@ -189,7 +198,126 @@ def build_parser() -> argparse.ArgumentParser:
     benv = sub.add_parser("bench-env", help="steps per second of the gymnasium environments")
     benv.add_argument("--steps", type=int, default=600, help="steps per run (default 600)")
     benv.set_defaults(func=_bench_env)
+
+    live = sub.add_parser(
+        "live",
+        help="run on a real robot: the ROS 1 node (openni_tracker's /tf in, Twist out)",
+        description="Reads openni_tracker's skeletons, runs the interaction loop with the "
+        "gesture library on disk and publishes the behaviours' velocities. Flags not given "
+        "are read from the node's ~private parameters (same names, '_' for '-'); ROS "
+        "remappings (name:=value) are passed to rospy. See docs/hardware.md.",
+    )
+    live.add_argument("--ros", action="store_true", required=True,
+                      help="use the ROS 1 adapter (the only one so far)")  # fmt: skip
+    live.add_argument("--library", help="gesture library file (default gestures.gbl)")
+    live.add_argument("--camera-frame", help="openni_tracker's frame (openni_depth_frame)")
+    live.add_argument("--not-mirrored", action="store_true",
+                      help="the tracker names the user's own sides "
+                      "(openni_tracker mirrors them)")  # fmt: skip
+    live.add_argument("--cmd-topic",
+                      help="Twist topic (default /cmd_vel_mux/input/navi, TurtleBot 2; "
+                      "/cmd_vel for most other bases)")  # fmt: skip
+    live.add_argument("--odom-topic", help="nav_msgs/Odometry topic (default /odom; "
+                      "'' dead-reckons from the commands, open loop)")  # fmt: skip
+    live.add_argument("--ask", choices=("console", "topic"),
+                      help="who names a taught gesture's behaviour (default: console at a "
+                      "terminal, else the ~question/~answer topics)")  # fmt: skip
+    live.add_argument("--answer-timeout", type=float, help="seconds to wait (default 60)")
+    live.add_argument("--watchdog", type=float,
+                      help="stop a behaviour when its user is unseen this long "
+                      "(default 0.5 s)")  # fmt: skip
+    live.add_argument("--no-watch-user", action="store_true",
+                      help="let behaviours finish without seeing the user "
+                      "(open floor only)")  # fmt: skip
+    live.add_argument("--max-speed", type=float, help="m/s (default 0.7)")
+    live.add_argument("--max-turn-rate", type=float, help="rad/s (default pi)")
+    live.add_argument("--behaviours", help="behaviours offered, comma-separated (default all)")
+    live.add_argument("--record", help="also write what the node sees and does to this bag")
+    live.add_argument("--events", help="append every event as a JSON line to this file")
+    live.add_argument("--node-name", default="gesturebot", help="ROS node name")
+    live.set_defaults(func=_live)
+
+    replay = sub.add_parser(
+        "replay",
+        help="play a ROS bag of openni_tracker's /tf through the full loop (no ROS needed)",
+        description="Runs the bag's skeletons through the controller, recogniser and "
+        "behaviours on a dead-reckoned base, faster than real time; prints every event.",
+    )
+    replay.add_argument("bag", help="a ROS 1 .bag file or a ROS 2 bag directory")
+    replay.add_argument("--library", help="start from this gesture library (read only)")
+    replay.add_argument("--answer", action="append",
+                        help="behaviour of the next taught gesture (repeatable; default: "
+                        "the node's answers recorded in the bag)")  # fmt: skip
+    replay.add_argument("--camera-frame", default="openni_depth_frame")
+    replay.add_argument("--topic", default="/tf")
+    replay.add_argument("--events", help="write the events as JSON lines to this file")
+    replay.add_argument("--twists", help="write the velocities sent as CSV to this file")
+    replay.add_argument("--json", action="store_true", help="print a JSON summary")
+    replay.add_argument("--quiet", action="store_true")
+    replay.set_defaults(func=_replay)
+
+    take = sub.add_parser(
+        "record-take",
+        help="record a simulated user teaching then commanding a gesture (recording or bag)",
+    )
+    take.add_argument("out", help="*.jsonl (gesturebot-skeleton recording) or *.bag (ROS 1)")
+    take.add_argument("--gesture", default="turn_back_and_forth")
+    take.add_argument("--command-only", action="store_true", help="no teaching part")
+    take.add_argument("--seed", type=int, default=0)
+    take.add_argument("--tail", type=float, default=12.0, help="rest at the end (s)")
+    take.set_defaults(func=_record_take)
+
+    bros = sub.add_parser(
+        "bench-ros",
+        help="CPU use of the ROS node at 30 Hz, one tracked user, a 20-example library",
+    )
+    bros.add_argument("--seconds", type=float, default=20.0, help="measured seconds (20)")
+    bros.set_defaults(func=_bench_ros)
     return parser
+
+
+def _live(args: argparse.Namespace) -> int:
+    from .hardware.ros1 import main_live
+
+    return main_live(args)
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from .hardware.replay import main_replay
+
+    try:
+        return main_replay(args)
+    except (FileNotFoundError, ValueError) as exc:
+        raise SystemExit(f"gesturebot replay: {exc}") from None
+
+
+def _record_take(args: argparse.Namespace) -> int:
+    from .sim.gestures import GESTURES
+    from .sim.takes import COMMAND, TEACH_AND_COMMAND, protocol_take
+
+    if args.gesture not in GESTURES:
+        raise SystemExit(f"gesturebot record-take: unknown gesture {args.gesture!r}; known: "
+                         f"{', '.join(GESTURES)}")  # fmt: skip
+    steps = (COMMAND if args.command_only else TEACH_AND_COMMAND)(args.gesture, args.tail)
+    frames = protocol_take(steps, seed=args.seed)
+    out = Path(args.out)
+    if out.suffix == ".bag":
+        from .sensing.rosbag import write_tf_bag
+
+        write_tf_bag(out, frames)
+    else:
+        from .sensing.recording import SkeletonWriter
+
+        with SkeletonWriter(out, source=f"gesturebot record-take {args.gesture}") as w:
+            w.frames(frames)
+    print(f"wrote {out}: {len(frames)} frames, {frames[-1].stamp:.1f} s")
+    return 0
+
+
+def _bench_ros(args: argparse.Namespace) -> int:
+    from .hardware.bench import main_bench_ros
+
+    return main_bench_ros(args)
 
 
 def _env_agents(args: argparse.Namespace) -> int:
@@ -261,7 +389,10 @@ def _picture(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``gesturebot`` console script."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args = [a for a in argv if ":=" in a]  # ROS remappings and _params, for rospy
+    args = parser.parse_args([a for a in argv if ":=" not in a])
+    args.ros_args = ["gesturebot", *ros_args]
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

@@ -199,6 +199,7 @@ def test_sensing_and_interaction_need_only_numpy(package):
                     "source",
                     "features",
                     "recording",
+                    "openni",
                     "poses",
                     "controller",
                     "behaviours",

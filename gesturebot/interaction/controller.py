@@ -55,7 +55,8 @@ class ControllerConfig:
 class Event:
     """One step of the interaction. ``kind`` is one of: teaching_started,
     command_started, recording_started, recorded, refused, labelled, recognised,
-    rejected, behaviour_started, behaviour_finished, user_lost, timeout."""
+    rejected, behaviour_started, behaviour_finished, behaviour_cancelled, user_lost,
+    timeout, error."""
 
     kind: str
     time: float
@@ -222,6 +223,22 @@ class InteractionController:
             return []
         self._reset()
         return self._emit([Event("behaviour_finished", now, label=label)])
+
+    def behaviour_cancelled(self, now: float, label: str, reason: str) -> list[Event]:
+        """The running behaviour was stopped before its end (a watchdog, a shutdown, a
+        fault of the base); the controller waits for the next pose."""
+        if self.state != BEHAVING:
+            return []
+        user = self.user
+        self._reset()
+        return self._emit([Event("behaviour_cancelled", now, user, label=label, reason=reason)])
+
+    def error(self, now: float, reason: str) -> list[Event]:
+        """Something failed outside the controller (the caller caught it): logged as an
+        ``error`` event; the interaction in progress is abandoned."""
+        user = self.user
+        self._reset()
+        return self._emit([Event("error", now, user, reason=reason)])
 
     # -- internals -------------------------------------------------------------------------
     def _emit(self, events: list[Event]) -> list[Event]:

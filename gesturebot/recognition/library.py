@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import os
 import sqlite3
+import threading
 import zlib
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -85,6 +86,7 @@ class GestureLibrary:
         self._db: sqlite3.Connection | None = connection
         self.path = path
         self.readonly = readonly
+        self._write_lock = threading.RLock()
 
     # ------------------------------------------------------------------ opening
     @classmethod
@@ -106,9 +108,13 @@ class GestureLibrary:
         try:
             if readonly:
                 uri = f"{path.resolve().as_uri()}?mode=ro"
-                db = sqlite3.connect(uri, uri=True, isolation_level=None, timeout=10.0)
+                db = sqlite3.connect(uri, uri=True, isolation_level=None, timeout=10.0,
+                                     check_same_thread=False)  # fmt: skip
             else:
-                db = sqlite3.connect(path, isolation_level=None, timeout=10.0)
+                # any thread may use the library (a robot's node ticks in ROS's threads);
+                # writes are serialised by self._write_lock
+                db = sqlite3.connect(path, isolation_level=None, timeout=10.0,
+                                     check_same_thread=False)  # fmt: skip
         except sqlite3.Error as exc:
             raise LibraryError(f"cannot open {path}: {exc}") from None
         library = cls(db, path, readonly)
@@ -206,6 +212,12 @@ class GestureLibrary:
 
     @contextmanager
     def _transaction(self) -> Iterator[sqlite3.Connection]:
+        with self._write_lock:
+            with self._transaction_unlocked() as db:
+                yield db
+
+    @contextmanager
+    def _transaction_unlocked(self) -> Iterator[sqlite3.Connection]:
         if self.readonly:
             raise LibraryError(f"the library {self.path} was opened read-only")
         db = self._conn

@@ -10,35 +10,24 @@ openni_tracker sends no confidences and no joint orientations that the project u
 export writes identity rotations, an import gives every joint confidence 1.
 
 Formats (via the pure-Python ``rosbags`` library, ``pip install rosbags``): ROS 1
-``.bag`` (``tf2_msgs/TFMessage``) and ROS 2 bags with MCAP storage (a directory). One
-``TFMessage`` holds one user's 15 joints at one stamp.
+``.bag`` (``tf2_msgs/TFMessage``) and ROS 2 bags with MCAP storage (a directory). A
+written ``TFMessage`` holds one user's 15 joints at one stamp (or one joint, with
+``per_joint``); reading groups joints per user whatever the layout (see
+:class:`~gesturebot.sensing.openni.OpenNIAssembler`).
 """
 
 from __future__ import annotations
 
-import re
 import warnings
-from collections import defaultdict
 from collections.abc import Iterable
 from pathlib import Path
 
-import numpy as np
-
-from .skeleton import JOINT_INDEX, JOINTS, SkeletonFrame
+from .openni import OpenNIAssembler, mirror_name
+from .skeleton import JOINTS, SkeletonFrame
 
 __all__ = ["mirror_name", "read_tf_bag", "write_tf_bag"]
 
 _TF_MSG = "geometry_msgs/TransformStamped[] transforms"
-_CHILD = re.compile(r"^(?P<joint>[a-z_]+?)_(?P<user>\d+)$")
-
-
-def mirror_name(joint: str) -> str:
-    """openni_tracker's name for the user's ``joint`` (and back): left ↔ right."""
-    if joint.startswith("left_"):
-        return "right_" + joint[5:]
-    if joint.startswith("right_"):
-        return "left_" + joint[6:]
-    return joint
 
 
 def _typestore(fmt: str):
@@ -53,9 +42,12 @@ def _typestore(fmt: str):
 
 
 def write_tf_bag(path: str | Path, frames: Iterable[SkeletonFrame], fmt: str = "ros1",
-                 camera_frame: str = "openni_depth_frame", topic: str = "/tf") -> Path:  # fmt: skip
+                 camera_frame: str = "openni_depth_frame", topic: str = "/tf",
+                 per_joint: bool = False) -> Path:  # fmt: skip
     """Write ``frames`` as openni_tracker's ``/tf``; ``fmt`` is "ros1" (a ``.bag`` file) or
-    "mcap" (a ROS 2 bag directory). Returns the path."""
+    "mcap" (a ROS 2 bag directory). One ``TFMessage`` per skeleton, or with ``per_joint``
+    one per joint, each 1 µs after the last (as openni_tracker sends them). Returns the
+    path."""
     if fmt not in ("ros1", "mcap"):
         raise ValueError(f"fmt must be 'ros1' or 'mcap', got {fmt!r}")
     path = Path(path)
@@ -66,17 +58,22 @@ def write_tf_bag(path: str | Path, frames: Iterable[SkeletonFrame], fmt: str = "
     Transform, V3, Q = (T["geometry_msgs/msg/Transform"], T["geometry_msgs/msg/Vector3"],
                         T["geometry_msgs/msg/Quaternion"])  # fmt: skip
 
-    def message(f: SkeletonFrame):
-        ns = round(f.stamp * 1e9)
+    def header(ns: int):
         stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-        header = (Header(seq=0, stamp=stamp, frame_id=camera_frame) if fmt == "ros1"
-                  else Header(stamp=stamp, frame_id=camera_frame))  # fmt: skip
-        return ns, TF(transforms=[
-            TS(header=header, child_frame_id=f"{mirror_name(j)}_{f.user_id}",
-               transform=Transform(translation=V3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
-                                   rotation=Q(x=0.0, y=0.0, z=0.0, w=1.0)))
-            for j, p in zip(JOINTS, f.positions, strict=True)
-        ])  # fmt: skip
+        return (Header(seq=0, stamp=stamp, frame_id=camera_frame) if fmt == "ros1"
+                else Header(stamp=stamp, frame_id=camera_frame))  # fmt: skip
+
+    def messages(f: SkeletonFrame):
+        ns = round(f.stamp * 1e9)
+        tfs = [TS(header=header(ns + (1000 * k if per_joint else 0)),
+                  child_frame_id=f"{mirror_name(j)}_{f.user_id}",
+                  transform=Transform(translation=V3(x=float(p[0]), y=float(p[1]),
+                                                     z=float(p[2])),
+                                      rotation=Q(x=0.0, y=0.0, z=0.0, w=1.0)))
+               for k, (j, p) in enumerate(zip(JOINTS, f.positions, strict=True))]  # fmt: skip
+        if not per_joint:
+            return [(ns, TF(transforms=tfs))]
+        return [(ns + 1000 * k, TF(transforms=[t])) for k, t in enumerate(tfs)]
 
     msgtype = "tf2_msgs/msg/TFMessage"
     if fmt == "ros1":
@@ -87,8 +84,8 @@ def write_tf_bag(path: str | Path, frames: Iterable[SkeletonFrame], fmt: str = "
         with Writer(path) as w:
             conn = w.add_connection(topic, msgtype, typestore=store)
             for f in frames:
-                ns, msg = message(f)
-                w.write(conn, ns, store.serialize_ros1(msg, msgtype))
+                for ns, msg in messages(f):
+                    w.write(conn, ns, store.serialize_ros1(msg, msgtype))
     else:
         from rosbags.rosbag2 import StoragePlugin, Writer
 
@@ -99,47 +96,43 @@ def write_tf_bag(path: str | Path, frames: Iterable[SkeletonFrame], fmt: str = "
         with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as w:
             conn = w.add_connection(topic, msgtype, typestore=store)
             for f in frames:
-                ns, msg = message(f)
-                w.write(conn, ns, store.serialize_cdr(msg, msgtype))
+                for ns, msg in messages(f):
+                    w.write(conn, ns, store.serialize_cdr(msg, msgtype))
     return path
 
 
 def read_tf_bag(path: str | Path, camera_frame: str = "openni_depth_frame",
-                topic: str = "/tf") -> list[SkeletonFrame]:  # fmt: skip
+                topic: str = "/tf", mirrored: bool = True) -> list[SkeletonFrame]:  # fmt: skip
     """openni_tracker's skeletons from a bag (ROS 1 ``.bag`` or a ROS 2 bag directory),
-    un-mirrored, in time order. Transforms under other parents are ignored; a user whose
-    joints at one stamp are incomplete or not finite is skipped with a warning."""
+    un-mirrored (unless ``mirrored`` is False), in time order.
+
+    Joints are grouped into skeletons by :class:`~gesturebot.sensing.openni.OpenNIAssembler`:
+    one ``TFMessage`` per joint with its own stamp (what openni_tracker publishes) and one
+    message holding a whole skeleton (what :func:`write_tf_bag` writes) both work.
+    Transforms under other parents are ignored; incomplete or non-finite skeletons are
+    skipped, with one warning that counts them.
+    """
     try:
         from rosbags.highlevel import AnyReader
     except ImportError as exc:  # pragma: no cover
         raise ImportError("ROS bags need the rosbags package: pip install rosbags") from exc
     path = Path(path)
-    groups: dict[tuple[int, int], dict[str, np.ndarray]] = defaultdict(dict)
+    assembler = OpenNIAssembler(camera_frame=camera_frame, mirrored=mirrored)
+    frames: list[SkeletonFrame] = []
     store = _typestore("ros1" if path.is_file() else "mcap")
     with AnyReader([path], default_typestore=store) as reader:
         conns = [c for c in reader.connections if c.topic == topic]
         for conn, _, raw in reader.messages(connections=conns):
             msg = reader.deserialize(raw, conn.msgtype)
             for tf in msg.transforms:
-                if tf.header.frame_id.lstrip("/") != camera_frame:
-                    continue
-                m = _CHILD.match(tf.child_frame_id.lstrip("/"))
-                if not m or mirror_name(m["joint"]) not in JOINT_INDEX:
-                    continue
                 st = tf.header.stamp
-                ns = st.sec * 1_000_000_000 + st.nanosec
                 t = tf.transform.translation
-                groups[(ns, int(m["user"]))][mirror_name(m["joint"])] = np.array([t.x, t.y, t.z])
-    frames = []
-    for (ns, user), joints in sorted(groups.items()):
-        if len(joints) != len(JOINTS):
-            missing = sorted(set(JOINTS) - set(joints))
-            warnings.warn(f"{path}: user {user} at {ns / 1e9:.6f} s lacks {missing}; skipped",
-                          stacklevel=2)  # fmt: skip
-            continue
-        pos = np.stack([joints[j] for j in JOINTS])
-        if not np.all(np.isfinite(pos)):
-            warnings.warn(f"{path}: user {user} at {ns / 1e9:.6f} s has NaN; skipped", stacklevel=2)
-            continue
-        frames.append(SkeletonFrame(ns / 1e9, user, pos, np.ones(len(JOINTS))))
+                f = assembler.add(st.sec + st.nanosec * 1e-9, tf.header.frame_id,
+                                  tf.child_frame_id, (t.x, t.y, t.z))  # fmt: skip
+                if f is not None:
+                    frames.append(f)
+    if assembler.dropped:
+        warnings.warn(f"{path}: {assembler.dropped} incomplete or non-finite skeletons skipped",
+                      stacklevel=2)  # fmt: skip
+    frames.sort(key=lambda f: (f.stamp, f.user_id))
     return frames

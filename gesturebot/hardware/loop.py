@@ -1,0 +1,307 @@
+"""The robot's loop without ROS: skeleton frames in, base commands out.
+
+:class:`LiveLoop` is what the ROS node (:mod:`gesturebot.hardware.ros1`) and
+``gesturebot replay`` run, tick by tick: it hands every frame to the
+:class:`~gesturebot.interaction.InteractionController` (the same controller, recogniser and
+behaviours as in simulation), notices users the tracker stopped reporting, steps the
+running behaviour at the control rate, and stops the base when it must:
+
+* **watchdog** — while a behaviour runs, if the user who commanded it has not been seen
+  for ``watchdog`` s (or no skeleton at all has arrived for that long), the behaviour is
+  cancelled and the base halted at once (event ``behaviour_cancelled`` with the reason);
+* **odometry lost** — a behaviour is closed-loop on odometry; without it, it is cancelled;
+* **faults** — anything raised by the base, a behaviour or the recogniser (a full disk
+  under the gesture library, say) becomes an ``error`` event and a halt, never a crash.
+
+:class:`CommandedBase` is a :class:`~gesturebot.interaction.BaseDriver` for bases driven by
+velocity messages: it ramps toward the last command at the acceleration limits, sends each
+step through a callable (the ROS node's ``Twist`` publisher), stops by itself when commands
+stop coming (``command_timeout``), and dead-reckons odometry when the base reports none.
+
+Times are seconds on the caller's clock (``now``); liveness is measured on arrival (the
+``now`` at which a frame was handed in), not on the tracker's stamps, so a tracker whose
+clock is skewed against the robot's is not taken for a lost one. numpy only.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import TextIO
+
+from ..interaction.base import BaseDriver, DriveLimits, Odometry, VelocityLimiter
+from ..interaction.behaviours import BEHAVIOURS, Behaviour, make
+from ..interaction.controller import ControllerConfig, Event, InteractionController
+from ..sensing.skeleton import SkeletonFrame
+
+__all__ = ["CommandedBase", "LiveLoop", "LoopConfig"]
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Timings in seconds.
+
+    ``control_period``: behaviours are stepped this often (10 Hz, as in simulation).
+    ``lose_after``: a user the tracker has not reported for this long is lost.
+    ``watchdog``: a running behaviour is cancelled when its user (or every skeleton) has
+    been unseen this long. ``watch_user``: False lets behaviours finish without seeing the
+    user (behaviours that turn the camera away from them, on open floor); the command
+    timeout, the odometry check, faults and shutdown still stop the base.
+    """
+
+    control_period: float = 0.1
+    lose_after: float = 0.5
+    watchdog: float = 0.5
+    watch_user: bool = True
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+
+    def __post_init__(self) -> None:
+        for name in ("control_period", "lose_after", "watchdog"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(f"LoopConfig.{name} must be a positive number of seconds, "
+                                 f"got {value!r}")  # fmt: skip
+
+
+class CommandedBase(BaseDriver):
+    """A base driven by velocity messages (a ROS ``Twist`` topic, or nothing at all).
+
+    Parameters
+    ----------
+    send : callable (v, omega) -> None
+        Sends one velocity (m/s, rad/s); called by :meth:`update` at the caller's rate
+        while the base moves, then for ``linger`` s of zeros so the base hears the stop,
+        then no more (other inputs of a velocity multiplexer are not blocked).
+    clock : callable () -> float
+        Seconds.
+    limits : DriveLimits
+        Commands are clamped to the speeds and ramped at the accelerations.
+    odometry_source : callable () -> Odometry | None, optional
+        The base's own odometry (None: none fresh). Without a source, odometry is
+        dead-reckoned from the velocities sent (open loop: for replays and tests).
+    command_timeout : float
+        Seconds: a command not renewed for this long decays to a stop (a stalled caller
+        never leaves the base running).
+    linger : float
+        Seconds of zeros sent after the base has stopped.
+    max_step : float
+        Seconds: the longest interval one :meth:`update` ramps over. After a late update
+        the velocity changes by at most ``max_step`` × the acceleration limit — slower
+        than allowed, never faster.
+    """
+
+    def __init__(self, send: Callable[[float, float], None], clock: Callable[[], float],
+                 limits: DriveLimits | None = None,
+                 odometry_source: Callable[[], Odometry | None] | None = None,
+                 command_timeout: float = 0.5, linger: float = 0.3,
+                 max_step: float = 0.1) -> None:  # fmt: skip
+        self.limits = limits or DriveLimits()
+        self._send = send
+        self._clock = clock
+        self._source = odometry_source
+        self._limiter = VelocityLimiter(self.limits)
+        self.command_timeout = float(command_timeout)
+        self.linger = float(linger)
+        self.max_step = float(max_step)
+        self._target = (0.0, 0.0)
+        self._commanded_at = -math.inf
+        self._last_update: float | None = None
+        self._zeros_until = -math.inf
+        self._pose = (0.0, 0.0, 0.0)
+        self.timeouts = 0  # commands that decayed because nobody renewed them
+        self.sent: list[tuple[float, float, float]] | None = None  # (t, v, ω) if recording
+
+    # -- BaseDriver ------------------------------------------------------------------------
+    def command(self, v: float, omega: float) -> None:
+        self._target = self._limiter.target(v, omega)
+        self._commanded_at = self._clock()
+
+    def halt(self) -> None:
+        """Stop now: zero is sent at once, without the deceleration ramp (a safety stop;
+        the base's own controller brakes)."""
+        now = self._clock()
+        self._target = (0.0, 0.0)
+        self._limiter.v = self._limiter.omega = 0.0
+        self._emit(now, 0.0, 0.0)
+        self._zeros_until = now + self.linger
+
+    def odometry(self) -> Odometry:
+        if self._source is not None:
+            odom = self._source()
+            if odom is None:
+                raise RuntimeError("no odometry from the base")
+            return odom
+        x, y, th = self._pose
+        return Odometry(self._clock(), x, y, th, self._limiter.v, self._limiter.omega)
+
+    def has_odometry(self) -> bool:
+        """Whether :meth:`odometry` can answer now."""
+        return self._source is None or self._source() is not None
+
+    # -- the caller's tick -----------------------------------------------------------------
+    @property
+    def moving(self) -> bool:
+        """Whether a velocity other than zero is commanded or still being ramped down."""
+        return self._target != (0.0, 0.0) or self._limiter.v != 0.0 or self._limiter.omega != 0.0
+
+    def update(self, now: float | None = None) -> None:
+        """Advance the ramp to ``now`` and send the velocity (call at 10–50 Hz)."""
+        now = self._clock() if now is None else now
+        dt = (
+            0.0
+            if self._last_update is None
+            else min(max(now - self._last_update, 0.0), self.max_step)
+        )
+        self._last_update = now
+        if self._target != (0.0, 0.0) and now - self._commanded_at > self.command_timeout:
+            self._target = (0.0, 0.0)
+            self.timeouts += 1
+        was_moving = self._limiter.v != 0.0 or self._limiter.omega != 0.0
+        v, w = self._limiter.step(*self._target, dt)
+        if abs(v) < 1e-9 and abs(w) < 1e-9 and self._target == (0.0, 0.0):
+            v = w = self._limiter.v = self._limiter.omega = 0.0
+        x, y, th = self._pose  # dead reckoning (midpoint heading)
+        mid = th + 0.5 * w * dt
+        self._pose = (x + v * dt * math.cos(mid), y + v * dt * math.sin(mid),
+                      math.atan2(math.sin(th + w * dt), math.cos(th + w * dt)))  # fmt: skip
+        if v != 0.0 or w != 0.0:
+            self._emit(now, v, w)
+            self._zeros_until = now + self.linger
+        elif was_moving or now <= self._zeros_until:
+            if was_moving:
+                self._zeros_until = now + self.linger
+            self._emit(now, 0.0, 0.0)
+
+    def _emit(self, now: float, v: float, w: float) -> None:
+        if self.sent is not None:
+            self.sent.append((now, v, w))
+        self._send(v, w)
+
+
+class LiveLoop:
+    """The interaction loop on a real (or replayed) robot.
+
+    ``recognizer``: a :class:`~gesturebot.recognition.Recognizer` (bound to a library on
+    disk, usually); ``driver``: the base (a :class:`CommandedBase`, or any
+    :class:`~gesturebot.interaction.BaseDriver`; ``update(now)`` and ``halt()`` are called
+    when it has them); ``ask(options)``: who names the behaviour of a taught gesture;
+    ``behaviours``: the names offered (default: every registered behaviour);
+    ``on_event``: called with each event (the ROS node publishes them); ``log``: a text
+    file receiving each event as a JSON line.
+    """
+
+    def __init__(self, recognizer, driver: BaseDriver, ask: Callable[[list[str]], str | None],
+                 behaviours: Sequence[str] | None = None, config: LoopConfig | None = None,
+                 on_event: Callable[[Event], None] | None = None,
+                 log: TextIO | None = None) -> None:  # fmt: skip
+        self.config = config or LoopConfig()
+        self.driver = driver
+        self.controller = InteractionController(
+            recognizer, list(behaviours) if behaviours is not None else list(BEHAVIOURS), ask,
+            self.config.controller, log,
+        )  # fmt: skip
+        self.on_event = on_event
+        self.behaviour: Behaviour | None = None
+        self.label: str | None = None
+        self._next_control = 0.0
+        self._seen: dict[int, float] = {}  # user id -> arrival time of the latest frame
+        self._last_frame = -math.inf
+        self.frames = 0
+
+    @property
+    def recognizer(self):
+        return self.controller.recognizer
+
+    def step(self, now: float, frames: Sequence[SkeletonFrame] = ()) -> list[Event]:
+        """One tick at time ``now`` (s) with the frames that arrived since the last tick."""
+        events: list[Event] = []
+        for f in frames:
+            self._seen[f.user_id] = now
+            self._last_frame = now
+            self.frames += 1
+            events += self._guard(now, lambda f=f: self.controller.feed(f))
+        lose = self.config.lose_after
+        for uid in [u for u, t in self._seen.items() if now - t > lose]:
+            del self._seen[uid]
+            events += self._guard(now, lambda uid=uid: self.controller.user_lost(now, uid))
+        events += self._guard(now, lambda: self.controller.tick(now))
+        for e in events:
+            if e.kind == "behaviour_started":
+                events += self._start(now, e.label)
+        events += self._control(now)
+        update = getattr(self.driver, "update", None)
+        if update is not None:
+            events += self._guard(now, lambda: update(now) or [])
+        for e in events:
+            if self.on_event is not None:
+                self.on_event(e)
+        return events
+
+    def shutdown(self, now: float) -> list[Event]:
+        """Stop the base and end what is going on (the node is shutting down)."""
+        events = self._cancel(now, "shutdown") if self.behaviour is not None else []
+        self._halt()
+        for e in events:
+            if self.on_event is not None:
+                self.on_event(e)
+        return events
+
+    # -- internals -------------------------------------------------------------------------
+    def _guard(self, now: float, fn: Callable[[], list[Event]]) -> list[Event]:
+        try:
+            return fn()
+        except Exception as exc:  # the loop's boundary: report, stop safely, go on
+            self._halt()
+            self.behaviour = None
+            return self.controller.error(now, f"{type(exc).__name__}: {exc}")
+
+    def _halt(self) -> None:
+        halt = getattr(self.driver, "halt", None)
+        with contextlib.suppress(Exception):  # a base that cannot even stop: nothing better
+            (halt or self.driver.stop)()
+
+    def _start(self, now: float, label: str | None) -> list[Event]:
+        has = getattr(self.driver, "has_odometry", None)
+        if has is not None and not has():
+            return self.controller.behaviour_cancelled(now, str(label), "no odometry from the base")
+        try:
+            self.behaviour = make(str(label))
+        except KeyError as exc:
+            return self.controller.behaviour_cancelled(now, str(label), str(exc))
+        self.label = label
+        self._next_control = now
+        return []
+
+    def _cancel(self, now: float, reason: str) -> list[Event]:
+        label = self.label or ""
+        self.behaviour = None
+        self._halt()
+        return self.controller.behaviour_cancelled(now, label, reason)
+
+    def _control(self, now: float) -> list[Event]:
+        if self.behaviour is None:
+            return []
+        cfg = self.config
+        if cfg.watch_user:
+            user = self.controller.user
+            if now - self._last_frame > cfg.watchdog:
+                return self._cancel(now, f"no skeleton for {cfg.watchdog:g} s")
+            if user is not None and now - self._seen.get(user, -math.inf) > cfg.watchdog:
+                return self._cancel(now, f"user {user} lost")
+        has = getattr(self.driver, "has_odometry", None)
+        if has is not None and not has():
+            return self._cancel(now, "odometry lost")
+        if now + 1e-9 < self._next_control:
+            return []
+        self._next_control = max(self._next_control + cfg.control_period, now)
+        label = self.label or ""
+        try:
+            going = self.behaviour.step(self.driver)
+        except Exception as exc:
+            return self._cancel(now, f"{type(exc).__name__}: {exc}")
+        if going:
+            return []
+        self.behaviour = None
+        return self.controller.behaviour_finished(now, label)

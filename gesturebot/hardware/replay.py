@@ -1,0 +1,135 @@
+"""``gesturebot replay BAG``: a recorded bag through the full loop, without ROS.
+
+Reads openni_tracker's ``/tf`` from a ROS 1 ``.bag`` (or a ROS 2 bag directory) with the
+pure-Python ``rosbags`` library, and runs the frames through
+:class:`~gesturebot.hardware.loop.LiveLoop` — the controller, recogniser and behaviours of
+the robot — on a dead-reckoned :class:`~gesturebot.hardware.loop.CommandedBase`, on the
+bag's clock and faster than real time. Behaviours of taught gestures are answered, in
+order, from ``--answer`` options, else from the ``labelled`` events the node recorded in
+the bag (``/gesturebot/events``), else at the console when there is one.
+
+The library given with ``--library`` is read, never written: the replay learns in memory.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import TextIO
+
+from ..interaction.controller import Event, ask_console
+from ..sensing.rosbag import read_tf_bag
+from .loop import CommandedBase, LiveLoop, LoopConfig
+
+__all__ = ["recorded_answers", "replay_bag"]
+
+
+def recorded_answers(path: str | Path, topic: str = "/gesturebot/events") -> list[str]:
+    """The labels of the ``labelled`` events a node recorded in the bag, in order."""
+    from rosbags.highlevel import AnyReader
+
+    from ..sensing.rosbag import _typestore
+
+    path = Path(path)
+    out = []
+    with AnyReader([path], default_typestore=_typestore("ros1" if path.is_file() else "mcap")
+                   ) as reader:  # fmt: skip
+        conns = [c for c in reader.connections if c.topic == topic]
+        for conn, _, raw in reader.messages(connections=conns):
+            try:
+                event = json.loads(reader.deserialize(raw, conn.msgtype).data)
+            except (ValueError, AttributeError):
+                continue
+            if event.get("kind") == "labelled" and event.get("label"):
+                out.append(str(event["label"]))
+    return out
+
+
+def replay_bag(path: str | Path, library: str | Path | None = None,
+               answers: list[str] | None = None, camera_frame: str = "openni_depth_frame",
+               topic: str = "/tf", rate: float = 30.0, config: LoopConfig | None = None,
+               out: TextIO | None = None,
+               ask: Callable[[list[str]], str | None] | None = None) -> dict:  # fmt: skip
+    """Replay the bag at ``path``; returns the events, the velocities sent and a summary.
+
+    ``answers``: behaviours for the taught gestures, in order (None: those recorded in the
+    bag; when they run out, ``ask`` or — at a terminal — the console).
+    """
+    from ..recognition import Recognizer
+    from ..recognition.library import GestureLibrary
+
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no bag at {path}")
+    frames = read_tf_bag(path, camera_frame=camera_frame, topic=topic)
+    if not frames:
+        raise ValueError(f"{path}: no openni_tracker skeletons on {topic} under {camera_frame}")
+    if library is not None:
+        with GestureLibrary.open(library, readonly=True) as lib:
+            recognizer = lib.load()
+    else:
+        recognizer = Recognizer()
+    pending = list(answers) if answers is not None else recorded_answers(path)
+    fallback = ask or (ask_console if sys.stdin.isatty() else (lambda options: None))
+
+    def answer(options: list[str]) -> str | None:
+        return pending.pop(0) if pending else fallback(options)
+
+    clock = [frames[0].stamp]
+    driver = CommandedBase(lambda v, w: None, lambda: clock[0])
+    driver.sent = []
+    loop = LiveLoop(recognizer, driver, answer, config=config)
+    say = (lambda text: print(text, file=out, flush=True)) if out is not None else (lambda t: None)
+    events: list[Event] = []
+    t0, end = frames[0].stamp, frames[-1].stamp
+    i, k = 0, 0
+    while True:
+        now = t0 + k / rate
+        clock[0] = now
+        batch = []
+        while i < len(frames) and frames[i].stamp <= now + 1e-9:
+            batch.append(frames[i])
+            i += 1
+        for e in loop.step(now, batch):
+            events.append(e)
+            fields = (("label", e.label), ("cost", e.cost), ("reason", e.reason))
+            detail = " ".join(f"{key}={val:.3f}" if isinstance(val, float) else f"{key}={val}"
+                              for key, val in fields if val is not None)  # fmt: skip
+            say(f"  {now - t0:8.2f} s  {e.kind:<20} {detail}")
+        k += 1
+        if now > end and loop.behaviour is None and loop.controller.state == "waiting":
+            break
+        if now > end + 60.0:  # a behaviour cannot outlast the watchdog: never reached
+            break
+    events += loop.shutdown(clock[0])
+    kinds: dict[str, int] = {}
+    for e in events:
+        kinds[e.kind] = kinds.get(e.kind, 0) + 1
+    summary = {"frames": len(frames), "users": sorted({f.user_id for f in frames}),
+               "seconds": end - t0, "events": kinds,
+               "gestures": list(recognizer.gestures),
+               "velocities_sent": len(driver.sent)}  # fmt: skip
+    say(f"{len(frames)} frames of users {summary['users']} over {summary['seconds']:.1f} s; "
+        + ", ".join(f"{v} {k}" for k, v in sorted(kinds.items())))  # fmt: skip
+    return {"events": events, "sent": driver.sent, "summary": summary}
+
+
+def main_replay(args) -> int:
+    """CLI glue: ``gesturebot replay BAG``."""
+    result = replay_bag(args.bag, library=args.library, answers=args.answer,
+                        camera_frame=args.camera_frame, topic=args.topic,
+                        out=None if args.quiet else sys.stdout)  # fmt: skip
+    if args.events:
+        with open(args.events, "w") as fh:
+            for e in result["events"]:
+                fh.write(e.to_json() + "\n")
+    if args.twists:
+        with open(args.twists, "w") as fh:
+            fh.write("time_s,v_m_s,omega_rad_s\n")
+            for t, v, w in result["sent"]:
+                fh.write(f"{t:.4f},{v:.5f},{w:.5f}\n")
+    if args.json:
+        print(json.dumps(result["summary"], indent=2))
+    return 0

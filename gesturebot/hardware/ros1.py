@@ -1,0 +1,489 @@
+"""The ROS 1 node: openni_tracker's ``/tf`` in, ``geometry_msgs/Twist`` out.
+
+Thin on purpose: it turns ROS messages into :class:`~gesturebot.sensing.SkeletonFrame`
+values (through :class:`~gesturebot.sensing.openni.OpenNIAssembler`) and the base's
+commands into ``Twist`` messages (through :class:`~gesturebot.hardware.loop.CommandedBase`);
+everything between is :class:`~gesturebot.hardware.loop.LiveLoop` — the controller,
+recogniser and behaviours that run in simulation.
+
+Topics (names relative to the node, ``gesturebot`` by default):
+
+======================  =========================  ====================================
+``/tf``, ``/tf_static``  tf2_msgs/TFMessage (in)    openni_tracker's joints; the camera
+                                                    chain if joints hang under another
+                                                    frame
+``/odom``                nav_msgs/Odometry (in)     the base's odometry (``--odom-topic``;
+                                                    empty: dead reckoning)
+``/cmd_vel_mux/input/    geometry_msgs/Twist (out)  velocity commands (``--cmd-topic``;
+navi``                                              ``/cmd_vel`` for most bases)
+``~events``              std_msgs/String (out)      every event as a JSON object
+``~question``            std_msgs/String (out,      ``{"options": [...]}`` when a taught
+                         latched)                   gesture needs its behaviour
+``~answer``              std_msgs/String (in)       the answer: a behaviour's name or
+                                                    number; ``0`` or empty discards
+======================  =========================  ====================================
+
+Safety: the base is halted when a behaviour's user is lost or no skeleton arrives for
+``watchdog`` s (:class:`~gesturebot.hardware.loop.LoopConfig`), when the node's loop stalls
+for ``stall_timeout`` s (a timer thread sends a zero ``Twist``), when odometry stops, and on
+shutdown (``rospy.on_shutdown``). Needs Debian's (or ROS's) rospy, tf2_ros, geometry_msgs,
+std_msgs, tf2_msgs and nav_msgs; see docs/hardware.md for making the ``.venv`` see them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import queue
+import sys
+import threading
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..interaction.base import DriveLimits, Odometry
+from ..interaction.controller import Event, ask_console
+from ..sensing.openni import OpenNIAssembler, TfError, parse_child, parse_tf_message
+from .loop import CommandedBase, LiveLoop, LoopConfig
+
+__all__ = ["ROS_MODULES", "NodeConfig", "RosNode", "missing_ros", "publish_take"]
+
+#: What the node imports; :func:`missing_ros` says which of them cannot be imported.
+ROS_MODULES = ("rospy", "tf2_ros", "geometry_msgs.msg", "std_msgs.msg", "tf2_msgs.msg",
+               "nav_msgs.msg")  # fmt: skip
+
+
+def missing_ros() -> str | None:
+    """None when the ROS 1 Python packages import; otherwise why not, and what to do."""
+    import importlib
+
+    missing, first = [], ""
+    for name in ROS_MODULES:
+        try:
+            importlib.import_module(name)
+        except Exception as exc:  # ImportError, or a broken ROS install
+            missing.append(name)
+            first = first or f"{type(exc).__name__}: {exc}"
+    if not missing:
+        return None
+    return (f"ROS 1 Python packages not importable: {', '.join(missing)} ({first}). "
+            "On Debian 12: "
+            "`./run ros-setup` (apt-get install ros-core python3-rospy python3-tf2-ros "
+            "python3-geometry-msgs python3-nav-msgs, then lets .venv see them); see "
+            "docs/hardware.md")  # fmt: skip
+
+
+@dataclass
+class NodeConfig:
+    """The node's settings (CLI flags of ``gesturebot live --ros``, or ``~private``
+    parameters of the same names with ``_`` for ``-``)."""
+
+    library: Path
+    camera_frame: str = "openni_depth_frame"
+    mirrored: bool = True
+    cmd_topic: str = "/cmd_vel_mux/input/navi"
+    odom_topic: str = "/odom"
+    idle_rate: float = 10.0  # Hz: ticks when no skeleton arrives (they tick the loop)
+    ask: str = "console"  # "console" or "topic"
+    answer_timeout: float = 60.0
+    stall_timeout: float = 0.5
+    record: Path | None = None
+    events_log: Path | None = None
+    behaviours: list[str] | None = None
+    limits: DriveLimits = field(default_factory=DriveLimits)
+    loop: LoopConfig = field(default_factory=LoopConfig)
+
+    def __post_init__(self) -> None:
+        if self.ask not in ("console", "topic"):
+            raise ValueError(f"ask must be 'console' or 'topic', got {self.ask!r}")
+        if not (math.isfinite(self.idle_rate) and 2.0 <= self.idle_rate <= 100.0):
+            raise ValueError(f"idle_rate must be 2–100 Hz, got {self.idle_rate!r}")
+        for name in ("answer_timeout", "stall_timeout"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a positive number of seconds, got {v!r}")
+
+
+def _rotate(q: tuple[float, float, float, float], p: np.ndarray) -> np.ndarray:
+    """Point p (3,) rotated by the unit quaternion q = (x, y, z, w)."""
+    x, y, z, w = q
+    u = np.array([x, y, z])
+    return p + 2.0 * np.cross(u, np.cross(u, p) + w * p)
+
+
+class RosNode:
+    """The running node (``rospy.init_node`` must have been called)."""
+
+    def __init__(self, config: NodeConfig) -> None:
+        import rospy
+        import tf2_ros
+        from geometry_msgs.msg import TransformStamped, Twist
+        from nav_msgs.msg import Odometry as OdometryMsg
+        from std_msgs.msg import String
+        from tf2_msgs.msg import TFMessage
+
+        from ..recognition import Recognizer
+
+        self.rospy, self._Twist, self._String = rospy, Twist, String
+        self._TransformStamped, self._TFMessage = TransformStamped, TFMessage
+        self.malformed = 0  # /tf messages that could not be parsed
+        self.config = c = config
+        self._lock = threading.Lock()  # the bag's queue
+        self._tick_lock = threading.Lock()  # one tick at a time (tf thread or idle timer)
+        self._tick_started = 0.0
+        self._discard_until = -math.inf  # frames stamped earlier are stale (see tick)
+        self.assembler = OpenNIAssembler(camera_frame=c.camera_frame, mirrored=c.mirrored)
+        self.buffer = tf2_ros.Buffer(cache_time=rospy.Duration(10.0))
+        self._answers: queue.Queue[str] = queue.Queue()
+        self._odom: tuple[float, Odometry] | None = None
+        self._odom_origin: tuple[float, float, float] | None = None
+        self._last_tick = rospy.get_time()
+        self._stalled = False
+        self._asked = False
+        self._in_ask = False
+        self._bag = None
+        self._bag_queue: deque = deque()
+        if c.record is not None:
+            import rosbag
+
+            c.record.parent.mkdir(parents=True, exist_ok=True)
+            self._bag = rosbag.Bag(str(c.record), "w")
+        self._events_log = open(c.events_log, "a") if c.events_log else None  # noqa: SIM115
+
+        self.recognizer = Recognizer.open(c.library)
+        from ..recognition.engine import warm_up
+
+        warm_up()  # load the DTW kernels now, not in the tick that first recognises
+        self.cmd_pub = rospy.Publisher(c.cmd_topic, Twist, queue_size=5)
+        self.events_pub = rospy.Publisher("~events", String, queue_size=100)
+        self.question_pub = rospy.Publisher("~question", String, queue_size=1, latch=True)
+        self.driver = CommandedBase(self._send, rospy.get_time, c.limits,
+                                    self._odometry if c.odom_topic else None)  # fmt: skip
+        ask = ask_console if c.ask == "console" else self._ask_topic
+        self.loop = LiveLoop(self.recognizer, self.driver, self._asking(ask), c.behaviours,
+                             c.loop, on_event=self._publish_event)  # fmt: skip
+        self._subs = [
+            # raw bytes, parsed by parse_tf_message: 450 messages/s per tracked user
+            rospy.Subscriber("/tf", rospy.AnyMsg, self._on_tf, queue_size=200),
+            rospy.Subscriber("/tf_static", TFMessage, self._on_tf_static, queue_size=50),
+            rospy.Subscriber("~answer", String, self._on_answer, queue_size=10),
+        ]
+        if c.odom_topic:
+            self._subs.append(rospy.Subscriber(c.odom_topic, OdometryMsg, self._on_odom,
+                                               queue_size=5))  # fmt: skip
+        self._timer = rospy.Timer(rospy.Duration(1.0 / c.idle_rate), self._on_timer)
+        rospy.on_shutdown(self._on_shutdown)
+        self._shut = False
+        self.slow_ticks = 0  # ticks that took over two periods (logged)
+
+    # -- callbacks (rospy's threads) -------------------------------------------------------
+    def _on_tf(self, msg) -> None:
+        buf = msg._buff
+        try:
+            transforms = parse_tf_message(buf)
+        except TfError:
+            self.malformed += 1
+            return
+        frames = []
+        camera, add = self.config.camera_frame, self.assembler.add
+        for stamp, parent, child, xyz, rot in transforms:
+            parent = parent.lstrip("/")
+            if parent == camera:
+                f = add(stamp, parent, child, xyz)
+            elif parse_child(child, self.config.mirrored) is not None:
+                f = self._via_buffer(stamp, parent, child, xyz)  # a joint under another frame
+            else:
+                self._set_transform(stamp, parent, child, xyz, rot)  # the camera's chain
+                continue
+            if f is not None:
+                frames.append(f)
+        if frames:
+            self.tick(frames)
+        if self._bag is not None:
+            with self._lock:
+                self._bag_queue.append(("/tf", ("tf2_msgs/TFMessage", bytes(buf),
+                                                self._TFMessage._md5sum, None, self._TFMessage),
+                                        self.rospy.Time.now(), True))  # fmt: skip
+
+    def _set_transform(self, stamp, parent, child, xyz, rot) -> None:
+        t = self._TransformStamped()
+        t.header.stamp = self.rospy.Time.from_sec(stamp)
+        t.header.frame_id, t.child_frame_id = parent, child
+        tr, q = t.transform.translation, t.transform.rotation
+        tr.x, tr.y, tr.z = xyz
+        q.x, q.y, q.z, q.w = rot
+        try:
+            self.buffer.set_transform(t, "gesturebot")
+        except Exception:
+            self.malformed += 1
+
+    def _via_buffer(self, stamp: float, parent: str, child: str, xyz):
+        try:
+            cam = self.buffer.lookup_transform(self.config.camera_frame, parent,
+                                               self.rospy.Time(0))  # fmt: skip
+        except Exception:
+            self.assembler.ignored += 1
+            return None
+        r, t = cam.transform.rotation, cam.transform.translation
+        p = _rotate((r.x, r.y, r.z, r.w), np.array(xyz, dtype=float)) + np.array([t.x, t.y, t.z])
+        return self.assembler.add(stamp, self.config.camera_frame, child, p)
+
+    def _on_tf_static(self, msg) -> None:
+        for tf in msg.transforms:
+            self.buffer.set_transform_static(tf, "gesturebot")
+        with self._lock:
+            if self._bag is not None:
+                self._bag_queue.append(("/tf_static", msg, self.rospy.Time.now(), False))
+
+    def _on_answer(self, msg) -> None:
+        self._answers.put(msg.data)
+
+    def _on_odom(self, msg) -> None:
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+        if not all(math.isfinite(v) for v in (p.x, p.y, yaw, msg.twist.twist.linear.x,
+                                               msg.twist.twist.angular.z)):  # fmt: skip
+            return  # a broken message: ignored (odometry goes stale, behaviours stop)
+        odom = Odometry(msg.header.stamp.to_sec(), p.x, p.y, yaw, msg.twist.twist.linear.x,
+                        msg.twist.twist.angular.z)  # fmt: skip
+        self._odom = (self.rospy.get_time(), odom)
+
+    def _odometry(self) -> Odometry | None:
+        got = self._odom
+        if got is None or self.rospy.get_time() - got[0] > 1.0:
+            return None  # none yet, or stale
+        return got[1]
+
+    def _on_timer(self, _event) -> None:
+        """Timer thread, ``idle_rate`` Hz: tick when no skeleton has (the watchdog and the
+        base's ramp need time to pass); if a tick has been running for ``stall_timeout``
+        s while the base may move, send a zero ``Twist`` now (the tick halts the driver
+        when it ends)."""
+        if self._shut:
+            return
+        now = self.rospy.get_time()
+        if self._tick_lock.acquire(blocking=False):
+            try:
+                if now - self._last_tick >= 0.9 / self.config.idle_rate:
+                    self._tick_locked([])
+            finally:
+                self._tick_lock.release()
+        elif (now - self._tick_started > self.config.stall_timeout and not self._in_ask
+              and (self.driver.moving or self.loop.behaviour is not None)):  # fmt: skip
+            self._stalled = True
+            self.cmd_pub.publish(self._Twist())
+
+    def _on_shutdown(self) -> None:
+        if self._shut:
+            return
+        self._shut = True
+        locked = self._tick_lock.acquire(timeout=2.0)  # not while a tick waits for an answer
+        try:
+            if locked:
+                self.loop.shutdown(self.rospy.get_time())
+            for _ in range(3):
+                self.cmd_pub.publish(self._Twist())
+        finally:
+            self._flush_bag()
+            with self._lock:
+                if self._bag is not None:
+                    self._bag.close()
+                    self._bag = None
+            self.recognizer.close()
+            if self._events_log is not None:
+                self._events_log.close()
+            if locked:
+                self._tick_lock.release()
+
+    # -- outputs ---------------------------------------------------------------------------
+    def _send(self, v: float, omega: float) -> None:
+        msg = self._Twist()
+        msg.linear.x, msg.angular.z = float(v), float(omega)
+        self.cmd_pub.publish(msg)
+        if self._bag is not None:
+            with self._lock:
+                self._bag_queue.append((self.config.cmd_topic, msg, self.rospy.Time.now(), False))
+
+    def _publish_event(self, e: Event) -> None:
+        text = e.to_json()
+        self.events_pub.publish(self._String(data=text))
+        if self._events_log is not None:
+            self._events_log.write(text + "\n")
+            self._events_log.flush()
+        if self._bag is not None:
+            with self._lock:
+                topic = self.rospy.resolve_name("~events")
+                self._bag_queue.append(
+                    (topic, self._String(data=text), self.rospy.Time.now(), False)
+                )
+        fields = (("label", e.label), ("cost", e.cost), ("reason", e.reason))
+        detail = " ".join(f"{k}={v}" for k, v in fields if v is not None)
+        self.rospy.loginfo(f"gesturebot: {e.kind} {detail}".rstrip())
+
+    def _asking(self, ask):
+        def wrapped(options: list[str]) -> str | None:
+            self._in_ask = True
+            try:
+                return ask(options)
+            finally:
+                self._in_ask = False
+                self._asked = True
+
+        return wrapped
+
+    def _ask_topic(self, options: list[str]) -> str | None:
+        """The question on ``~question``; the answer from ``~answer`` (a name, a number,
+        or 0/empty to discard); None after ``answer_timeout`` s."""
+        while not self._answers.empty():  # answers given before the question don't count
+            self._answers.get_nowait()
+        self.question_pub.publish(self._String(data=json.dumps({"options": options})))
+        deadline = self.rospy.get_time() + self.config.answer_timeout
+        while not self.rospy.is_shutdown():
+            left = deadline - self.rospy.get_time()
+            if left <= 0:
+                return None
+            try:
+                answer = self._answers.get(timeout=min(left, 0.2)).strip()
+            except queue.Empty:
+                continue
+            if answer in ("", "0"):
+                return None
+            if answer in options:
+                return answer
+            if answer.isdigit() and 1 <= int(answer) <= len(options):
+                return options[int(answer) - 1]
+            self.rospy.logwarn(f"gesturebot: {answer!r} is not one of {options}; ask again")
+        return None
+
+    def _flush_bag(self) -> None:
+        with self._lock:
+            if self._bag is None:
+                self._bag_queue.clear()
+                return
+            while self._bag_queue:
+                topic, msg, t, raw = self._bag_queue.popleft()
+                self._bag.write(topic, msg, t, raw=raw)
+
+    # -- the loop ------------------------------------------------------------------------
+    def tick(self, frames=()) -> list[Event]:
+        """One step of the loop with newly assembled frames (from the /tf thread, or the
+        idle timer with none)."""
+        with self._tick_lock:
+            return self._tick_locked(list(frames))
+
+    def _tick_locked(self, frames: list) -> list[Event]:
+        now = self._tick_started = self.rospy.get_time()
+        if self._stalled:
+            self._stalled = False
+            self.driver.halt()
+        if frames and frames[0].stamp < self._discard_until:
+            frames = [f for f in frames if f.stamp >= self._discard_until]
+        events = self.loop.step(now, frames)
+        end = self.rospy.get_time()
+        if self._asked:  # the loop waited for an answer: skeletons from meanwhile are stale
+            self._asked = False
+            self._discard_until = end
+        elif end - now > 0.1:
+            self.slow_ticks += 1
+            self.rospy.logwarn(f"gesturebot: a loop tick took {end - now:.3f} s "
+                               f"({', '.join(e.kind for e in events) or 'no events'})")  # fmt: skip
+        self._last_tick = end
+        self._flush_bag()
+        return events
+
+    def spin(self) -> None:
+        """Run until ROS shuts down (ticks happen in rospy's threads)."""
+        try:
+            self.rospy.spin()
+        finally:
+            self._on_shutdown()
+
+
+def publish_take(frames, rate: float = 30.0, camera_frame: str = "openni_depth_frame",
+                 stop: threading.Event | None = None, per_joint: bool = True,
+                 counter: list[int] | None = None) -> int:  # fmt: skip
+    """Publish ``frames`` on ``/tf`` as openni_tracker does, in real time at ``rate`` Hz:
+    mirrored names, one ``TFMessage`` per joint (``per_joint``), each stamped with
+    ``rospy.Time.now()``. Returns how many frames went out (fewer if ``stop`` is set);
+    ``counter[0]`` is incremented after each. ``rospy.init_node`` must have been called."""
+    import rospy
+    from geometry_msgs.msg import TransformStamped
+    from tf2_msgs.msg import TFMessage
+
+    from ..sensing.openni import mirror_name
+    from ..sensing.skeleton import JOINTS
+
+    pub = rospy.Publisher("/tf", TFMessage, queue_size=100)
+    names = [mirror_name(j) for j in JOINTS]
+    r = rospy.Rate(rate)
+    sent = 0
+    for f in frames:
+        if (stop is not None and stop.is_set()) or rospy.is_shutdown():
+            break
+        batch = []
+        for name, p in zip(names, f.positions, strict=True):
+            t = TransformStamped()
+            t.header.stamp = rospy.Time.now()
+            t.header.frame_id = camera_frame
+            t.child_frame_id = f"{name}_{f.user_id}"
+            t.transform.translation.x, t.transform.translation.y, t.transform.translation.z = (
+                float(p[0]), float(p[1]), float(p[2]))  # fmt: skip
+            t.transform.rotation.w = 1.0
+            if per_joint:
+                pub.publish(TFMessage(transforms=[t]))
+            else:
+                batch.append(t)
+        if batch:
+            pub.publish(TFMessage(transforms=batch))
+        sent += 1
+        if counter is not None:
+            counter[0] += 1
+        r.sleep()
+    return sent
+
+
+def main_live(args) -> int:
+    """``gesturebot live --ros``: start the node and spin until shutdown."""
+    why = missing_ros()
+    if why is not None:
+        print(f"gesturebot live --ros: {why}", file=sys.stderr)
+        return 2
+    import rospy
+
+    rospy.init_node(args.node_name, argv=args.ros_args, anonymous=False)
+
+    def param(name: str, given, default):
+        return given if given is not None else rospy.get_param("~" + name, default)
+
+    loop = LoopConfig(watchdog=float(param("watchdog", args.watchdog, 0.5)),
+                      watch_user=not bool(param("no_watch_user", args.no_watch_user or None,
+                                                False)))  # fmt: skip
+    config = NodeConfig(
+        library=Path(param("library", args.library, "gestures.gbl")).expanduser(),
+        camera_frame=param("camera_frame", args.camera_frame, "openni_depth_frame"),
+        mirrored=not bool(param("not_mirrored", args.not_mirrored or None, False)),
+        cmd_topic=param("cmd_topic", args.cmd_topic, "/cmd_vel_mux/input/navi"),
+        odom_topic=param("odom_topic", args.odom_topic, "/odom"),
+        ask=param("ask", args.ask, "console" if sys.stdin.isatty() else "topic"),
+        answer_timeout=float(param("answer_timeout", args.answer_timeout, 60.0)),
+        record=Path(args.record)
+        if args.record
+        else (Path(rospy.get_param("~record")) if rospy.has_param("~record") else None),
+        events_log=Path(args.events) if args.events else None,
+        behaviours=args.behaviours.split(",") if args.behaviours else None,
+        limits=DriveLimits(
+            max_speed=float(param("max_speed", args.max_speed, 0.7)),
+            max_turn_rate=float(param("max_turn_rate", args.max_turn_rate, math.pi)),
+        ),
+        loop=loop,
+    )
+    node = RosNode(config)
+    g = node.recognizer.gestures
+    rospy.loginfo(f"gesturebot: {len(g)} gestures in {config.library} "
+                  f"({', '.join(g) or 'none yet: teach one with the T-pose'}); Twist on "
+                  f"{config.cmd_topic}; behaviours asked on the {config.ask}")  # fmt: skip
+    print("gesturebot: ready", flush=True)
+    node.spin()
+    return 0

@@ -1,0 +1,473 @@
+"""The hardware side without ROS: openni_tracker's /tf as frames, the robot's loop and its
+watchdogs, the commanded base, and replaying a bag through the loop (rosbags only)."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+
+import numpy as np
+import pytest
+
+from gesturebot.hardware.loop import CommandedBase, LiveLoop, LoopConfig
+from gesturebot.interaction.base import DriveLimits
+from gesturebot.recognition import Recognizer
+from gesturebot.sensing.openni import OpenNIAssembler, mirror_name, parse_child
+from gesturebot.sensing.rosbag import read_tf_bag, write_tf_bag
+from gesturebot.sensing.skeleton import JOINTS, SkeletonFrame
+
+GESTURE = "turn_back_and_forth"
+
+
+@pytest.fixture(scope="module")
+def take():
+    from gesturebot.sim.takes import TEACH_AND_COMMAND, protocol_take
+
+    return protocol_take(TEACH_AND_COMMAND(GESTURE, tail=9.0), seed=0)
+
+
+def _skeleton(user=1, stamp=0.0, seed=0):
+    rng = np.random.default_rng(seed)
+    return SkeletonFrame(
+        stamp, user, rng.normal(0, 0.3, (15, 3)) + np.array([3.0, 0.0, 1.0]), np.ones(15)
+    )
+
+
+# -- openni_tracker's /tf ----------------------------------------------------------------
+
+
+def _joint_messages(f: SkeletonFrame, step=1e-6, parent="openni_depth_frame"):
+    """openni_tracker's messages for one skeleton: one per joint, mirrored names."""
+    return [(f.stamp + k * step, parent, f"{mirror_name(j)}_{f.user_id}", f.positions[k])
+            for k, j in enumerate(JOINTS)]  # fmt: skip
+
+
+def test_per_joint_transforms_with_their_own_stamps_become_one_unmirrored_frame():
+    a = OpenNIAssembler()
+    f = _skeleton(user=3, stamp=10.0)
+    out = [a.add(*m) for m in _joint_messages(f)]
+    assert all(o is None for o in out[:-1])
+    frame = out[-1]
+    assert frame.user_id == 3 and frame.stamp == pytest.approx(10.0 + 14e-6)
+    np.testing.assert_array_equal(frame.positions, f.positions)  # the user's own sides
+    assert a.dropped == 0
+
+
+def test_two_users_interleaved_are_kept_apart():
+    a = OpenNIAssembler()
+    f1, f2 = _skeleton(1, 5.0, seed=1), _skeleton(2, 5.0, seed=2)
+    got = []
+    for m1, m2 in zip(_joint_messages(f1), _joint_messages(f2), strict=True):
+        got += [x for x in (a.add(*m1), a.add(*m2)) if x is not None]
+    assert [g.user_id for g in got] == [1, 2]
+    np.testing.assert_array_equal(got[0].positions, f1.positions)
+    np.testing.assert_array_equal(got[1].positions, f2.positions)
+
+
+def test_an_incomplete_skeleton_is_dropped_and_counted_never_mixed_with_the_next():
+    a = OpenNIAssembler()
+    first, second = _skeleton(1, 1.0, seed=1), _skeleton(1, 1.033, seed=2)
+    for m in _joint_messages(first)[:10]:  # five joints never come
+        assert a.add(*m) is None
+    out = [a.add(*m) for m in _joint_messages(second)]
+    assert a.dropped == 1
+    np.testing.assert_array_equal(out[-1].positions, second.positions)
+
+
+def test_a_set_spanning_too_long_is_dropped():
+    a = OpenNIAssembler(max_spread=0.02)
+    f = _skeleton()
+    msgs = _joint_messages(f, step=0.01)  # 0.14 s from the first joint to the last
+    assert all(a.add(*m) is None for m in msgs)
+    assert a.dropped >= 1
+
+
+def test_non_finite_translations_and_foreign_frames_are_refused_safely():
+    a = OpenNIAssembler()
+    f = _skeleton()
+    msgs = _joint_messages(f)
+    bad = (msgs[3][0], msgs[3][1], msgs[3][2], (math.nan, 0.0, 0.0))
+    assert a.add(*bad) is None and a.dropped == 1
+    assert a.add(0.0, "map", "torso_1", (0, 0, 0)) is None  # another parent
+    assert a.add(0.0, "openni_depth_frame", "camera_link", (0, 0, 0)) is None  # not a joint
+    assert a.ignored == 2
+    assert [a.add(*m) for m in msgs][-1] is not None  # and the next whole set comes through
+
+
+def test_joint_names_parse_and_unmirror():
+    assert parse_child("left_hand_1") == ("right_hand", 1)
+    assert parse_child("/torso_12") == ("torso", 12)
+    assert parse_child("left_hand_1", mirrored=False) == ("left_hand", 1)
+    assert parse_child("openni_depth_frame") is None
+    assert parse_child("tail_1") is None
+
+
+@pytest.mark.parametrize("per_joint", [False, True])
+def test_bags_in_either_layout_read_back_to_the_same_frames(tmp_path, per_joint):
+    frames = [_skeleton(2, 0.5 + k / 30, seed=k) for k in range(5)]
+    path = write_tf_bag(tmp_path / "t.bag", frames, per_joint=per_joint)
+    back = read_tf_bag(path)
+    assert len(back) == 5
+    for a, b in zip(back, frames, strict=True):
+        np.testing.assert_array_equal(a.positions, b.positions)
+        assert a.stamp == pytest.approx(b.stamp, abs=2e-5)
+
+
+# -- the commanded base ------------------------------------------------------------------
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def _base(**kw):
+    clock, sent = Clock(), []
+    base = CommandedBase(lambda v, w: sent.append((clock.t, v, w)), clock, **kw)
+    return base, clock, sent
+
+
+def _run(base, clock, seconds, rate=30.0, renew=None):
+    for _ in range(round(seconds * rate)):
+        clock.t += 1.0 / rate
+        if renew is not None:
+            base.command(*renew)
+        base.update(clock.t)
+
+
+def test_commands_ramp_at_the_acceleration_limits_and_respect_the_speed_limits():
+    limits = DriveLimits(max_speed=0.5, max_turn_rate=1.0, max_accel=1.0, max_turn_accel=2.0)
+    base, clock, sent = _base(limits=limits)
+    _run(base, clock, 2.0, renew=(3.0, -5.0))
+    v = np.array([s[1] for s in sent])
+    w = np.array([s[2] for s in sent])
+    assert v.max() == pytest.approx(0.5) and w.min() == pytest.approx(-1.0)
+    assert np.abs(np.diff(v)).max() <= 1.0 / 30 + 1e-12
+    assert np.abs(np.diff(w)).max() <= 2.0 / 30 + 1e-12
+    with pytest.raises(ValueError, match="finite"):
+        base.command(math.nan, 0.0)
+
+
+def test_a_command_not_renewed_decays_to_a_stop_then_the_base_goes_quiet():
+    base, clock, sent = _base(command_timeout=0.5, linger=0.3)
+    base.command(0.3, 0.0)
+    _run(base, clock, 3.0)  # nobody renews it
+    assert base.timeouts == 1 and not base.moving
+    assert sent[-1][1:] == (0.0, 0.0)
+    stopped = next(t for t, v, w in sent if t > 0.5 and v == 0.0)
+    assert stopped <= 0.5 + 0.3 / 1.0 + 0.1  # timeout, then the ramp down at 1 m/s²
+    assert sent[-1][0] <= stopped + 0.3 + 1e-9  # then a few zeros, then silence
+
+
+def test_halt_sends_zero_at_once_and_a_late_update_never_jumps():
+    base, clock, sent = _base()
+    _run(base, clock, 1.0, renew=(0.0, 1.5))
+    n = len(sent)
+    base.halt()
+    assert sent[n][1:] == (0.0, 0.0) and not base.moving
+    base.command(0.0, 1.5)
+    clock.t += 2.0  # a stalled caller: 2 s without an update
+    base.update(clock.t)
+    assert abs(sent[-1][2]) <= 2.0 * base.max_step + 1e-12
+
+
+def test_dead_reckoned_odometry_follows_the_velocities_sent():
+    base, clock, _ = _base()
+    _run(base, clock, 4.0, renew=(0.2, 0.5))
+    odom = base.odometry()
+    assert odom.v == pytest.approx(0.2) and odom.omega == pytest.approx(0.5)
+    # an arc of radius 0.4 m: the pose stays on its circle
+    assert math.hypot(odom.x, odom.y - 0.4) == pytest.approx(0.4, abs=0.01)
+
+
+# -- the loop ------------------------------------------------------------------------------
+
+
+def _play(loop, clock, frames, until=None, rate=30.0, stop_frames_at=None):
+    """Hand the frames to the loop at ``rate`` ticks per second, on their clock."""
+    events, i = [], 0
+    t = frames[0].stamp
+    end = frames[-1].stamp if until is None else until
+    while t <= end + 1e-9:
+        clock.t = t
+        batch = []
+        while i < len(frames) and frames[i].stamp <= t + 1e-9:
+            if stop_frames_at is None or frames[i].stamp < stop_frames_at:
+                batch.append(frames[i])
+            i += 1
+        events += [(t, e) for e in loop.step(t, batch)]
+        t += 1.0 / rate
+    return events
+
+
+def test_the_loop_is_taught_then_recognises_and_runs_the_behaviour(take, tmp_path):
+    clock, sent = Clock(), []
+    base = CommandedBase(lambda v, w: sent.append((clock.t, v, w)), clock)
+    with Recognizer.open(tmp_path / "lib.gbl") as rec:
+        asked = []
+        loop = LiveLoop(rec, base, ask=lambda options: asked.append(options) or GESTURE)
+        events = _play(loop, clock, take)
+        kinds = [e.kind for _, e in events]
+        assert asked and GESTURE in asked[0]
+        assert (
+            kinds.index("labelled") < kinds.index("recognised") < kinds.index("behaviour_finished")
+        )
+        assert len(rec.examples(GESTURE)) == 2  # the demonstration and the command
+    w = np.array([s[2] for s in sent])
+    assert w.max() > 1.0 and w.min() < -1.0 and sent[-1][1:] == (0.0, 0.0)
+    assert math.degrees(base.odometry().theta) == pytest.approx(0.0, abs=3.0)
+
+
+def test_the_watchdog_cancels_a_behaviour_whose_user_is_lost(take):
+    clock = Clock()
+    base = CommandedBase(lambda v, w: None, clock)
+    loop = LiveLoop(Recognizer(), base, ask=lambda options: GESTURE,
+                    config=LoopConfig(watchdog=0.5))  # fmt: skip
+    events = _play(loop, clock, take)  # find when the behaviour starts
+    started = next(t for t, e in events if e.kind == "behaviour_started")
+    clock2 = Clock()
+    base2 = CommandedBase(lambda v, w: None, clock2)
+    loop2 = LiveLoop(Recognizer(), base2, ask=lambda options: GESTURE,
+                     config=LoopConfig(watchdog=0.5))  # fmt: skip
+    lost_at = started + 1.0
+    events = _play(loop2, clock2, take, stop_frames_at=lost_at)
+    cancelled = [(t, e) for t, e in events if e.kind == "behaviour_cancelled"]
+    assert len(cancelled) == 1
+    t, e = cancelled[0]
+    assert lost_at + 0.5 - 1e-6 <= t <= lost_at + 0.5 + 2 / 30
+    assert "no skeleton" in e.reason
+    assert not base2.moving
+    assert "behaviour_finished" not in [e.kind for _, e in events]
+
+
+def test_the_watchdog_can_be_told_to_let_behaviours_finish_unseen(take):
+    clock = Clock()
+    base = CommandedBase(lambda v, w: None, clock)
+    loop = LiveLoop(Recognizer(), base, ask=lambda options: GESTURE,
+                    config=LoopConfig(watch_user=False))  # fmt: skip
+    first = _play(loop, clock, take)
+    started = next(t for t, e in first if e.kind == "behaviour_started")
+    clock2 = Clock()
+    loop2 = LiveLoop(Recognizer(), CommandedBase(lambda v, w: None, clock2),
+                     ask=lambda options: GESTURE, config=LoopConfig(watch_user=False))  # fmt: skip
+    events = _play(loop2, clock2, take, stop_frames_at=started + 0.5)
+    assert "behaviour_finished" in [e.kind for _, e in events]
+
+
+def test_a_behaviour_without_odometry_is_cancelled_not_run(take):
+    clock = Clock()
+    fresh = {"ok": True}
+    base = CommandedBase(lambda v, w: None, clock,
+                         odometry_source=lambda: None if not fresh["ok"] else
+                         CommandedBase(lambda v, w: None, clock).odometry())  # fmt: skip
+    fresh["ok"] = False
+    loop = LiveLoop(Recognizer(), base, ask=lambda options: GESTURE)
+    events = _play(loop, clock, take)
+    cancelled = [e for _, e in events if e.kind == "behaviour_cancelled"]
+    assert cancelled and cancelled[0].reason == "no odometry from the base"
+    assert not base.moving
+
+
+def test_faults_become_events_and_the_loop_goes_on(take):
+    class Broken(Recognizer):
+        def recognize(self, sequence, learn=True):
+            raise OSError("disk full")
+
+    clock = Clock()
+    base = CommandedBase(lambda v, w: None, clock)
+    loop = LiveLoop(Broken(), base, ask=lambda options: GESTURE)
+    events = _play(loop, clock, take)
+    errors = [e for _, e in events if e.kind == "error"]
+    assert len(errors) == 1 and "OSError: disk full" in errors[0].reason
+    assert loop.controller.state == "waiting" and not base.moving
+    # a behaviour that raises is cancelled, the base halted
+    from gesturebot.interaction import behaviours
+
+    class Bad:
+        def step(self, odom):
+            raise RuntimeError("boom")
+
+    behaviours.register("bad_behaviour",
+                        lambda: behaviours.Behaviour("bad_behaviour", [Bad()]))  # fmt: skip
+    try:
+        clock2 = Clock()
+        loop2 = LiveLoop(Recognizer(), CommandedBase(lambda v, w: None, clock2),
+                         ask=lambda options: "bad_behaviour")  # fmt: skip
+        events = _play(loop2, clock2, take)
+        cancelled = [e for _, e in events if e.kind == "behaviour_cancelled"]
+        assert cancelled and "RuntimeError: boom" in cancelled[0].reason
+    finally:
+        del behaviours.BEHAVIOURS["bad_behaviour"]
+
+
+def test_shutdown_during_a_behaviour_halts_the_base(take):
+    clock, sent = Clock(), []
+    base = CommandedBase(lambda v, w: sent.append((v, w)), clock)
+    loop = LiveLoop(Recognizer(), base, ask=lambda options: GESTURE)
+    events = []
+    for f in take:
+        clock.t = f.stamp
+        events += loop.step(f.stamp, [f])
+        if loop.behaviour is not None and base.moving:
+            break
+    out = loop.shutdown(clock.t)
+    assert [e.kind for e in out] == ["behaviour_cancelled"] and out[0].reason == "shutdown"
+    assert sent[-1] == (0.0, 0.0) and not base.moving
+
+
+def test_loop_config_is_validated():
+    with pytest.raises(ValueError, match="watchdog"):
+        LoopConfig(watchdog=0)
+    with pytest.raises(ValueError, match="lose_after"):
+        LoopConfig(lose_after=math.inf)
+
+
+# -- replaying a bag -----------------------------------------------------------------------
+
+
+def test_a_bag_replays_through_the_full_loop_without_ros(take, tmp_path, capsys):
+    from gesturebot.cli import main
+
+    bag = write_tf_bag(tmp_path / "take.bag", take, per_joint=True)
+    events = tmp_path / "events.jsonl"
+    twists = tmp_path / "twists.csv"
+    assert main(["replay", str(bag), "--answer", GESTURE, "--events", str(events),
+                 "--twists", str(twists)]) == 0  # fmt: skip
+    out = capsys.readouterr().out
+    assert "labelled" in out and "recognised" in out and "behaviour_finished" in out
+    lines = events.read_text().splitlines()
+    assert any('"kind": "recognised"' in line for line in lines)
+    rows = twists.read_text().splitlines()
+    assert rows[0] == "time_s,v_m_s,omega_rad_s" and len(rows) > 60
+
+
+def test_replay_without_answers_discards_the_taught_gesture(take, tmp_path):
+    from gesturebot.hardware.replay import replay_bag
+
+    bag = write_tf_bag(tmp_path / "take.bag", take)
+    result = replay_bag(bag, ask=lambda options: None)
+    kinds = [e.kind for e in result["events"]]
+    assert "labelled" not in kinds
+    refused = [e for e in result["events"] if e.kind == "refused"]
+    assert refused and refused[0].reason == "no behaviour chosen"
+
+
+def test_replay_from_a_library_reads_it_and_never_writes_it(take, tmp_path):
+    from gesturebot.hardware.replay import replay_bag
+    from gesturebot.sim.takes import COMMAND, protocol_take
+
+    lib = tmp_path / "lib.gbl"
+    with Recognizer.open(lib) as rec:
+        clock = Clock()
+        loop = LiveLoop(rec, CommandedBase(lambda v, w: None, clock),
+                        ask=lambda options: GESTURE)  # fmt: skip
+        _play(loop, clock, take)
+    before = lib.read_bytes()
+    bag = write_tf_bag(tmp_path / "cmd.bag", protocol_take(COMMAND(GESTURE, tail=8.0), seed=3))
+    result = replay_bag(bag, library=lib)
+    assert [e.label for e in result["events"] if e.kind == "recognised"] == [GESTURE]
+    assert lib.read_bytes() == before
+
+
+def test_replay_reports_bad_input_clearly(tmp_path):
+    from gesturebot.cli import main
+
+    with pytest.raises(SystemExit, match="no bag at"):
+        main(["replay", str(tmp_path / "missing.bag")])
+    empty = write_tf_bag(tmp_path / "empty.bag", [])
+    with pytest.raises(SystemExit, match="no openni_tracker skeletons"):
+        main(["replay", str(empty)])
+
+
+# -- without ROS ---------------------------------------------------------------------------
+
+
+def test_without_ros_the_node_explains_what_to_install(monkeypatch, capsys):
+    import importlib
+
+    from gesturebot.cli import main
+    from gesturebot.hardware import ros1
+
+    real = importlib.import_module
+
+    def fake(name, *a, **kw):
+        if name == "rospy":
+            raise ImportError("No module named 'rospy'")
+        return real(name, *a, **kw)
+
+    monkeypatch.setattr(importlib, "import_module", fake)
+    why = ros1.missing_ros()
+    assert "rospy" in why and "./run ros-setup" in why
+    assert main(["live", "--ros"]) == 2
+    assert "./run ros-setup" in capsys.readouterr().err
+
+
+def test_hardware_loop_needs_numpy_only():
+    import subprocess
+    import sys
+
+    code = ("import sys, gesturebot.hardware.loop, gesturebot.sensing.openni; "
+            "bad = [m for m in ('rospy', 'pybullet', 'numba', 'rosbags') "
+            "if m in sys.modules]; print(bad); sys.exit(bool(bad))")  # fmt: skip
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+# -- the /tf wire format ---------------------------------------------------------------------
+
+
+def _tf_bytes(transforms):
+    from gesturebot.sensing.rosbag import _typestore
+
+    store = _typestore("ros1")
+    T = store.types
+    msg = T["tf2_msgs/msg/TFMessage"](transforms=[
+        T["geometry_msgs/msg/TransformStamped"](
+            header=T["std_msgs/msg/Header"](
+                seq=7, stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec),
+                frame_id=parent),
+            child_frame_id=child,
+            transform=T["geometry_msgs/msg/Transform"](
+                translation=T["geometry_msgs/msg/Vector3"](x=xyz[0], y=xyz[1], z=xyz[2]),
+                rotation=T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3])))
+        for sec, nsec, parent, child, xyz, q in transforms
+    ])  # fmt: skip
+    return bytes(store.serialize_ros1(msg, "tf2_msgs/msg/TFMessage"))
+
+
+def test_tf_messages_are_read_straight_from_the_ros1_wire_format():
+    from gesturebot.sensing.openni import parse_tf_message
+
+    hand = (12, 500_000_000, "openni_depth_frame", "left_hand_1", (1.5, -0.25, 0.75),
+            (0.0, 0.0, 0.0, 1.0))  # fmt: skip
+    base = (13, 1, "odom", "base_footprint", (0.1, 0.2, 0.0), (0.0, 0.0, 0.6, 0.8))
+    raw = _tf_bytes([hand, base])
+    (a, b) = parse_tf_message(raw)
+    assert a == (12.5, "openni_depth_frame", "left_hand_1", (1.5, -0.25, 0.75), (0, 0, 0, 1.0))
+    assert b[0] == pytest.approx(13.000000001) and b[1:3] == ("odom", "base_footprint")
+    assert b[4] == (0.0, 0.0, 0.6, 0.8)
+    assert parse_tf_message(_tf_bytes([])) == []
+
+
+def test_malformed_tf_messages_raise_tf_error_only():
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    from gesturebot.sensing.openni import TfError, parse_tf_message
+
+    raw = _tf_bytes([(1, 0, "openni_depth_frame", "torso_1", (1.0, 2.0, 3.0), (0, 0, 0, 1.0))])
+    for bad in (b"", raw[:-3], b"\xff\xff\xff\xff" + raw[4:], raw[:20]):
+        with pytest.raises(TfError):
+            parse_tf_message(bad)
+
+    @settings(max_examples=300, deadline=None)
+    @given(st.binary(max_size=200), st.integers(0, len(raw)))
+    def fuzz(noise, cut):
+        for buf in (noise, raw[:cut] + noise):
+            with contextlib.suppress(TfError):  # anything else fails the test
+                parse_tf_message(buf)
+
+    fuzz()
