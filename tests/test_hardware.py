@@ -471,3 +471,19 @@ def test_malformed_tf_messages_raise_tf_error_only():
                 parse_tf_message(buf)
 
     fuzz()
+
+
+def test_record_take_writes_a_recording_and_a_bag_that_replay(tmp_path, capsys):
+    from gesturebot.cli import main
+    from gesturebot.sensing.recording import read_recording
+
+    assert main(["record-take", str(tmp_path / "t.jsonl"), "--command-only", "--tail", "1"]) == 0
+    frames = read_recording(tmp_path / "t.jsonl").frames
+    assert len(frames) > 90 and frames[0].stamp == 0.0
+    assert main(["record-take", str(tmp_path / "t.bag"), "--tail", "8"]) == 0
+    assert "wrote" in capsys.readouterr().out
+    assert main(["replay", str(tmp_path / "t.bag"), "--answer", GESTURE, "--json", "--quiet"]) == 0
+    summary = capsys.readouterr().out
+    assert '"behaviour_finished": 1' in summary and '"recognised": 1' in summary
+    with pytest.raises(SystemExit, match="unknown gesture"):
+        main(["record-take", str(tmp_path / "x.bag"), "--gesture", "nope"])
