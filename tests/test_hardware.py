@@ -87,11 +87,14 @@ def test_non_finite_translations_and_foreign_frames_are_refused_safely():
     f = _skeleton()
     msgs = _joint_messages(f)
     bad = (msgs[3][0], msgs[3][1], msgs[3][2], (math.nan, 0.0, 0.0))
-    assert a.add(*bad) is None and a.dropped == 1
+    spoiled = [a.add(*m) for m in [*msgs[:3], bad, *msgs[4:]]]
+    assert all(x is None for x in spoiled) and a.dropped == 1  # the moment is lost, once
     assert a.add(0.0, "map", "torso_1", (0, 0, 0)) is None  # another parent
     assert a.add(0.0, "openni_depth_frame", "camera_link", (0, 0, 0)) is None  # not a joint
     assert a.ignored == 2
-    assert [a.add(*m) for m in msgs][-1] is not None  # and the next whole set comes through
+    later = _skeleton(stamp=1.0)
+    assert [a.add(*m) for m in _joint_messages(later)][-1] is not None  # the next comes through
+    assert a.dropped == 1
 
 
 def test_joint_names_parse_and_unmirror():
@@ -487,3 +490,77 @@ def test_record_take_writes_a_recording_and_a_bag_that_replay(tmp_path, capsys):
     assert '"behaviour_finished": 1' in summary and '"recognised": 1' in summary
     with pytest.raises(SystemExit, match="unknown gesture"):
         main(["record-take", str(tmp_path / "x.bag"), "--gesture", "nope"])
+
+
+@pytest.mark.parametrize("skew", [-5.0, 0.0, 7.5])
+def test_a_tracker_whose_clock_is_skewed_against_the_robots_works_the_same(take, skew):
+    """The frames carry the tracker's stamps; the loop runs on the robot's clock."""
+    clock = Clock()
+    loop = LiveLoop(Recognizer(), CommandedBase(lambda v, w: None, clock),
+                    ask=lambda options: GESTURE)  # fmt: skip
+    shifted = [SkeletonFrame(f.stamp + skew, f.user_id, f.positions, f.confidence) for f in take]
+    events, i, t = [], 0, take[0].stamp
+    while t <= take[-1].stamp:
+        clock.t = t
+        batch = []
+        while i < len(take) and take[i].stamp <= t + 1e-9:  # arrives on the robot's clock
+            batch.append(shifted[i])
+            i += 1
+        events += loop.step(t, batch)
+        t += 1 / 30
+    kinds = [e.kind for e in events]
+    assert "user_lost" not in kinds, kinds
+    assert kinds.count("labelled") == 1 and "behaviour_finished" in kinds
+    assert loop.tracker_time(t) == pytest.approx(t + skew, abs=1e-6)
+
+
+def test_a_longer_watchdog_is_honoured(take):
+    clock = Clock()
+    config = LoopConfig(watchdog=2.0)
+    loop = LiveLoop(Recognizer(), CommandedBase(lambda v, w: None, clock),
+                    ask=lambda options: GESTURE, config=config)  # fmt: skip
+    started = next(t for t, e in _play(loop, clock, take) if e.kind == "behaviour_started")
+    clock2 = Clock()
+    loop2 = LiveLoop(Recognizer(), CommandedBase(lambda v, w: None, clock2),
+                     ask=lambda options: GESTURE, config=config)  # fmt: skip
+    events = _play(loop2, clock2, take, stop_frames_at=started + 1.0)
+    ((t, e),) = [(t, e) for t, e in events if e.kind == "behaviour_cancelled"]
+    assert started + 1.0 + 2.0 - 1e-6 <= t <= started + 1.0 + 2.0 + 2 / 30, e.reason
+
+
+def test_a_failing_event_listener_does_not_stop_the_loop(take):
+    clock = Clock()
+
+    def listener(e):
+        raise OSError("disk full")
+
+    loop = LiveLoop(Recognizer(), CommandedBase(lambda v, w: None, clock),
+                    ask=lambda options: GESTURE, on_event=listener)  # fmt: skip
+    kinds = [e.kind for _, e in _play(loop, clock, take)]
+    assert "behaviour_finished" in kinds
+
+
+def test_recorded_answers_keep_their_order_when_a_question_was_declined(tmp_path):
+    import json
+
+    from rosbags.rosbag1 import Writer
+
+    from gesturebot.hardware.replay import recorded_answers
+    from gesturebot.sensing.rosbag import _typestore
+
+    store = _typestore("ros1")
+    String = store.types["std_msgs/msg/String"]
+    events = [{"kind": "labelled", "label": "wave"},
+              {"kind": "refused", "reason": "no behaviour chosen"},
+              {"kind": "recognised", "label": "wave"},
+              {"kind": "refused", "reason": "already taught", "label": "wave"},
+              {"kind": "refused", "reason": "too short"},
+              {"kind": "labelled", "label": "circle"}]  # fmt: skip
+    path = tmp_path / "events.bag"
+    with Writer(path) as w:
+        conn = w.add_connection("/robot/gesturebot/events", "std_msgs/msg/String",
+                                typestore=store)  # fmt: skip
+        for k, e in enumerate(events):
+            w.write(conn, k, store.serialize_ros1(String(data=json.dumps(e)),
+                                                  "std_msgs/msg/String"))  # fmt: skip
+    assert recorded_answers(path) == ["wave", None, "wave", "circle"]

@@ -10,8 +10,10 @@ running behaviour at the control rate, and stops the base when it must:
   for ``watchdog`` s (or no skeleton at all has arrived for that long), the behaviour is
   cancelled and the base halted at once (event ``behaviour_cancelled`` with the reason);
 * **odometry lost** — a behaviour is closed-loop on odometry; without it, it is cancelled;
-* **faults** — anything raised by the base, a behaviour or the recogniser (a full disk
-  under the gesture library, say) becomes an ``error`` event and a halt, never a crash.
+* **faults** — anything raised by the recogniser or the controller (a full disk under the
+  gesture library, say) becomes an ``error`` event, anything raised by a behaviour or the
+  base a ``behaviour_cancelled`` with the exception as its reason; both halt the base,
+  never crash the loop. A failing ``on_event`` listener is ignored.
 
 :class:`CommandedBase` is a :class:`~gesturebot.interaction.BaseDriver` for bases driven by
 velocity messages: it ramps toward the last command at the acceleration limits, sends each
@@ -19,14 +21,17 @@ step through a callable (the ROS node's ``Twist`` publisher), stops by itself wh
 stop coming (``command_timeout``), and dead-reckons odometry when the base reports none.
 
 Times are seconds on the caller's clock (``now``); liveness is measured on arrival (the
-``now`` at which a frame was handed in), not on the tracker's stamps, so a tracker whose
-clock is skewed against the robot's is not taken for a lost one. numpy only.
+``now`` at which a frame was handed in), not on the tracker's stamps, and the controller —
+which compares stamps — is given ``now`` converted to the tracker's clock
+(:meth:`LiveLoop.tracker_time`), so a tracker whose clock is skewed against the robot's
+works the same. numpy only.
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TextIO
@@ -110,6 +115,7 @@ class CommandedBase(BaseDriver):
         self._last_update: float | None = None
         self._zeros_until = -math.inf
         self._pose = (0.0, 0.0, 0.0)
+        self._sent = (0.0, 0.0)  # the velocity in force since the last update
         self.timeouts = 0  # commands that decayed because nobody renewed them
         self.sent: list[tuple[float, float, float]] | None = None  # (t, v, ω) if recording
 
@@ -122,8 +128,10 @@ class CommandedBase(BaseDriver):
         """Stop now: zero is sent at once, without the deceleration ramp (a safety stop;
         the base's own controller brakes)."""
         now = self._clock()
+        self._integrate(now)
         self._target = (0.0, 0.0)
         self._limiter.v = self._limiter.omega = 0.0
+        self._sent = (0.0, 0.0)
         self._emit(now, 0.0, 0.0)
         self._zeros_until = now + self.linger
 
@@ -149,12 +157,7 @@ class CommandedBase(BaseDriver):
     def update(self, now: float | None = None) -> None:
         """Advance the ramp to ``now`` and send the velocity (call at 10–50 Hz)."""
         now = self._clock() if now is None else now
-        dt = (
-            0.0
-            if self._last_update is None
-            else min(max(now - self._last_update, 0.0), self.max_step)
-        )
-        self._last_update = now
+        dt = min(self._integrate(now), self.max_step)  # the ramp: max_step at most at once
         if self._target != (0.0, 0.0) and now - self._commanded_at > self.command_timeout:
             self._target = (0.0, 0.0)
             self.timeouts += 1
@@ -162,10 +165,7 @@ class CommandedBase(BaseDriver):
         v, w = self._limiter.step(*self._target, dt)
         if abs(v) < 1e-9 and abs(w) < 1e-9 and self._target == (0.0, 0.0):
             v = w = self._limiter.v = self._limiter.omega = 0.0
-        x, y, th = self._pose  # dead reckoning (midpoint heading)
-        mid = th + 0.5 * w * dt
-        self._pose = (x + v * dt * math.cos(mid), y + v * dt * math.sin(mid),
-                      math.atan2(math.sin(th + w * dt), math.cos(th + w * dt)))  # fmt: skip
+        self._sent = (v, w)
         if v != 0.0 or w != 0.0:
             self._emit(now, v, w)
             self._zeros_until = now + self.linger
@@ -173,6 +173,19 @@ class CommandedBase(BaseDriver):
             if was_moving:
                 self._zeros_until = now + self.linger
             self._emit(now, 0.0, 0.0)
+
+    def _integrate(self, now: float) -> float:
+        """Dead reckoning up to ``now``: the velocity sent last held since the last update
+        (midpoint heading, over the real elapsed time). Returns that time."""
+        elapsed = 0.0 if self._last_update is None else max(now - self._last_update, 0.0)
+        self._last_update = now
+        v, w = self._sent
+        x, y, th = self._pose
+        mid = th + 0.5 * w * elapsed
+        end = th + w * elapsed
+        self._pose = (x + v * elapsed * math.cos(mid), y + v * elapsed * math.sin(mid),
+                      math.atan2(math.sin(end), math.cos(end)))  # fmt: skip
+        return elapsed
 
     def _emit(self, now: float, v: float, w: float) -> None:
         if self.sent is not None:
@@ -207,26 +220,42 @@ class LiveLoop:
         self.label: str | None = None
         self._next_control = 0.0
         self._seen: dict[int, float] = {}  # user id -> arrival time of the latest frame
+        self._lost: set[int] = set()  # users reported lost to the controller
         self._last_frame = -math.inf
+        self._offsets: deque[float] = deque(maxlen=64)  # arrival − stamp of recent frames
         self.frames = 0
 
     @property
     def recognizer(self):
         return self.controller.recognizer
 
+    def tracker_time(self, now: float) -> float:
+        """``now`` (the caller's clock) on the tracker's clock, which stamps the frames:
+        ``now`` minus the smallest arrival − stamp of the last 64 frames (the delivery
+        delay's floor), so a tracker whose clock is skewed against the robot's is read
+        right. Before any frame: ``now``."""
+        return now - min(self._offsets) if self._offsets else now
+
     def step(self, now: float, frames: Sequence[SkeletonFrame] = ()) -> list[Event]:
         """One tick at time ``now`` (s) with the frames that arrived since the last tick."""
         events: list[Event] = []
         for f in frames:
             self._seen[f.user_id] = now
+            self._lost.discard(f.user_id)
             self._last_frame = now
+            self._offsets.append(now - f.stamp)
             self.frames += 1
             events += self._guard(now, lambda f=f: self.controller.feed(f))
-        lose = self.config.lose_after
-        for uid in [u for u, t in self._seen.items() if now - t > lose]:
-            del self._seen[uid]
-            events += self._guard(now, lambda uid=uid: self.controller.user_lost(now, uid))
-        events += self._guard(now, lambda: self.controller.tick(now))
+        t = self.tracker_time(now)  # what the controller compares with frame stamps
+        cfg = self.config
+        for uid, seen in list(self._seen.items()):
+            if now - seen > cfg.lose_after and uid not in self._lost:
+                self._lost.add(uid)
+                events += self._guard(now, lambda uid=uid: self.controller.user_lost(t, uid))
+            if now - seen > 2.0 * max(cfg.lose_after, cfg.watchdog):  # long gone: forget
+                del self._seen[uid]
+                self._lost.discard(uid)
+        events += self._guard(now, lambda: self.controller.tick(t))
         for e in events:
             if e.kind == "behaviour_started":
                 events += self._start(now, e.label)
@@ -234,28 +263,35 @@ class LiveLoop:
         update = getattr(self.driver, "update", None)
         if update is not None:
             events += self._guard(now, lambda: update(now) or [])
-        for e in events:
-            if self.on_event is not None:
-                self.on_event(e)
+        self._tell(events)
+        return events
+
+    def cancel(self, now: float, reason: str) -> list[Event]:
+        """Stop the running behaviour (if any) and the base, for ``reason``."""
+        events = self._cancel(now, reason) if self.behaviour is not None else []
+        self._halt()
+        self._tell(events)
         return events
 
     def shutdown(self, now: float) -> list[Event]:
         """Stop the base and end what is going on (the node is shutting down)."""
-        events = self._cancel(now, "shutdown") if self.behaviour is not None else []
-        self._halt()
-        for e in events:
-            if self.on_event is not None:
-                self.on_event(e)
-        return events
+        return self.cancel(now, "shutdown")
 
     # -- internals -------------------------------------------------------------------------
+    def _tell(self, events: list[Event]) -> None:
+        if self.on_event is None:
+            return
+        for e in events:
+            with contextlib.suppress(Exception):  # a failing listener must not stop the loop
+                self.on_event(e)
+
     def _guard(self, now: float, fn: Callable[[], list[Event]]) -> list[Event]:
         try:
             return fn()
         except Exception as exc:  # the loop's boundary: report, stop safely, go on
             self._halt()
             self.behaviour = None
-            return self.controller.error(now, f"{type(exc).__name__}: {exc}")
+            return self.controller.error(self.tracker_time(now), f"{type(exc).__name__}: {exc}")
 
     def _halt(self) -> None:
         halt = getattr(self.driver, "halt", None)
@@ -263,13 +299,16 @@ class LiveLoop:
             (halt or self.driver.stop)()
 
     def _start(self, now: float, label: str | None) -> list[Event]:
+        if self.controller.state != "behaving":  # reset meanwhile (an error in this tick)
+            return []
+        t = self.tracker_time(now)
         has = getattr(self.driver, "has_odometry", None)
         if has is not None and not has():
-            return self.controller.behaviour_cancelled(now, str(label), "no odometry from the base")
+            return self.controller.behaviour_cancelled(t, str(label), "no odometry from the base")
         try:
             self.behaviour = make(str(label))
         except KeyError as exc:
-            return self.controller.behaviour_cancelled(now, str(label), str(exc))
+            return self.controller.behaviour_cancelled(t, str(label), str(exc))
         self.label = label
         self._next_control = now
         return []
@@ -278,7 +317,7 @@ class LiveLoop:
         label = self.label or ""
         self.behaviour = None
         self._halt()
-        return self.controller.behaviour_cancelled(now, label, reason)
+        return self.controller.behaviour_cancelled(self.tracker_time(now), label, reason)
 
     def _control(self, now: float) -> list[Event]:
         if self.behaviour is None:
@@ -304,4 +343,4 @@ class LiveLoop:
         if going:
             return []
         self.behaviour = None
-        return self.controller.behaviour_finished(now, label)
+        return self.controller.behaviour_finished(self.tracker_time(now), label)

@@ -5,8 +5,9 @@ pure-Python ``rosbags`` library, and runs the frames through
 :class:`~gesturebot.hardware.loop.LiveLoop` — the controller, recogniser and behaviours of
 the robot — on a dead-reckoned :class:`~gesturebot.hardware.loop.CommandedBase`, on the
 bag's clock and faster than real time. Behaviours of taught gestures are answered, in
-order, from ``--answer`` options, else from the ``labelled`` events the node recorded in
-the bag (``/gesturebot/events``), else at the console when there is one.
+order, from ``--answer`` options, else from the answers the node recorded in the bag
+(its events topic: ``labelled``, or refused as declined or already taught), else at the
+console when there is one.
 
 The library given with ``--library`` is read, never written: the replay learns in memory.
 """
@@ -26,24 +27,35 @@ from .loop import CommandedBase, LiveLoop, LoopConfig
 __all__ = ["recorded_answers", "replay_bag"]
 
 
-def recorded_answers(path: str | Path, topic: str = "/gesturebot/events") -> list[str]:
-    """The labels of the ``labelled`` events a node recorded in the bag, in order."""
+def recorded_answers(path: str | Path, topic: str | None = None) -> list[str | None]:
+    """The answers the node got to its questions, in order, from the events it recorded
+    in the bag: the label of a ``labelled`` event, the label of one refused as "already
+    taught", and None for one declined ("no behaviour chosen"). ``topic``: the events
+    topic (default: any ``std_msgs/String`` topic whose name ends in ``events``, e.g.
+    ``/gesturebot/events`` under any node name or namespace)."""
     from rosbags.highlevel import AnyReader
 
     from ..sensing.rosbag import _typestore
 
     path = Path(path)
-    out = []
-    with AnyReader([path], default_typestore=_typestore("ros1" if path.is_file() else "mcap")
-                   ) as reader:  # fmt: skip
-        conns = [c for c in reader.connections if c.topic == topic]
+    out: list[str | None] = []
+    store = _typestore("ros1" if path.is_file() else "mcap")
+    with AnyReader([path], default_typestore=store) as reader:
+        conns = [c for c in reader.connections
+                 if (c.topic == topic if topic else c.topic.endswith("events"))
+                 and c.msgtype == "std_msgs/msg/String"]  # fmt: skip
         for conn, _, raw in reader.messages(connections=conns):
             try:
                 event = json.loads(reader.deserialize(raw, conn.msgtype).data)
             except (ValueError, AttributeError):
                 continue
-            if event.get("kind") == "labelled" and event.get("label"):
+            kind, reason = event.get("kind"), event.get("reason")
+            if kind == "labelled" and event.get("label"):
                 out.append(str(event["label"]))
+            elif kind == "refused" and reason == "already taught":
+                out.append(str(event.get("label")))
+            elif kind == "refused" and reason == "no behaviour chosen":
+                out.append(None)
     return out
 
 
@@ -71,7 +83,7 @@ def replay_bag(path: str | Path, library: str | Path | None = None,
             recognizer = lib.load()
     else:
         recognizer = Recognizer()
-    pending = list(answers) if answers is not None else recorded_answers(path)
+    pending: list[str | None] = list(answers) if answers is not None else recorded_answers(path)
     fallback = ask or (ask_console if sys.stdin.isatty() else (lambda options: None))
 
     def answer(options: list[str]) -> str | None:

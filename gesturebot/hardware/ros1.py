@@ -32,11 +32,13 @@ std_msgs, tf2_msgs and nav_msgs; see docs/hardware.md for making the ``.venv`` s
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import queue
 import sys
 import threading
+import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,7 +47,7 @@ import numpy as np
 
 from ..interaction.base import DriveLimits, Odometry
 from ..interaction.controller import Event, ask_console
-from ..sensing.openni import OpenNIAssembler, TfError, parse_child, parse_tf_message
+from ..sensing.openni import OpenNIAssembler, TfError, parse_tf_message
 from .loop import CommandedBase, LiveLoop, LoopConfig
 
 __all__ = ["ROS_MODULES", "NodeConfig", "RosNode", "missing_ros", "publish_take"]
@@ -114,7 +116,13 @@ def _rotate(q: tuple[float, float, float, float], p: np.ndarray) -> np.ndarray:
 
 
 class RosNode:
-    """The running node (``rospy.init_node`` must have been called)."""
+    """The running node (``rospy.init_node`` must have been called).
+
+    Threads: rospy's ``/tf`` thread ticks the loop whenever it completes a skeleton; an
+    idle timer ticks it when none comes; a watch timer sends a zero ``Twist`` when a tick
+    has been running for ``stall_timeout`` s while the base may move. Ticks run one at a
+    time (``_tick_lock``); nothing a tick calls can leave the base moving on an exception.
+    """
 
     def __init__(self, config: NodeConfig) -> None:
         import rospy
@@ -125,24 +133,29 @@ class RosNode:
         from tf2_msgs.msg import TFMessage
 
         from ..recognition import Recognizer
+        from ..recognition.engine import warm_up
 
         self.rospy, self._Twist, self._String = rospy, Twist, String
         self._TransformStamped, self._TFMessage = TransformStamped, TFMessage
-        self.malformed = 0  # /tf messages that could not be parsed
         self.config = c = config
-        self._lock = threading.Lock()  # the bag's queue
-        self._tick_lock = threading.Lock()  # one tick at a time (tf thread or idle timer)
+        # state first: callbacks may fire as soon as they are registered
+        self.malformed = 0  # /tf messages that could not be parsed
+        self.slow_ticks = 0  # ticks that took over 0.1 s (logged)
+        self.stalls = 0  # ticks the watch timer had to stop the base for
+        self._shut = False
+        self._lock = threading.Lock()  # the bag and its queue
+        self._tick_lock = threading.Lock()  # one tick at a time
+        self._ticking = False
         self._tick_started = 0.0
-        self._discard_until = -math.inf  # frames stamped earlier are stale (see tick)
-        self.assembler = OpenNIAssembler(camera_frame=c.camera_frame, mirrored=c.mirrored)
-        self.buffer = tf2_ros.Buffer(cache_time=rospy.Duration(10.0))
-        self._answers: queue.Queue[str] = queue.Queue()
-        self._odom: tuple[float, Odometry] | None = None
-        self._odom_origin: tuple[float, float, float] | None = None
         self._last_tick = rospy.get_time()
         self._stalled = False
         self._asked = False
         self._in_ask = False
+        self._discard_until = -math.inf  # tracker time: frames stamped earlier are stale
+        self.assembler = OpenNIAssembler(camera_frame=c.camera_frame, mirrored=c.mirrored)
+        self.buffer = tf2_ros.Buffer(cache_time=rospy.Duration(10.0))
+        self._answers: queue.Queue[str] = queue.Queue()
+        self._odom: tuple[float, Odometry] | None = None
         self._bag = None
         self._bag_queue: deque = deque()
         if c.record is not None:
@@ -151,13 +164,11 @@ class RosNode:
             c.record.parent.mkdir(parents=True, exist_ok=True)
             self._bag = rosbag.Bag(str(c.record), "w")
         self._events_log = open(c.events_log, "a") if c.events_log else None  # noqa: SIM115
-
         self.recognizer = Recognizer.open(c.library)
-        from ..recognition.engine import warm_up
-
         warm_up()  # load the DTW kernels now, not in the tick that first recognises
         self.cmd_pub = rospy.Publisher(c.cmd_topic, Twist, queue_size=5)
         self.events_pub = rospy.Publisher("~events", String, queue_size=100)
+        self._events_topic = rospy.resolve_name("~events")
         self.question_pub = rospy.Publisher("~question", String, queue_size=1, latch=True)
         self.driver = CommandedBase(self._send, rospy.get_time, c.limits,
                                     self._odometry if c.odom_topic else None)  # fmt: skip
@@ -173,10 +184,9 @@ class RosNode:
         if c.odom_topic:
             self._subs.append(rospy.Subscriber(c.odom_topic, OdometryMsg, self._on_odom,
                                                queue_size=5))  # fmt: skip
-        self._timer = rospy.Timer(rospy.Duration(1.0 / c.idle_rate), self._on_timer)
+        self._idle_timer = rospy.Timer(rospy.Duration(1.0 / c.idle_rate), self._on_idle)
+        self._watch_timer = rospy.Timer(rospy.Duration(0.1), self._on_watch)
         rospy.on_shutdown(self._on_shutdown)
-        self._shut = False
-        self.slow_ticks = 0  # ticks that took over two periods (logged)
 
     # -- callbacks (rospy's threads) -------------------------------------------------------
     def _on_tf(self, msg) -> None:
@@ -187,25 +197,23 @@ class RosNode:
             self.malformed += 1
             return
         frames = []
-        camera, add = self.config.camera_frame, self.assembler.add
+        camera, assembler = self.config.camera_frame, self.assembler
         for stamp, parent, child, xyz, rot in transforms:
             parent = parent.lstrip("/")
-            if parent == camera:
-                f = add(stamp, parent, child, xyz)
-            elif parse_child(child, self.config.mirrored) is not None:
-                f = self._via_buffer(stamp, parent, child, xyz)  # a joint under another frame
-            else:
+            if assembler.joint_of(child) is None:
                 self._set_transform(stamp, parent, child, xyz, rot)  # the camera's chain
                 continue
+            if parent == camera:
+                f = assembler.add(stamp, parent, child, xyz)
+            else:
+                f = self._via_buffer(stamp, parent, child, xyz)  # a joint under another frame
             if f is not None:
                 frames.append(f)
         if frames:
             self.tick(frames)
         if self._bag is not None:
-            with self._lock:
-                self._bag_queue.append(("/tf", ("tf2_msgs/TFMessage", bytes(buf),
-                                                self._TFMessage._md5sum, None, self._TFMessage),
-                                        self.rospy.Time.now(), True))  # fmt: skip
+            self._queue_bag("/tf", ("tf2_msgs/TFMessage", bytes(buf), self._TFMessage._md5sum,
+                                    None, self._TFMessage), raw=True)  # fmt: skip
 
     def _set_transform(self, stamp, parent, child, xyz, rot) -> None:
         t = self._TransformStamped()
@@ -216,26 +224,28 @@ class RosNode:
         q.x, q.y, q.z, q.w = rot
         try:
             self.buffer.set_transform(t, "gesturebot")
-        except Exception:
+        except Exception:  # tf2 refuses bad transforms (NaN, unnormalised)
             self.malformed += 1
 
     def _via_buffer(self, stamp: float, parent: str, child: str, xyz):
         try:
             cam = self.buffer.lookup_transform(self.config.camera_frame, parent,
                                                self.rospy.Time(0))  # fmt: skip
-        except Exception:
+        except Exception:  # no chain yet: the joint cannot be placed
             self.assembler.ignored += 1
             return None
         r, t = cam.transform.rotation, cam.transform.translation
-        p = _rotate((r.x, r.y, r.z, r.w), np.array(xyz, dtype=float)) + np.array([t.x, t.y, t.z])
-        return self.assembler.add(stamp, self.config.camera_frame, child, p)
+        p = _rotate((r.x, r.y, r.z, r.w), np.array(xyz, dtype=float))
+        return self.assembler.add(stamp, self.config.camera_frame, child,
+                                  p + np.array([t.x, t.y, t.z]))  # fmt: skip
 
     def _on_tf_static(self, msg) -> None:
         for tf in msg.transforms:
-            self.buffer.set_transform_static(tf, "gesturebot")
-        with self._lock:
-            if self._bag is not None:
-                self._bag_queue.append(("/tf_static", msg, self.rospy.Time.now(), False))
+            try:
+                self.buffer.set_transform_static(tf, "gesturebot")
+            except Exception:
+                self.malformed += 1
+        self._queue_bag("/tf_static", msg)
 
     def _on_answer(self, msg) -> None:
         self._answers.put(msg.data)
@@ -243,12 +253,11 @@ class RosNode:
     def _on_odom(self, msg) -> None:
         p, q = msg.pose.pose.position, msg.pose.pose.orientation
         yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-        if not all(math.isfinite(v) for v in (p.x, p.y, yaw, msg.twist.twist.linear.x,
-                                               msg.twist.twist.angular.z)):  # fmt: skip
+        v, w = msg.twist.twist.linear.x, msg.twist.twist.angular.z
+        if not all(math.isfinite(x) for x in (p.x, p.y, yaw, v, w)):
             return  # a broken message: ignored (odometry goes stale, behaviours stop)
-        odom = Odometry(msg.header.stamp.to_sec(), p.x, p.y, yaw, msg.twist.twist.linear.x,
-                        msg.twist.twist.angular.z)  # fmt: skip
-        self._odom = (self.rospy.get_time(), odom)
+        self._odom = (self.rospy.get_time(), Odometry(msg.header.stamp.to_sec(), p.x, p.y,
+                                                      yaw, v, w))  # fmt: skip
 
     def _odometry(self) -> Odometry | None:
         got = self._odom
@@ -256,68 +265,90 @@ class RosNode:
             return None  # none yet, or stale
         return got[1]
 
-    def _on_timer(self, _event) -> None:
-        """Timer thread, ``idle_rate`` Hz: tick when no skeleton has (the watchdog and the
-        base's ramp need time to pass); if a tick has been running for ``stall_timeout``
-        s while the base may move, send a zero ``Twist`` now (the tick halts the driver
-        when it ends)."""
-        if self._shut:
-            return
-        now = self.rospy.get_time()
-        if self._tick_lock.acquire(blocking=False):
-            try:
-                if now - self._last_tick >= 0.9 / self.config.idle_rate:
+    def _on_idle(self, _event) -> None:
+        """Idle timer: tick when no skeleton has for a period (the watchdog and the
+        base's ramp need time to pass). Never raises (rospy ends a timer that does)."""
+        try:
+            if self._shut:
+                return
+            due = self.rospy.get_time() - self._last_tick >= 0.9 / self.config.idle_rate
+            if due and self._tick_lock.acquire(blocking=False):
+                try:
                     self._tick_locked([])
-            finally:
-                self._tick_lock.release()
-        elif (now - self._tick_started > self.config.stall_timeout and not self._in_ask
-              and (self.driver.moving or self.loop.behaviour is not None)):  # fmt: skip
-            self._stalled = True
-            self.cmd_pub.publish(self._Twist())
+                finally:
+                    self._tick_lock.release()
+        except Exception as exc:
+            self._zero()
+            self.rospy.logerr(f"gesturebot: idle tick failed: {type(exc).__name__}: {exc}")
+
+    def _on_watch(self, _event) -> None:
+        """Watch timer: a tick running for ``stall_timeout`` s while the base may move →
+        a zero ``Twist`` now, non-zero ones refused until that tick has cancelled the
+        behaviour. Never raises."""
+        try:
+            busy = self._ticking and not self._in_ask and not self._stalled
+            late = self.rospy.get_time() - self._tick_started > self.config.stall_timeout
+            if busy and late and (self.driver.moving or self.loop.behaviour is not None):
+                self._stalled = True
+                self.stalls += 1
+                self._zero()
+        except Exception as exc:
+            self.rospy.logerr(f"gesturebot: watch timer: {type(exc).__name__}: {exc}")
 
     def _on_shutdown(self) -> None:
         if self._shut:
             return
-        self._shut = True
+        self._shut = True  # from now on: no ticks, no velocity but zero
+        self._zero(3)
         locked = self._tick_lock.acquire(timeout=2.0)  # not while a tick waits for an answer
         try:
             if locked:
-                self.loop.shutdown(self.rospy.get_time())
-            for _ in range(3):
-                self.cmd_pub.publish(self._Twist())
+                with contextlib.suppress(Exception):
+                    self.loop.shutdown(self.rospy.get_time())
+            self._zero(3)
+            time.sleep(0.1)  # let the zeros go out before rospy closes its connections
         finally:
-            self._flush_bag()
-            with self._lock:
-                if self._bag is not None:
-                    self._bag.close()
-                    self._bag = None
-            self.recognizer.close()
-            if self._events_log is not None:
-                self._events_log.close()
-            if locked:
+            if locked:  # a tick still running keeps what it uses; the process ends anyway
+                self._flush_bag()
+                with self._lock:
+                    if self._bag is not None:
+                        with contextlib.suppress(Exception):
+                            self._bag.close()
+                        self._bag = None
+                self.recognizer.close()
+                if self._events_log is not None:
+                    with contextlib.suppress(Exception):
+                        self._events_log.close()
+                    self._events_log = None
                 self._tick_lock.release()
 
     # -- outputs ---------------------------------------------------------------------------
+    def _zero(self, times: int = 1) -> None:
+        """Zero velocity, straight to the base (also recorded)."""
+        for _ in range(times):
+            msg = self._Twist()
+            self.cmd_pub.publish(msg)
+            self._queue_bag(self.config.cmd_topic, msg)
+
     def _send(self, v: float, omega: float) -> None:
+        if (v != 0.0 or omega != 0.0) and (self._shut or self._stalled):
+            v = omega = 0.0  # shutting down, or the loop stalled: only zeros go out
         msg = self._Twist()
         msg.linear.x, msg.angular.z = float(v), float(omega)
         self.cmd_pub.publish(msg)
-        if self._bag is not None:
-            with self._lock:
-                self._bag_queue.append((self.config.cmd_topic, msg, self.rospy.Time.now(), False))
+        self._queue_bag(self.config.cmd_topic, msg)
 
     def _publish_event(self, e: Event) -> None:
         text = e.to_json()
         self.events_pub.publish(self._String(data=text))
         if self._events_log is not None:
-            self._events_log.write(text + "\n")
-            self._events_log.flush()
-        if self._bag is not None:
-            with self._lock:
-                topic = self.rospy.resolve_name("~events")
-                self._bag_queue.append(
-                    (topic, self._String(data=text), self.rospy.Time.now(), False)
-                )
+            try:
+                self._events_log.write(text + "\n")
+                self._events_log.flush()
+            except (OSError, ValueError) as exc:  # a full disk: stop logging, go on
+                self.rospy.logerr(f"gesturebot: events log stopped: {exc}")
+                self._events_log = None
+        self._queue_bag(self._events_topic, self._String(data=text))
         fields = (("label", e.label), ("cost", e.cost), ("reason", e.reason))
         detail = " ".join(f"{k}={v}" for k, v in fields if v is not None)
         self.rospy.loginfo(f"gesturebot: {e.kind} {detail}".rstrip())
@@ -335,12 +366,12 @@ class RosNode:
 
     def _ask_topic(self, options: list[str]) -> str | None:
         """The question on ``~question``; the answer from ``~answer`` (a name, a number,
-        or 0/empty to discard); None after ``answer_timeout`` s."""
+        or 0/empty to discard); None after ``answer_timeout`` s or on shutdown."""
         while not self._answers.empty():  # answers given before the question don't count
             self._answers.get_nowait()
         self.question_pub.publish(self._String(data=json.dumps({"options": options})))
         deadline = self.rospy.get_time() + self.config.answer_timeout
-        while not self.rospy.is_shutdown():
+        while not (self._shut or self.rospy.core.is_shutdown_requested()):
             left = deadline - self.rospy.get_time()
             if left <= 0:
                 return None
@@ -357,41 +388,66 @@ class RosNode:
             self.rospy.logwarn(f"gesturebot: {answer!r} is not one of {options}; ask again")
         return None
 
+    def _queue_bag(self, topic: str, msg, raw: bool = False) -> None:
+        if self._bag is not None:
+            with self._lock:
+                self._bag_queue.append((topic, msg, self.rospy.Time.now(), raw))
+
     def _flush_bag(self) -> None:
         with self._lock:
             if self._bag is None:
                 self._bag_queue.clear()
                 return
-            while self._bag_queue:
-                topic, msg, t, raw = self._bag_queue.popleft()
-                self._bag.write(topic, msg, t, raw=raw)
+            try:
+                while self._bag_queue:
+                    topic, msg, t, raw = self._bag_queue.popleft()
+                    self._bag.write(topic, msg, t, raw=raw)
+            except Exception as exc:  # a full disk: stop recording, go on
+                self.rospy.logerr(f"gesturebot: recording stopped: {type(exc).__name__}: {exc}")
+                with contextlib.suppress(Exception):
+                    self._bag.close()
+                self._bag = None
+                self._bag_queue.clear()
 
     # -- the loop ------------------------------------------------------------------------
     def tick(self, frames=()) -> list[Event]:
         """One step of the loop with newly assembled frames (from the /tf thread, or the
-        idle timer with none)."""
+        idle timer with none). Never raises."""
+        if self._shut:
+            return []
         with self._tick_lock:
-            return self._tick_locked(list(frames))
+            if self._shut:
+                return []
+            try:
+                return self._tick_locked(list(frames))
+            except Exception as exc:  # the loop guards itself; this is the last resort
+                self._zero()
+                self.rospy.logerr(f"gesturebot: tick failed: {type(exc).__name__}: {exc}")
+                return []
 
     def _tick_locked(self, frames: list) -> list[Event]:
         now = self._tick_started = self.rospy.get_time()
-        if self._stalled:
-            self._stalled = False
-            self.driver.halt()
-        if frames and frames[0].stamp < self._discard_until:
-            frames = [f for f in frames if f.stamp >= self._discard_until]
-        events = self.loop.step(now, frames)
-        end = self.rospy.get_time()
-        if self._asked:  # the loop waited for an answer: skeletons from meanwhile are stale
-            self._asked = False
-            self._discard_until = end
-        elif end - now > 0.1:
-            self.slow_ticks += 1
-            self.rospy.logwarn(f"gesturebot: a loop tick took {end - now:.3f} s "
-                               f"({', '.join(e.kind for e in events) or 'no events'})")  # fmt: skip
-        self._last_tick = end
-        self._flush_bag()
-        return events
+        self._ticking = True
+        try:
+            if frames and frames[0].stamp < self._discard_until:
+                frames = [f for f in frames if f.stamp >= self._discard_until]
+            events = self.loop.step(now, frames)
+            end = self.rospy.get_time()
+            if self._stalled:  # the watch timer stopped the base: the behaviour ends here
+                events += self.loop.cancel(end, f"the loop stalled for {end - now:.2f} s")
+                self._stalled = False
+            if self._asked:  # the loop waited for an answer: skeletons from then are stale
+                self._asked = False
+                self._discard_until = self.loop.tracker_time(end)
+            elif end - now > 0.1:
+                self.slow_ticks += 1
+                kinds = ", ".join(e.kind for e in events) or "no events"
+                self.rospy.logwarn(f"gesturebot: a loop tick took {end - now:.3f} s ({kinds})")
+            self._last_tick = end
+            self._flush_bag()
+            return events
+        finally:
+            self._ticking = False
 
     def spin(self) -> None:
         """Run until ROS shuts down (ticks happen in rospy's threads)."""
@@ -468,11 +524,9 @@ def main_live(args) -> int:
         odom_topic=param("odom_topic", args.odom_topic, "/odom"),
         ask=param("ask", args.ask, "console" if sys.stdin.isatty() else "topic"),
         answer_timeout=float(param("answer_timeout", args.answer_timeout, 60.0)),
-        record=Path(args.record)
-        if args.record
-        else (Path(rospy.get_param("~record")) if rospy.has_param("~record") else None),
-        events_log=Path(args.events) if args.events else None,
-        behaviours=args.behaviours.split(",") if args.behaviours else None,
+        record=Path(r) if (r := param("record", args.record, "")) else None,
+        events_log=Path(e) if (e := param("events", args.events, "")) else None,
+        behaviours=b.split(",") if (b := param("behaviours", args.behaviours, "")) else None,
         limits=DriveLimits(
             max_speed=float(param("max_speed", args.max_speed, 0.7)),
             max_turn_rate=float(param("max_turn_rate", args.max_turn_rate, math.pi)),

@@ -99,6 +99,7 @@ class _Pending:
     last: float
     positions: np.ndarray  # (15, 3)
     have: np.ndarray  # (15,) bool
+    bad: bool = False  # a joint was not finite
 
 
 @dataclass
@@ -133,11 +134,7 @@ class OpenNIAssembler:
         if parent.lstrip("/") != self.camera_frame:
             self.ignored += 1
             return None
-        parsed = self._names.get(child, False)
-        if parsed is False:
-            parsed = parse_child(child, self.mirrored)
-            if len(self._names) < 10_000:  # joints × users seen: small; never unbounded
-                self._names[child] = parsed
+        parsed = self.joint_of(child)
         if parsed is None:
             self.ignored += 1
             return None
@@ -146,25 +143,36 @@ class OpenNIAssembler:
         x, y, z = (float(v) for v in xyz)
         pend = self._pending.get(user)
         if pend is not None and (pend.have[j] or abs(stamp - pend.first) > self.max_spread):
-            self.dropped += 1  # an incomplete set: its missing joints never came
+            self.dropped += 1  # an incomplete (or spoiled) set: it never became whole
             pend = None
-        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and
-                math.isfinite(stamp)):  # fmt: skip
-            self.dropped += 1  # the user's set at this moment cannot be whole
-            self._pending.pop(user, None)
-            return None
         if pend is None:
             pend = _Pending(stamp, stamp, np.zeros((len(JOINTS), 3)),
                             np.zeros(len(JOINTS), dtype=bool))  # fmt: skip
             self._pending[user] = pend
-        pend.positions[j] = (x, y, z)
+        if math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(stamp):
+            pend.positions[j] = (x, y, z)
+            pend.last = max(pend.last, stamp)
+            pend.first = min(pend.first, stamp)
+        else:
+            pend.bad = True  # this moment's skeleton is spoiled; its other joints are absorbed
         pend.have[j] = True
-        pend.last = max(pend.last, stamp)
-        pend.first = min(pend.first, stamp)
         if pend.have.all():
             del self._pending[user]
+            if pend.bad:
+                self.dropped += 1
+                return None
             return SkeletonFrame(pend.last, user, pend.positions, np.ones(len(JOINTS)))
         return None
+
+    def joint_of(self, child: str) -> tuple[str, int] | None:
+        """``(joint, user)`` of a child frame id (un-mirrored as configured), or None for
+        a frame that is not a tracked joint; cached."""
+        parsed = self._names.get(child, False)
+        if parsed is False:
+            parsed = parse_child(child, self.mirrored)
+            if len(self._names) < 10_000:  # joints × users seen: small; never unbounded
+                self._names[child] = parsed
+        return parsed
 
     def forget(self, user: int) -> None:
         """Drop whatever is pending for ``user`` (e.g. the tracker lost them)."""
