@@ -87,7 +87,7 @@ class NodeConfig:
     mirrored: bool = True
     cmd_topic: str = "/cmd_vel_mux/input/navi"
     odom_topic: str = "/odom"
-    idle_rate: float = 10.0  # Hz: ticks when no skeleton arrives (they tick the loop)
+    idle_rate: float = 10.0  # Hz: ticks when no skeleton arrives (skeletons tick the loop)
     ask: str = "console"  # "console" or "topic"
     answer_timeout: float = 60.0
     stall_timeout: float = 0.5
@@ -185,7 +185,7 @@ class RosNode:
             self._subs.append(rospy.Subscriber(c.odom_topic, OdometryMsg, self._on_odom,
                                                queue_size=5))  # fmt: skip
         self._idle_timer = rospy.Timer(rospy.Duration(1.0 / c.idle_rate), self._on_idle)
-        self._watch_timer = rospy.Timer(rospy.Duration(0.1), self._on_watch)
+        self._watch_timer = rospy.Timer(rospy.Duration(0.2), self._on_watch)
         rospy.on_shutdown(self._on_shutdown)
 
     # -- callbacks (rospy's threads) -------------------------------------------------------

@@ -22,12 +22,17 @@ pose           test (a = arm length, heights and offsets relative to the same si
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..sensing.skeleton import JOINT_INDEX as J
 from ..sensing.skeleton import SkeletonFrame
+
+_LS, _RS, _TORSO = J["left_shoulder"], J["right_shoulder"], J["torso"]
+_ARM_FROM = np.array([J[f"{s}_{j}"] for s in ("left", "right") for j in ("shoulder", "elbow")])
+_ARM_TO = np.array([J[f"{s}_{j}"] for s in ("left", "right") for j in ("elbow", "hand")])
 
 __all__ = ["POSE_NAMES", "PoseThresholds", "body_coordinates", "detect_pose"]
 
@@ -50,20 +55,19 @@ def body_coordinates(frame: SkeletonFrame) -> tuple[np.ndarray, float]:
     """The frame's joints (15, 3) in the user's body frame (x forward, y left, z up,
     origin at the torso) and the user's arm length (m, mean of both arms)."""
     p = frame.positions
-    up = np.array([0.0, 0.0, 1.0])  # a level sensor and a person standing upright
-    left = p[J["left_shoulder"]] - p[J["right_shoulder"]]
-    left[2] = 0.0  # the shoulder line, made horizontal
-    n = np.linalg.norm(left)
+    # up is the sensor's z (a level sensor, a person standing upright); left is the
+    # shoulder line made horizontal; forward = left × up. Written out: this runs for every
+    # frame of every user (30 Hz on the robot), and np.cross/np.linalg cost 10x more here.
+    lx = p[_LS, 0] - p[_RS, 0]
+    ly = p[_LS, 1] - p[_RS, 1]
+    n = math.hypot(lx, ly)
     if n < 1e-9:
         raise ValueError("degenerate skeleton: the shoulders coincide seen from above")
-    left /= n
-    fwd = np.cross(left, up)
-    R = np.stack([fwd, left, up])
-    coords = (p - p[J["torso"]]) @ R.T
-    arm = 0.0
-    for side in ("left", "right"):
-        s, e, h = (p[J[f"{side}_{j}"]] for j in ("shoulder", "elbow", "hand"))
-        arm += np.linalg.norm(e - s) + np.linalg.norm(h - e)
+    lx, ly = lx / n, ly / n
+    R = np.array([[ly, -lx, 0.0], [lx, ly, 0.0], [0.0, 0.0, 1.0]])  # rows: fwd, left, up
+    coords = (p - p[_TORSO]) @ R.T
+    d = p[_ARM_TO] - p[_ARM_FROM]  # shoulder→elbow and elbow→hand, both arms
+    arm = float(np.sqrt((d * d).sum(axis=1)).sum())
     return coords, arm / 2.0
 
 
