@@ -10,14 +10,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from gesturebot.paper import fig1_series
 from gesturebot.recognition import DEFAULT_BAND, band_limits, dtw_distance, dtw_path
-
-
-def fig1_series() -> tuple[np.ndarray, np.ndarray]:
-    """Eqs. 1 and 2 sampled at 10 Hz, 0–4.8 s and 0–6.4 s inclusive (DESIGN.md)."""
-    t1 = np.arange(49) / 10.0
-    t2 = np.arange(65) / 10.0
-    return np.sin(t1) + np.sin(2 * t1), np.sin(0.75 * t2) + np.sin(1.5 * t2)
 
 
 def test_fig1_dtw_is_2_00_and_the_per_step_distance_is_24_54():

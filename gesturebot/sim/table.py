@@ -22,7 +22,7 @@ from ..recognition import dtw_distance
 from ..recognition.thresholds import threshold
 from .gestures import PAPER_GESTURES
 
-__all__ = ["PAPER_TABLE_II", "CostTable", "cost_table", "main_users_table"]
+__all__ = ["PAPER_TABLE_II", "CostTable", "cost_table", "gesture_takes", "main_users_table"]
 
 
 @dataclass
@@ -84,6 +84,40 @@ def cost_table(preset: str = "novice", users: int = 10, seed: int = 0, probes: i
     mean = np.array([[np.mean(samples[(e, k)]) if samples[(e, k)] else math.nan
                       for k in PAPER_GESTURES] for e in PAPER_GESTURES])  # fmt: skip
     return CostTable(mean, samples, lost)
+
+
+def gesture_takes(gestures, preset: str = "novice", users: int = 3, executions: int = 3,
+                  seed: int = 0, render: bool = False, progress=None) -> dict:  # fmt: skip
+    """Features (N, 6) of simulated users performing ``gestures`` through the tracker.
+
+    Each of ``users`` users of ``preset`` stands 3.6 m before the robot and performs every
+    gesture ``executions`` times (the first as a training take, the others as commands).
+    Returns ``{(user, gesture): [features, ...]}``; takes the tracker lost are left out.
+    Deterministic for a seed.
+    """
+    from .session import watch
+    from .tracker import TrackerConfig
+    from .users import Population
+    from .world import World
+
+    out: dict[tuple[int, str], list[np.ndarray]] = {}
+    for u, user in enumerate(Population(preset, seed).draw(users)):
+        rng = np.random.default_rng(np.random.SeedSequence([seed, u, 9]))
+        config = TrackerConfig() if render else TrackerConfig(occlusion=False)
+        with World(seed=seed * 1000 + u) as world:
+            robot = world.add_turtlebot()
+            human = world.add_humanoid(user.height, x=3.6, y=0.0)
+            tracker = world.add_tracker(robot, config, render=render)
+            human.set_angles(user.pose("idle", rng))
+            world.run(config.calibration_delay + 0.5)
+            for name in gestures:
+                for k in range(executions):
+                    take = watch(world, human, tracker, user.perform(name, rng, training=k == 0))
+                    if take.features is not None:
+                        out.setdefault((u, name), []).append(take.features)
+        if progress:
+            progress(f"user {u + 1}/{users} done")
+    return out
 
 
 def main_users_table(args) -> int:
