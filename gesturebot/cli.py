@@ -28,6 +28,8 @@ Subcommands:
     A simulated user teaching and commanding a gesture, as a skeleton recording or a bag.
 ``gesturebot bench-ros``
     CPU use of the ROS node at 30 Hz (:mod:`gesturebot.hardware.bench`).
+``gesturebot kill-test``
+    The gesture library under repeated SIGKILL of its writer (:mod:`gesturebot.crash`).
 """
 
 from __future__ import annotations
@@ -273,7 +275,25 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bros.add_argument("--seconds", type=float, default=20.0, help="measured seconds (20)")
     bros.set_defaults(func=_bench_ros)
+
+    kill = sub.add_parser(
+        "kill-test",
+        help="SIGKILL a process writing the gesture library, again and again; check nothing "
+        "reported done is lost and the file stays sound",
+    )
+    kill.add_argument("--kills", type=int, default=200, help="SIGKILLs (default 200)")
+    kill.add_argument("--seed", type=int, default=0)
+    kill.add_argument("--folder", help="keep the library and journal here (default: a temp dir)")
+    kill.set_defaults(func=_kill_test)
     return parser
+
+
+def _kill_test(args: argparse.Namespace) -> int:
+    from .crash import main_kill_test
+
+    if args.kills < 1:
+        raise SystemExit("gesturebot kill-test: --kills must be ≥ 1")
+    return main_kill_test(args)
 
 
 def _live(args: argparse.Namespace) -> int:

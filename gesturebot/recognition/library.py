@@ -211,6 +211,25 @@ class GestureLibrary:
         return self._db
 
     @contextmanager
+    def _snapshot(self) -> Iterator[sqlite3.Connection]:
+        """Reads that see one state of the file: one read transaction (its SHARED lock
+        holds off another process's commit until the reads are done). Re-entrant."""
+        with self._write_lock:
+            db = self._conn
+            if db.in_transaction:
+                yield db
+                return
+            try:
+                db.execute("BEGIN")
+            except sqlite3.Error as exc:
+                raise LibraryError(f"cannot read {self.path}: {exc}") from None
+            try:
+                yield db
+            finally:
+                if db.in_transaction:
+                    db.execute("COMMIT")
+
+    @contextmanager
     def _transaction(self) -> Iterator[sqlite3.Connection]:
         with self._write_lock:
             with self._transaction_unlocked() as db:
@@ -282,6 +301,10 @@ class GestureLibrary:
         exactly one demonstration, first, that all examples share one D, that no gesture
         holds more examples than the cap, and that set-aside marks point at learned examples.
         """
+        with self._snapshot():
+            return self._check()
+
+    def _check(self) -> list[str]:
         problems: list[str] = []
         db = self._conn
         try:
@@ -363,6 +386,10 @@ class GestureLibrary:
         ``overrides`` replace stored settings for this recogniser only (e.g. ``rule=`` for
         a rule whose name is not registered in this process).
         """
+        with self._snapshot():  # settings, check and examples from one state of the file
+            return self._load(overrides)
+
+    def _load(self, overrides: dict[str, Any]) -> Recognizer:
         settings = merge_settings(self.settings(), overrides)
         try:
             recognizer = Recognizer(**settings)

@@ -1,0 +1,197 @@
+"""The gesture library is never lost: SIGKILL at random moments, a full disk, a read-only
+file, two writers at once. (``gesturebot kill-test --kills 200`` is the full kill count;
+the suite runs GESTUREBOT_KILLS, default 30.)"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+import zlib
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from gesturebot.crash import _verify, run_kill_test
+from gesturebot.recognition import Recognizer
+from gesturebot.recognition.library import GestureLibrary
+
+KILLS = int(os.environ.get("GESTUREBOT_KILLS", "30"))
+
+
+def _walk(seed: int, n: int = 30) -> np.ndarray:
+    return np.cumsum(np.random.default_rng(seed).normal(0.0, 0.05, (n, 6)), axis=0)
+
+
+def test_the_library_survives_sigkill_at_random_moments(tmp_path):
+    r = run_kill_test(tmp_path, kills=KILLS, seed=0)
+    assert r["kills"] == KILLS
+    assert r["writes_done"] > KILLS  # the writer got real work done between kills
+    assert r["examples_in_file"] >= r["writes_done"]
+
+
+def test_the_kill_test_catches_a_lost_or_altered_write(tmp_path):
+    """The verifier is what makes the kill test able to fail: show that it does."""
+    path, journal = tmp_path / "lib.gbl", tmp_path / "journal.jsonl"
+    with Recognizer.open(path) as rec:
+        ex = rec.teach("a", _walk(0))
+    crc = zlib.crc32(np.ascontiguousarray(_walk(0), dtype="<f8").tobytes())
+    journal.write_text(json.dumps({"op": "teach", "id": ex.id, "label": "a", "crc": crc}) + "\n")
+    assert _verify(path, journal) == ([], 1)
+    with journal.open("a") as fh:
+        fh.write(json.dumps({"op": "learn", "id": 99, "label": "a", "crc": 1}) + "\n")
+        fh.write(json.dumps({"op": "teach", "id": ex.id, "label": "a", "crc": crc + 1}) + "\n")
+        fh.write('{"op": "learn", "id": 1')  # cut off by a kill: never reported done
+    problems, done = _verify(path, journal)
+    assert done == 3
+    assert any("99" in p and "missing" in p for p in problems)
+    assert any("differs" in p for p in problems)
+
+
+_CHILD = """
+import resource, sys
+import numpy as np
+from gesturebot.recognition import Recognizer
+from gesturebot.recognition.library import LibraryError
+
+rec = Recognizer.open(sys.argv[1])
+before = len(rec.examples("a"))
+if sys.argv[2] == "limit":
+    import os
+    size = os.path.getsize(sys.argv[1])
+    resource.setrlimit(resource.RLIMIT_FSIZE, (size, size))  # the disk is full from here on
+done = 0
+for k in range(200):
+    x = np.cumsum(np.random.default_rng(100 + k).normal(0, 0.05, (60, 6)), axis=0)
+    try:
+        rec.learn("a", x)
+        done += 1
+    except LibraryError as exc:
+        print("ERROR", exc)
+        break
+print("DONE", done, before, len(rec.examples("a")))
+"""
+
+
+def _child(path: Path, mode: str) -> str:
+    r = subprocess.run([sys.executable, "-c", _CHILD, str(path), mode], capture_output=True,
+                       text=True, timeout=120)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    return r.stdout
+
+
+def _library_with_a(path: Path, learned: int = 2) -> None:
+    with Recognizer.open(path) as rec:
+        rec.teach("a", _walk(0))
+        for k in range(learned):
+            rec.learn("a", _walk(1 + k))
+
+
+def test_a_full_disk_gives_a_clear_error_and_keeps_the_last_good_state(tmp_path):
+    path = tmp_path / "lib.gbl"
+    _library_with_a(path)
+    with GestureLibrary.open(path) as lib:
+        before = lib.load()
+    out = _child(path, "limit")  # RLIMIT_FSIZE: no write may grow the file (or its journal)
+    error = next(line for line in out.splitlines() if line.startswith("ERROR"))
+    assert "cannot write" in error and "nothing was changed" in error, error
+    done, had, now = (int(v) for v in out.split("DONE")[1].split())
+    assert now == had + done or now == min(5, had + done)  # the failed write left memory as it was
+    with GestureLibrary.open(path) as lib:
+        assert lib.check() == []
+        after = lib.load()
+    assert len(after.examples("a")) == min(5, len(before.examples("a")) + done)
+
+
+@contextmanager
+def _read_only(folder: Path):
+    """``folder``, read-only for this process: by permissions, or — for root, whom
+    permissions do not stop — through a read-only bind mount."""
+    if os.geteuid() != 0:
+        for p in folder.iterdir():
+            p.chmod(0o444)
+        folder.chmod(0o555)
+        try:
+            yield folder
+        finally:
+            folder.chmod(0o755)
+        return
+    ro = folder.parent / (folder.name + "_ro")
+    ro.mkdir()
+    subprocess.run(["mount", "--bind", str(folder), str(ro)], check=True)
+    try:
+        subprocess.run(["mount", "-o", "remount,bind,ro", str(ro)], check=True)
+        yield ro
+    finally:
+        subprocess.run(["umount", str(ro)], check=True)
+
+
+def test_a_read_only_file_gives_a_clear_error_and_keeps_the_last_good_state(tmp_path):
+    folder = tmp_path / "lib"
+    folder.mkdir()
+    _library_with_a(folder / "lib.gbl")
+    digest = (folder / "lib.gbl").read_bytes()
+    with _read_only(folder) as ro:
+        out = _child(ro / "lib.gbl", "plain")
+    error = next(line for line in out.splitlines() if line.startswith("ERROR"))
+    assert "cannot write" in error and "readonly" in error.replace("read-only", "readonly"), error
+    assert out.split("DONE")[1].split()[0] == "0"
+    assert (folder / "lib.gbl").read_bytes() == digest
+    with GestureLibrary.open(folder / "lib.gbl") as lib:
+        assert lib.check() == []
+
+
+def test_two_processes_writing_one_library_never_corrupt_it(tmp_path):
+    path, j1, j2 = tmp_path / "lib.gbl", tmp_path / "j1.jsonl", tmp_path / "j2.jsonl"
+    _library_with_a(path)
+    procs = []
+    for journal, seed in ((j1, 1), (j2, 2)):
+        journal.touch()
+        # a pause between writes: both get turns (flat out, the optimistic check lets the
+        # faster one win every race, which is safe but starves the other)
+        procs.append(subprocess.Popen([sys.executable, "-m", "gesturebot.crash", str(path),
+                                       str(journal), str(seed), "0.01"], stdout=subprocess.PIPE,
+                                      stderr=subprocess.PIPE, text=True))  # fmt: skip
+    for p in procs:
+        assert "ready" in p.stdout.readline(), p.stderr.read()
+    time.sleep(2.0)  # both write, one transaction at a time (BEGIN IMMEDIATE)
+    for p in procs:
+        assert p.poll() is None, f"a writer died: {p.stderr.read()}"
+        p.kill()
+        p.wait()
+        p.stdout.close()
+        p.stderr.close()
+    for journal in (j1, j2):
+        problems, done = _verify(path, journal)
+        assert problems == [] and done > 0
+    with GestureLibrary.open(path) as lib:
+        assert lib.check() == []
+
+
+def test_reads_see_one_state_of_the_file_while_another_process_writes(tmp_path):
+    """check() and load() read several tables; another process's commit in between must
+    not make a sound library look broken (each runs in one read transaction)."""
+    path, journal = tmp_path / "lib.gbl", tmp_path / "j.jsonl"
+    _library_with_a(path)
+    journal.touch()
+    cmd = [sys.executable, "-m", "gesturebot.crash", str(path), str(journal), "3"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert "ready" in proc.stdout.readline(), proc.stderr.read()
+        checks, deadline = 0, time.monotonic() + 3.0
+        with GestureLibrary.open(path, readonly=True) as lib:
+            while time.monotonic() < deadline:
+                assert lib.check() == []
+                lib.load()
+                checks += 1
+        assert proc.poll() is None, proc.stderr.read()
+    finally:
+        proc.kill()
+        proc.wait()
+        proc.stdout.close()
+        proc.stderr.close()
+    assert checks > 10
+    assert _verify(path, journal)[0] == []
