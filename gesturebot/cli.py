@@ -285,7 +285,26 @@ def build_parser() -> argparse.ArgumentParser:
     kill.add_argument("--seed", type=int, default=0)
     kill.add_argument("--folder", help="keep the library and journal here (default: a temp dir)")
     kill.set_defaults(func=_kill_test)
+
+    drift = sub.add_parser(
+        "drift",
+        help="does online learning drift toward false positives with confusable gestures? "
+        "(with and without the learning guard)",
+    )
+    drift.add_argument("--users", type=int, default=6, help="simulated novices (default 6)")
+    drift.add_argument("--executions", type=int, default=16,
+                       help="executions of each gesture per user (default 16)")  # fmt: skip
+    drift.add_argument("--seed", type=int, default=0)
+    drift.set_defaults(func=_drift)
     return parser
+
+
+def _drift(args: argparse.Namespace) -> int:
+    from .sim.drift import main_drift
+
+    if args.users < 1 or args.executions < 2:
+        raise SystemExit("gesturebot drift: --users must be ≥ 1, --executions ≥ 2")
+    return main_drift(args)
 
 
 def _kill_test(args: argparse.Namespace) -> int:

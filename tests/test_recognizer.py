@@ -468,3 +468,27 @@ def test_a_huge_band_is_no_band_and_does_not_hang():
     x, y = np.zeros((5, 2)), np.ones((7, 2))
     assert dtw_distance(x, y, band=sys.maxsize) == dtw_distance(x, y, band=None)
     assert (band_limits(5, 7, 2**63) == [[0, 6]] * 5).all()
+
+
+def test_the_learning_guard_acts_on_but_does_not_learn_inputs_accepted_with_little_margin(
+    rng, style, tmp_path
+):
+    rec = Recognizer(learn_below=0.3)
+    rec.teach("a", perform("move_right", rng, style))
+    kept = skipped = 0
+    for _ in range(12):
+        r = rec.recognize(perform("move_right", rng, style))
+        if r.accepted and r.cost < 0.3:
+            assert r.learned is not None
+            kept += 1
+        elif r.accepted:
+            assert r.learned is None  # acted on (accepted), not learned
+            skipped += 1
+    assert kept + 1 == len(rec.examples("a")) or len(rec.examples("a")) == rec.max_examples
+    assert skipped > 0  # the guard did something on these inputs
+    with Recognizer.open(tmp_path / "g.gbl", learn_below=0.3) as bound:
+        assert bound.settings()["learn_below"] == 0.3
+    with Recognizer.open(tmp_path / "g.gbl") as again:  # the guard travels with the memory
+        assert again.settings()["learn_below"] == 0.3
+    with pytest.raises(ValueError, match="learn_below"):
+        Recognizer(learn_below=0.0)

@@ -195,3 +195,17 @@ def test_reads_see_one_state_of_the_file_while_another_process_writes(tmp_path):
         proc.stderr.close()
     assert checks > 10
     assert _verify(path, journal)[0] == []
+
+
+def test_the_drift_experiment_runs_both_ways_on_the_same_takes():
+    """Small: 2 users. The guard learns fewer look-alikes; the rates are well-formed."""
+    from gesturebot.sim.drift import LOOKALIKES, run_drift
+
+    assert set(LOOKALIKES) == {"small_circle", "high_move_right", "swipe_left"}
+    r = run_drift(users=2, executions=5, guards=(None, 0.6), seed=0)
+    paper, guarded = r["rows"]
+    assert paper["commands"] == guarded["commands"] == r["commands"] > 0
+    assert guarded["lookalikes_learned"] < paper["lookalikes_learned"]
+    for row in r["rows"]:
+        assert all(0.0 <= v <= 1.0 for v in row["lookalikes_accepted_per_third"])
+        assert 0.0 <= row["false_positive"] <= 1.0 and row["true_positive"] > 0.5

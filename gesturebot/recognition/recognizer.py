@@ -251,6 +251,12 @@ class Recognizer:
     pruning : bool or None
         ``None``: the batch engine from :data:`ENGINE_MIN_EXAMPLES` examples on, plain
         DTW per example below; ``True``: always the engine; ``False``: never.
+    learn_below : float or None
+        Online learning's guard: an accepted input becomes an example only when its J is
+        below this. None (default, the paper's): every accepted input is learned. E.g.
+        0.7: inputs accepted with little margin are acted on but not learned, so a
+        confusable gesture accepted once does not become a template that accepts more
+        (``gesturebot drift`` measures it).
 
     Sequences are float arrays of shape (N, D): N frames of D features. The first taught
     gesture fixes D. Thread safety: one recogniser is used from one thread at a time.
@@ -272,8 +278,14 @@ class Recognizer:
         clock: Callable[[], float] = time.time,
         exact_costs: bool = False,
         pruning: bool | None = None,
+        learn_below: float | None = None,
     ) -> None:
         as_band(band)
+        # online learning's guard: an accepted input is kept as an example only when its J
+        # is below this (None: every accepted input, the paper's behaviour)
+        self._learn_below = None
+        if learn_below is not None:
+            self._learn_below = finite_float(learn_below, "learn_below", minimum=0.0, strict=True)
         self._band = band if band is None else int(band)
         self._max_examples = positive_int(max_examples, "max_examples")
         self._rule = make_rule(rule, **dict(rule_params or {}))
@@ -355,6 +367,7 @@ class Recognizer:
             "min_frames": self._min_frames,
             "max_frames": self._max_frames,
             "storage": self._storage,
+            "learn_below": self._learn_below,
         }
 
     # ------------------------------------------------------------------ read access
@@ -616,6 +629,8 @@ class Recognizer:
         result = self.classify(seq)
         if not (learn and result.accepted and result.label is not None):
             return result
+        if self._learn_below is not None and not result.cost < self._learn_below:
+            return result  # acted on, not learned from (the guard)
         ref = self._learn(result.label, seq, result.cost)
         return result if ref is None else replace(result, learned=ref)
 
