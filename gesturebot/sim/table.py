@@ -42,27 +42,36 @@ class CostTable:
         return self.mean[~np.eye(len(self.mean), dtype=bool)]
 
 
+def _stages(preset: str, users: int, seed: int, render: bool, stream: int):
+    """Per user of ``preset``: (index, user, rng, (world, human, tracker)) — the user 3.6 m
+    before the robot, at rest, the tracker calibrated. The caller closes the world."""
+    from .tracker import TrackerConfig
+    from .users import Population
+    from .world import World
+
+    for u, user in enumerate(Population(preset, seed).draw(users)):
+        rng = np.random.default_rng(np.random.SeedSequence([seed, u, stream]))
+        config = TrackerConfig() if render else TrackerConfig(occlusion=False)
+        world = World(seed=seed * 1000 + u)
+        robot = world.add_turtlebot()
+        human = world.add_humanoid(user.height, x=3.6, y=0.0)
+        tracker = world.add_tracker(robot, config, render=render)
+        human.set_angles(user.pose("idle", rng))
+        world.run(config.calibration_delay + 0.5)
+        yield u, user, rng, (world, human, tracker)
+
+
 def cost_table(preset: str = "novice", users: int = 10, seed: int = 0, probes: int = 4,
                render: bool = True, band: int = 10, progress=None) -> CostTable:  # fmt: skip
     """Measure the table for ``users`` users of ``preset`` (see the module docstring)."""
     from .session import watch
-    from .tracker import TrackerConfig
-    from .users import Population
-    from .world import World
 
     samples: dict[tuple[str, str], list[float]] = {
         (e, k): [] for e in PAPER_GESTURES for k in PAPER_GESTURES
     }
     lost = 0
-    for u, user in enumerate(Population(preset, seed).draw(users)):
-        rng = np.random.default_rng(np.random.SeedSequence([seed, u, 5]))
-        config = TrackerConfig() if render else TrackerConfig(occlusion=False)
-        with World(seed=seed * 1000 + u) as world:
-            robot = world.add_turtlebot()
-            human = world.add_humanoid(user.height, x=3.6, y=0.0)
-            tracker = world.add_tracker(robot, config, render=render)
-            human.set_angles(user.pose("idle", rng))
-            world.run(config.calibration_delay + 0.5)
+    for u, user, rng, (world, human, tracker) in _stages(preset, users, seed, render, 5):
+        with world:
             templates = {}
             for name in PAPER_GESTURES:
                 take = watch(world, human, tracker, user.perform(name, rng, training=True))
@@ -96,20 +105,10 @@ def gesture_takes(gestures, preset: str = "novice", users: int = 3, executions: 
     Deterministic for a seed.
     """
     from .session import watch
-    from .tracker import TrackerConfig
-    from .users import Population
-    from .world import World
 
     out: dict[tuple[int, str], list[np.ndarray]] = {}
-    for u, user in enumerate(Population(preset, seed).draw(users)):
-        rng = np.random.default_rng(np.random.SeedSequence([seed, u, 9]))
-        config = TrackerConfig() if render else TrackerConfig(occlusion=False)
-        with World(seed=seed * 1000 + u) as world:
-            robot = world.add_turtlebot()
-            human = world.add_humanoid(user.height, x=3.6, y=0.0)
-            tracker = world.add_tracker(robot, config, render=render)
-            human.set_angles(user.pose("idle", rng))
-            world.run(config.calibration_delay + 0.5)
+    for u, user, rng, (world, human, tracker) in _stages(preset, users, seed, render, 9):
+        with world:
             for name in gestures:
                 for k in range(executions):
                     take = watch(world, human, tracker, user.perform(name, rng, training=k == 0))
