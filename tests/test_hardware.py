@@ -14,7 +14,7 @@ from gesturebot.interaction.base import DriveLimits
 from gesturebot.recognition import Recognizer
 from gesturebot.sensing.openni import OpenNIAssembler, mirror_name, parse_child
 from gesturebot.sensing.rosbag import read_tf_bag, write_tf_bag
-from gesturebot.sensing.skeleton import JOINTS, SkeletonFrame
+from gesturebot.sensing.skeleton import JOINT_INDEX, JOINTS, SkeletonFrame
 
 GESTURE = "turn_back_and_forth"
 
@@ -564,3 +564,58 @@ def test_recorded_answers_keep_their_order_when_a_question_was_declined(tmp_path
             w.write(conn, k, store.serialize_ros1(String(data=json.dumps(e)),
                                                   "std_msgs/msg/String"))  # fmt: skip
     assert recorded_answers(path) == ["wave", None, "wave", "circle"]
+
+
+# -- the path guard --------------------------------------------------------------------------
+
+
+def _bystander(frame: SkeletonFrame, uid: int, x: float, y: float) -> SkeletonFrame:
+    """``frame``'s skeleton moved so that its torso stands at (x, y) in the sensor frame."""
+    torso = frame.positions[JOINT_INDEX["torso"]]
+    return SkeletonFrame(frame.stamp, uid, frame.positions + np.array([x - torso[0],
+                                                                       y - torso[1], 0.0]),
+                         frame.confidence)  # fmt: skip
+
+
+def _behave_with(take, behaviour, place):
+    """Teach the take's gesture as ``behaviour``, command it, and while the behaviour runs
+    add a second person wherever ``place(odometry)`` says (None: nobody)."""
+    clock = Clock()
+    base = CommandedBase(lambda v, w: None, clock)
+    loop = LiveLoop(Recognizer(), base, ask=lambda options: behaviour)
+    events, i, t = [], 0, take[0].stamp
+    while t <= take[-1].stamp:
+        clock.t = t
+        batch = []
+        while i < len(take) and take[i].stamp <= t + 1e-9:
+            batch.append(take[i])
+            i += 1
+        if loop.behaviour is not None and batch:
+            spot = place(base.odometry())
+            if spot is not None:
+                batch.append(_bystander(batch[-1], 7, *spot))
+        events += loop.step(t, batch)
+        t += 1 / 30
+    return events, base
+
+
+def test_someone_stepping_into_the_path_of_a_forward_drive_stops_it(take):
+    events, base = _behave_with(take, "move_right",
+                                lambda odom: (0.7, 0.05) if odom.v > 0.1 else None)  # fmt: skip
+    cancelled = [e for e in events if e.kind == "behaviour_cancelled"]
+    assert cancelled and "user 7" in cancelled[0].reason and "in the path" in cancelled[0].reason
+    assert "behaviour_finished" not in [e.kind for e in events]
+    assert not base.moving
+
+
+def test_someone_too_close_stops_even_a_turn_in_place(take):
+    events, base = _behave_with(take, "turn_back_and_forth", lambda odom: (0.35, 0.1))
+    cancelled = [e for e in events if e.kind == "behaviour_cancelled"]
+    assert cancelled and "from the robot" in cancelled[0].reason and not base.moving
+
+
+def test_people_out_of_the_way_do_not_stop_a_behaviour(take):
+    # beside the corridor while driving, and far ahead: the behaviour runs to its end
+    events, _ = _behave_with(take, "move_right", lambda odom: (1.5, 1.2))
+    kinds = [e.kind for e in events]
+    assert "behaviour_finished" in kinds and "behaviour_cancelled" not in kinds

@@ -39,9 +39,11 @@ from typing import TextIO
 from ..interaction.base import BaseDriver, DriveLimits, Odometry, VelocityLimiter
 from ..interaction.behaviours import BEHAVIOURS, Behaviour, make
 from ..interaction.controller import ControllerConfig, Event, InteractionController
-from ..sensing.skeleton import SkeletonFrame
+from ..sensing.skeleton import JOINT_INDEX, SkeletonFrame
 
 __all__ = ["CommandedBase", "LiveLoop", "LoopConfig"]
+
+_TORSO = JOINT_INDEX["torso"]
 
 
 @dataclass(frozen=True)
@@ -54,16 +56,27 @@ class LoopConfig:
     been unseen this long. ``watch_user``: False lets behaviours finish without seeing the
     user (behaviours that turn the camera away from them, on open floor); the command
     timeout, the odometry check, faults and shutdown still stop the base.
+
+    The path guard (metres, in the sensor frame: x forward from the camera, y left): a
+    behaviour is cancelled when anyone the tracker sees has their torso within
+    ``personal_space`` of the camera, or — while the base drives forward — less than
+    ``path_clearance`` (plus half a second of travel) ahead inside a corridor
+    ``corridor`` wide. It sees only people the tracker tracks (a Kinect tracks from about
+    0.8 m): it is a second line of defence, not a bumper.
     """
 
     control_period: float = 0.1
     lose_after: float = 0.5
     watchdog: float = 0.5
     watch_user: bool = True
+    personal_space: float = 0.45
+    path_clearance: float = 0.8
+    corridor: float = 0.7
     controller: ControllerConfig = field(default_factory=ControllerConfig)
 
     def __post_init__(self) -> None:
-        for name in ("control_period", "lose_after", "watchdog"):
+        for name in ("control_period", "lose_after", "watchdog", "personal_space",
+                     "path_clearance", "corridor"):  # fmt: skip
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ValueError(f"LoopConfig.{name} must be a positive number of seconds, "
@@ -221,6 +234,7 @@ class LiveLoop:
         self._next_control = 0.0
         self._seen: dict[int, float] = {}  # user id -> arrival time of the latest frame
         self._lost: set[int] = set()  # users reported lost to the controller
+        self._torsos: dict[int, tuple[float, float, float]] = {}  # user -> (arrival, x, y)
         self._last_frame = -math.inf
         self._offsets: deque[float] = deque(maxlen=64)  # arrival − stamp of recent frames
         self.frames = 0
@@ -242,6 +256,8 @@ class LiveLoop:
         for f in frames:
             self._seen[f.user_id] = now
             self._lost.discard(f.user_id)
+            torso = f.positions[_TORSO]
+            self._torsos[f.user_id] = (now, float(torso[0]), float(torso[1]))
             self._last_frame = now
             self._offsets.append(now - f.stamp)
             self.frames += 1
@@ -255,6 +271,7 @@ class LiveLoop:
             if now - seen > 2.0 * max(cfg.lose_after, cfg.watchdog):  # long gone: forget
                 del self._seen[uid]
                 self._lost.discard(uid)
+                self._torsos.pop(uid, None)
         events += self._guard(now, lambda: self.controller.tick(t))
         for e in events:
             if e.kind == "behaviour_started":
@@ -319,6 +336,24 @@ class LiveLoop:
         self._halt()
         return self.controller.behaviour_cancelled(self.tracker_time(now), label, reason)
 
+    def _in_the_path(self, now: float) -> str | None:
+        """Why the path guard stops the base now, or None (see :class:`LoopConfig`)."""
+        cfg = self.config
+        try:
+            v = float(self.driver.odometry().v)
+        except Exception:  # no odometry: the odometry check deals with it
+            v = 0.0
+        ahead = cfg.path_clearance + 0.5 * max(v, 0.0)
+        for uid, (seen, x, y) in self._torsos.items():
+            if now - seen > cfg.lose_after:
+                continue
+            distance = math.hypot(x, y)
+            if distance < cfg.personal_space:
+                return f"user {uid} {distance:.2f} m from the robot"
+            if v > 0.01 and 0.0 < x < ahead and abs(y) < cfg.corridor / 2:
+                return f"user {uid} {x:.2f} m ahead, in the path"
+        return None
+
     def _control(self, now: float) -> list[Event]:
         if self.behaviour is None:
             return []
@@ -332,6 +367,9 @@ class LiveLoop:
         has = getattr(self.driver, "has_odometry", None)
         if has is not None and not has():
             return self._cancel(now, "odometry lost")
+        blocked = self._in_the_path(now)
+        if blocked is not None:
+            return self._cancel(now, blocked)
         if now + 1e-9 < self._next_control:
             return []
         self._next_control = max(self._next_control + cfg.control_period, now)
