@@ -309,6 +309,7 @@ def test_a_reduced_paper_study_recognises_the_commands(small_study):
     assert all(len(t) == 4 for t in result.taught.values())  # every gesture was taught
     t2 = result.table_ii(list(sc["protocol"]["teach"]))
     assert np.nanmean(np.diag(t2)) < 1.0 < np.nanmean(t2[~np.eye(4, dtype=bool)])
+    assert result.collisions == 0  # never touched anyone (contact points, every step)
     events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
     done = {e["kind"] for e in events}
     assert {"teaching_started", "labelled", "command_started", "recognised",

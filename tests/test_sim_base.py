@@ -200,3 +200,20 @@ def test_the_turtlebot_model_has_the_kobuki_dimensions(world):
     mass = sum(p.getDynamicsInfo(robot.body, link, physicsClientId=cid)[0]
                for link in range(-1, p.getNumJoints(robot.body, physicsClientId=cid)))  # fmt: skip
     assert 4.0 < mass < 8.0
+
+
+def test_contact_with_a_person_is_detected():
+    """The collision check every scenario runs: a robot driven into a person touches them."""
+    from gesturebot.sim.world import World
+
+    with World(seed=0) as world:
+        robot = world.add_turtlebot()
+        human = world.add_humanoid(1.75, x=0.9, y=0.0)
+        world.run(0.2)
+        assert world.people_touching(robot) == []  # 0.9 m apart
+        for _ in range(40):  # 0.3 m/s for 4 s: into the person
+            robot.command(0.3, 0.0)
+            world.run(0.1)
+            if world.people_touching(robot):
+                break
+        assert world.people_touching(robot) == [human]

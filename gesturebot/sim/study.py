@@ -61,6 +61,7 @@ class StudyResult:
     taught: dict[int, list[str]] = field(default_factory=dict)
     user_lost: int = 0
     reacquired: int = 0
+    collisions: int = 0  # control steps in which the robot touched a person
     everyday_seconds: float = 0.0
     simulated_seconds: float = 0.0
 
@@ -158,6 +159,7 @@ class _Session:
         self._glitch = None
         self.lost = 0
         self.reacquired = 0
+        self.collisions = 0
         self._was_tracked = False
         self._last_id: int | None = None
 
@@ -191,6 +193,7 @@ class _Session:
         end = self.world.time + seconds
         while self.world.time < end - 1e-9:
             self.world.run(1.0 / 30.0)
+            self.collisions += bool(self.world.people_touching(self.robot))
             for f in self.tracker.poll():  # everyone the tracker sees: bystanders too
                 mine = self.tracker.owner(f.user_id) is self.human
                 out += self.controller.feed(self._glitched(f) if mine else f)
@@ -230,6 +233,7 @@ class _Session:
             b = make_behaviour(label)
             while b.step(self.robot):
                 self.world.run(0.1)
+                self.collisions += bool(self.world.people_touching(self.robot))
                 for f in self.tracker.poll():  # the controller ignores them while behaving
                     if self.tracker.owner(f.user_id) is self.human:
                         self.controller.feed(f)
@@ -341,6 +345,7 @@ def _run_user(scenario: Scenario, user: SimUser, u: int) -> dict:
         "taught": taught,
         "lost": s.lost,
         "reacquired": s.reacquired,
+        "collisions": s.collisions,
         "everyday_seconds": everyday_s,
         "simulated": s.world.time,
         "log": log.getvalue(),
@@ -387,6 +392,7 @@ def run_study(
         result.taught[u + 1] = out["taught"]
         result.user_lost += out["lost"]
         result.reacquired += out["reacquired"]
+        result.collisions += out["collisions"]
         result.everyday_seconds += out["everyday_seconds"]
         result.simulated_seconds += out["simulated"]
     if out_dir is not None:

@@ -191,6 +191,13 @@ class World:
         self.humanoids.append(human)
         return human
 
+    def people_touching(self, robot: SimTurtleBot) -> list[Humanoid]:
+        """The people whose body the robot touches now (PyBullet's contact points of the
+        last step: a collision, for the safety checks of every scenario)."""
+        touched = {c[2] for c in self.p.getContactPoints(bodyA=robot.body,
+                                                         physicsClientId=self.client)}  # fmt: skip
+        return [h for h in self.humanoids if touched & h._body_set]
+
     def remove_humanoid(self, human: Humanoid) -> None:
         """Take a person out of the world (trackers forget them)."""
         self.humanoids.remove(human)
