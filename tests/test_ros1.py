@@ -18,6 +18,7 @@ import subprocess
 import sys
 import threading
 import time
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
@@ -200,6 +201,21 @@ def _start_node(ros, library, *extra):
     return proc
 
 
+@contextmanager
+def _robot(ros, library, *extra, answer: str | None = None):
+    """The node (its own process), the base and the person answering; torn down after."""
+    node = _start_node(ros, library, *extra)
+    base = Base("/test/cmd_vel", "/test/odom")
+    people = Listener(answer=answer)
+    try:
+        yield node, base, people
+    finally:
+        people.close()
+        base.close()
+        if node.poll() is None:
+            node.kill()
+
+
 def _wait_connected(pub, timeout: float = 10.0) -> None:
     deadline = time.monotonic() + timeout
     while pub.get_num_connections() == 0 and time.monotonic() < deadline:
@@ -242,12 +258,8 @@ def test_the_node_is_taught_through_the_t_pose_then_runs_the_behaviour_it_recogn
 
     library = tmp_path / "robot.gbl"
     bag = tmp_path / "seen.bag"
-    node = _start_node(ros, library, "--record", str(bag))
-    base = Base("/test/cmd_vel", "/test/odom")
-    people = Listener(answer=GESTURE)
-    try:
+    with _robot(ros, library, "--record", str(bag), answer=GESTURE) as (node, base, people):
         player, _ = _play(teach_take)
-        finished = None
         player.join(teach_take[-1].stamp + 30)
         finished = people.wait_for("behaviour_finished", 15)
         kinds = people.kinds()
@@ -265,12 +277,7 @@ def test_the_node_is_taught_through_the_t_pose_then_runs_the_behaviour_it_recogn
         time.sleep(0.8)  # the stop's trailing zeros
         twists = list(base.twists)
         headings = [h for _, h in base.headings]
-        assert rc_ok(_stop_node(node)), "".join(node.lines)
-    finally:
-        people.close()
-        base.close()
-        if node.poll() is None:
-            node.kill()
+        assert _stop_node(node) == 0, "".join(node.lines)
     # the behaviour's Twist sequence: a turn in place, +45°, -90°, +45°, within the limits
     assert len(twists) > 60
     v = np.array([t[1] for t in twists])
@@ -302,10 +309,6 @@ def test_the_node_is_taught_through_the_t_pose_then_runs_the_behaviour_it_recogn
     assert next(e for e in result["events"] if e.kind == "recognised").label == GESTURE
 
 
-def rc_ok(rc: int) -> bool:
-    return rc == 0
-
-
 def test_a_lost_user_stops_the_base_within_the_watchdog_time(ros, teach_take, command_take,
                                                              tmp_path):  # fmt: skip
     from gesturebot.hardware.loop import CommandedBase, LiveLoop
@@ -323,11 +326,8 @@ def test_a_lost_user_stops_the_base_within_the_watchdog_time(ros, teach_take, co
                 break
         assert rec.gestures == (GESTURE,)
     watchdog = 0.5
-    node = _start_node(ros, library, "--watchdog", str(watchdog))
-    base = Base("/test/cmd_vel", "/test/odom")
-    people = Listener(answer=None)
     stop = threading.Event()
-    try:
+    with _robot(ros, library, "--watchdog", str(watchdog)) as (node, base, people):
         player, done = _play(command_take, stop=stop)
         deadline = time.monotonic() + command_take[-1].stamp + 10
         while time.monotonic() < deadline and not any(abs(t[2]) > 0.3 for t in base.twists):
@@ -339,12 +339,7 @@ def test_a_lost_user_stops_the_base_within_the_watchdog_time(ros, teach_take, co
         cancelled = people.wait_for("behaviour_cancelled", 5)
         time.sleep(1.0)
         twists = list(base.twists)
-        assert rc_ok(_stop_node(node)), "".join(node.lines)
-    finally:
-        people.close()
-        base.close()
-        if node.poll() is None:
-            node.kill()
+        assert _stop_node(node) == 0, "".join(node.lines)
     assert cancelled is not None, people.kinds()
     assert "lost" in cancelled["reason"] or "no skeleton" in cancelled["reason"]
     assert "behaviour_finished" not in people.kinds()
@@ -365,15 +360,11 @@ def test_the_node_stops_the_base_when_it_is_shut_down(ros, teach_take, command_t
     seg = [f for f in command_take if f.stamp >= 3.0]  # any motion will do as the template
     with Recognizer.open(library) as rec:
         rec.teach(GESTURE, hands_minus_torso(seg[:60]))
-    node = _start_node(ros, library, "--odom-topic", "")
-    base = Base("/test/cmd_vel", "/test/odom")
-    try:
+    with _robot(ros, library, "--odom-topic", "") as (node, base, _):
         # no behaviour: the node must still send a stop on the way out, and exit cleanly
         time.sleep(1.0)
         sent_at = time.monotonic()
-        assert rc_ok(_stop_node(node)), "".join(node.lines)
+        assert _stop_node(node) == 0, "".join(node.lines)
         time.sleep(0.3)
         final = [t for t in base.twists if t[0] >= sent_at]
-    finally:
-        base.close()
     assert final and all(v == 0.0 and w == 0.0 for _, v, w in final)
