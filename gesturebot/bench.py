@@ -2,7 +2,9 @@
 
 What it measures (all on this machine, all printed):
 
-Each method answers all queries back to back (hot caches, threads awake); with
+Each method is timed alone: after a pause that lets the previous method's threads go idle
+(numba's and dtaidistance's OpenMP pools spin for a while after a parallel region), one
+warm-up query, then all queries back to back (hot caches, threads awake); with
 ``--interleave`` every query is answered by every method in turn instead, which is closer
 to a robot that recognises one gesture every few seconds.
 
@@ -82,8 +84,15 @@ def _thresholds(templates: list[np.ndarray]) -> np.ndarray:
     return np.array([0.47 * np.abs(np.diff(t, axis=0)).sum() + 11.0 for t in templates])
 
 
+#: Pause before each method is timed, so no other method's threads still hold a core.
+_SETTLE_S = 0.3
+
+
 def _timed_ms(
-    fns: list[Callable[[np.ndarray], int]], queries: list[np.ndarray], interleave: bool
+    fns: list[Callable[[np.ndarray], int]],
+    queries: list[np.ndarray],
+    interleave: bool,
+    settle: float = _SETTLE_S,
 ) -> list[tuple[float, list[int]]]:
     """Median ms per query and the answers of each method.
 
@@ -92,11 +101,11 @@ def _timed_ms(
     method in turn, so each method starts with caches and threads disturbed by the
     others: closer to a robot that recognises one gesture every few seconds.
     """
-    for fn in fns:
-        fn(queries[0])  # warm-up: compilation and caches are not what is measured
     times: list[list[float]] = [[] for _ in fns]
     answers: list[list[int]] = [[] for _ in fns]
     if interleave:
+        for fn in fns:
+            fn(queries[0])  # warm-up: compilation and caches are not what is measured
         for q in queries:
             for m, fn in enumerate(fns):
                 t0 = time.perf_counter()
@@ -104,6 +113,11 @@ def _timed_ms(
                 times[m].append(time.perf_counter() - t0)
     else:
         for m, fn in enumerate(fns):
+            # Each method alone: the previous one's worker threads (OpenMP pools spin for a
+            # while after a parallel region) are given time to go idle, then this one is
+            # warmed up (compilation, caches) right before it is timed.
+            time.sleep(settle)
+            fn(queries[0])
             for q in queries:
                 t0 = time.perf_counter()
                 answers[m].append(int(fn(q)))
@@ -175,6 +189,7 @@ def run_case(
     dtw_python_max: int,
     require_agreement: set[str],
     interleave: bool = False,
+    settle: float = _SETTLE_S,
 ) -> CaseResult:
     """Time every method on the same templates and queries."""
     K = len(templates)
@@ -236,7 +251,7 @@ def run_case(
                         f"timed on {subset} templates, scaled" if subset < K else ""))  # fmt: skip
 
     reference: list[int] | None = None
-    timed = _timed_ms([fn for _, fn, _, _ in methods], queries, interleave)
+    timed = _timed_ms([fn for _, fn, _, _ in methods], queries, interleave, settle)
     for (name, _, estimated, note), (ms, answers) in zip(methods, timed, strict=True):
         if estimated:
             ms *= K / dtw_python_max
@@ -299,8 +314,11 @@ def run_bench(
     startup: bool = True,
     out: TextIO | None = None,
     interleave: bool = False,
+    settle: float = _SETTLE_S,
 ) -> dict:
-    """Run everything, print the tables to ``out``, return the figures as a dict."""
+    """Run everything, print the tables to ``out``, return the figures as a dict.
+
+    ``settle``: seconds of pause before each method is timed (back-to-back mode)."""
     out = sys.stdout if out is None else out
     rng = np.random.default_rng(seed)
     peers = _peers()
@@ -334,7 +352,7 @@ def run_bench(
         if equal:
             exact_peers |= {"dtaidistance distance_fast loop", "dtaidistance distance_matrix_fast"}
         case = run_case(title, templates, qs, band, peers, dtw_python_max, exact_peers,
-                        interleave)  # fmt: skip
+                        interleave, settle)  # fmt: skip
         engine_ms = case.methods[0].median_ms
         say(f"  {'method':<36} {'median ms/query':>16} {'x engine':>9} {'same nearest':>13}")
         for m in case.methods:

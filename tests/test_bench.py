@@ -17,7 +17,7 @@ from gesturebot.bench import run_bench
 def test_a_small_bench_reports_every_method_and_they_agree_on_the_nearest():
     out = io.StringIO()
     report = run_bench(sizes=(10, 60), queries=3, band=10, realistic_users=5, startup=False,
-                       out=out)  # fmt: skip
+                       out=out, settle=0.01)  # fmt: skip
     text = out.getvalue()
     names = {m["name"] for case in report["cases"] for m in case["methods"]}
     assert {"gesturebot engine", "gesturebot engine, float32", "gesturebot, no pruning",
