@@ -6,7 +6,8 @@ each write that *returned* it appends the example's id, label and data CRC to a 
 the writer with SIGKILL at a random moment, then — as the next start of the robot would —
 opens the library, runs its integrity check, loads it, and checks that every journalled
 example is in the file with its label and its exact data (set aside by the replacement
-policy counts: it is kept as history). Then it starts the next writer on the same file.
+policy counts: the test's library keeps all history, ``max_history=None``). Then it
+starts the next writer on the same file.
 Repeated ``kills`` times; any failure is reported with the kill it happened after.
 
 The library's guarantee this tests (docs/recognition.md): every write is one SQLite
@@ -123,6 +124,10 @@ def run_kill_test(folder: str | Path, kills: int = 200, seed: int = 0,
         if p.exists():
             p.unlink()
     journal.touch()
+    from .recognition import Recognizer
+
+    # every write must stay checkable: no history cap deleting set-aside examples
+    Recognizer.open(path, max_history=None).close()
     rng = np.random.default_rng(seed)
     say = (lambda text: print(text, file=out, flush=True)) if out is not None else (lambda t: None)
     start = time.perf_counter()

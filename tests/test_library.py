@@ -451,3 +451,63 @@ def test_a_rule_object_can_be_passed_when_opening(tmp_path, rng, style):
         assert rec.rule.params() == {"bound": 0.8}
     with pytest.raises(ValueError, match="rule_params"):
         Recognizer.open(path, rule=PaperRule(0.9))
+
+
+def _reload(path) -> Recognizer:
+    with GestureLibrary.open(path) as lib:
+        return lib.load()
+
+
+def _rows(path) -> list[tuple[int, str, int | None]]:
+    db = sqlite3.connect(path)
+    try:
+        return db.execute("SELECT id, source, set_aside_by FROM examples ORDER BY id").fetchall()
+    finally:
+        db.close()
+
+
+@pytest.mark.parametrize("cap", [0, 3, None])
+def test_history_is_capped_per_gesture_in_memory_and_on_disk(tmp_path, rng, cap):
+    """Months of learning keep memory and the file bounded: at most max_examples +
+    max_history examples per gesture; undo walks back through what the cap kept."""
+    path = tmp_path / "memory.db"
+    rec = Recognizer.open(path, max_examples=2, max_history=cap, clock=lambda: 0.0)
+    walk = lambda n: np.cumsum(rng.normal(0, 0.05, (n, 6)), axis=0)  # noqa: E731
+    rec.teach("a", walk(30))
+    rec.teach("b", walk(30))
+    learned = [rec.learn("a", walk(30), cost=0.5).example_id for _ in range(20)]
+    rec.learn("b", walk(30), cost=0.5)
+    kept = 20 - 1 if cap is None else min(cap, 20 - 1)
+    assert rec.history == {"a": kept, "b": 0}
+    rows = _rows(path)
+    a_rows = [r for r in rows if r[0] == 1 or r[0] in learned]
+    assert len(a_rows) == 1 + 1 + kept  # demonstration, the active learned one, history
+    history_ids = sorted(r[0] for r in a_rows if r[2] is not None)
+    assert history_ids == learned[19 - kept : 19]  # the newest set-aside ones survive
+    assert rec.library.check() == []
+    loaded = _reload(path)
+    assert snapshot(loaded) == snapshot(rec) and loaded.history == rec.history
+    assert loaded.settings()["max_history"] == cap
+    # undo: the newest learned input first ("b"'s), then "a"'s, restoring the set-aside
+    # examples while history lasts, then removing without restoring
+    assert rec.undo_last_learned().label == "b"
+    for step in range(kept + 1):
+        assert rec.undo_last_learned().label == "a"
+        left = [e.id for e in rec.examples("a")]
+        assert left == ([1, learned[18 - step]] if step < kept else [1])
+        assert snapshot(_reload(path)) == snapshot(rec)
+    assert rec.undo_last_learned() is None
+    rec.close()
+
+
+def test_history_cap_is_validated_and_kept_with_the_library(tmp_path):
+    for bad in (-1, 1.5, True, "3"):
+        with pytest.raises(ValueError, match="max_history"):
+            Recognizer(max_history=bad)
+    path = tmp_path / "memory.db"
+    Recognizer.open(path, max_history=3).close()
+    with pytest.raises(ValueError, match="max_history"):
+        Recognizer.open(path, max_history=5)
+    rec = Recognizer.open(path)
+    assert rec.settings()["max_history"] == 3
+    rec.close()

@@ -23,7 +23,7 @@ import os
 import sqlite3
 import threading
 import zlib
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -470,14 +470,33 @@ class GestureLibrary:
             self._insert(db, example)
             self._put_meta(db, "next_id", next_id)
 
-    def _write_learned(self, example: Example, set_aside: int | None, next_id: int) -> None:
+    def _write_learned(self, example: Example, set_aside: int | None, next_id: int,
+                       expired: Sequence[int] = (), keep: bool = True) -> None:  # fmt: skip
+        """Add a learned example, mark the one it replaced as set aside (``keep``; else
+        delete it), and delete the set-aside examples ``expired`` by the history cap: one
+        transaction."""
         with self._transaction() as db:
             self._expect_next_id(db, example.id)
-            if set_aside is not None:
+            for old in expired:
+                gone = db.execute(
+                    "DELETE FROM examples WHERE id = ? AND label = ? AND set_aside_by IS NOT NULL",
+                    (old, example.label),
+                ).rowcount
+                if gone != 1:
+                    raise self._diverged(f"set-aside example {old}")
+            if set_aside is not None and keep:
                 changed = db.execute(
                     "UPDATE examples SET set_aside_by = ? WHERE id = ? AND label = ? "
                     "AND source = 'learned' AND set_aside_by IS NULL",
                     (example.id, set_aside, example.label),
+                ).rowcount
+                if changed != 1:
+                    raise self._diverged(f"example {set_aside}")
+            elif set_aside is not None:  # no history kept: the replaced example goes
+                changed = db.execute(
+                    "DELETE FROM examples WHERE id = ? AND label = ? "
+                    "AND source = 'learned' AND set_aside_by IS NULL",
+                    (set_aside, example.label),
                 ).rowcount
                 if changed != 1:
                     raise self._diverged(f"example {set_aside}")

@@ -34,6 +34,7 @@ __all__ = [
     "DEFAULT_BAND",
     "DEFAULT_MAX_EXAMPLES",
     "DEFAULT_MAX_FRAMES",
+    "DEFAULT_MAX_HISTORY",
     "ENGINE_MIN_EXAMPLES",
     "Example",
     "ExampleRef",
@@ -62,6 +63,9 @@ ENGINE_MIN_EXAMPLES = 32
 DEFAULT_MAX_EXAMPLES = 5
 #: Default longest accepted sequence: 10 s at 10 Hz (paper §II/§III).
 DEFAULT_MAX_FRAMES = 100
+#: Set-aside examples kept per gesture as history (undo walks back through them); the
+#: oldest beyond this are deleted, so months of use keep memory and the file bounded.
+DEFAULT_MAX_HISTORY = 100
 #: Shortest sequence the recogniser takes; a single frame is a pose, not a gesture.
 DEFAULT_MIN_FRAMES = 2
 
@@ -257,6 +261,12 @@ class Recognizer:
         0.7: inputs accepted with little margin are acted on but not learned, so a
         confusable gesture accepted once does not become a template that accepts more
         (``gesturebot drift`` measures it).
+    max_history : int or None
+        Set-aside examples kept per gesture (default :data:`DEFAULT_MAX_HISTORY`), in
+        memory and in the bound library, so that :meth:`undo_last_learned` can bring them
+        back; when a gesture has more, the oldest are deleted in the same transaction as
+        the learning that set the newest aside. None keeps all (memory and file then grow
+        with every learned input); 0 keeps none.
 
     Sequences are float arrays of shape (N, D): N frames of D features. The first taught
     gesture fixes D. Thread safety: one recogniser is used from one thread at a time.
@@ -279,6 +289,7 @@ class Recognizer:
         exact_costs: bool = False,
         pruning: bool | None = None,
         learn_below: float | None = None,
+        max_history: int | None = DEFAULT_MAX_HISTORY,
     ) -> None:
         as_band(band)
         # online learning's guard: an accepted input is kept as an example only when its J
@@ -288,6 +299,13 @@ class Recognizer:
             self._learn_below = finite_float(learn_below, "learn_below", minimum=0.0, strict=True)
         self._band = band if band is None else int(band)
         self._max_examples = positive_int(max_examples, "max_examples")
+        self._max_history = None
+        if max_history is not None:
+            if isinstance(max_history, bool) or not isinstance(max_history, int | np.integer):
+                raise ValueError(f"max_history must be an integer or None, got {max_history!r}")
+            if max_history < 0:
+                raise ValueError(f"max_history must be ≥ 0, got {max_history}")
+            self._max_history = int(max_history)
         self._rule = make_rule(rule, **dict(rule_params or {}))
         self._slope = finite_float(slope, "slope", minimum=0.0)
         self._offset = finite_float(offset, "offset", minimum=0.0, strict=True)
@@ -368,6 +386,7 @@ class Recognizer:
             "max_frames": self._max_frames,
             "storage": self._storage,
             "learn_below": self._learn_below,
+            "max_history": self._max_history,
         }
 
     # ------------------------------------------------------------------ read access
@@ -653,20 +672,46 @@ class Recognizer:
             if not candidates:  # max_examples == 1: only the demonstration fits
                 return None
             set_aside = choose_replaced(self._replacement, candidates, new, as_band(self._band))
+        expired = self._expired_history(label, set_aside is not None)
         if self._library is not None:
             self._library._write_learned(
-                new, None if set_aside is None else set_aside.id, next_id=self._next_id + 1
+                new,
+                None if set_aside is None else set_aside.id,
+                next_id=self._next_id + 1,
+                expired=[self._set_aside[k].id for k in expired],
+                keep=self._max_history != 0,
             )
+        for k in expired:
+            del self._set_aside[k]
         if set_aside is not None:
             examples.remove(set_aside)
             self._store_remove(set_aside)
             self._thresholds.pop(set_aside.id, None)
-            self._set_aside[new.id] = set_aside
+            if self._max_history != 0:
+                self._set_aside[new.id] = set_aside
         examples.append(new)
         self._thresholds[new.id] = self.threshold_of(new)
         self._store_add(new)
         self._next_id += 1
         return ExampleRef(label, new.id, examples.index(new))
+
+    def _expired_history(self, label: str, adding: bool) -> list[int]:
+        """Keys of ``_set_aside`` (replacer ids) of ``label``'s history that learning one
+        more example (``adding``: one more set aside) pushes past ``max_history``: the
+        oldest first."""
+        if self._max_history is None:
+            return []
+        keys = sorted(k for k, e in self._set_aside.items() if e.label == label)
+        excess = len(keys) + int(adding) - self._max_history
+        return keys[: max(0, min(excess, len(keys)))]
+
+    @property
+    def history(self) -> dict[str, int]:
+        """Set-aside examples kept per gesture (see ``max_history``)."""
+        counts = dict.fromkeys(self._memory, 0)
+        for example in self._set_aside.values():
+            counts[example.label] = counts.get(example.label, 0) + 1
+        return counts
 
     # ------------------------------------------------------------------ persistence
     @classmethod
