@@ -296,7 +296,41 @@ def build_parser() -> argparse.ArgumentParser:
                        help="executions of each gesture per user (default 16)")  # fmt: skip
     drift.add_argument("--seed", type=int, default=0)
     drift.set_defaults(func=_drift)
+
+    soak = sub.add_parser(
+        "soak",
+        help="24 simulated hours of the robot's loop with a population of users, faster than "
+        "real time: outcomes, events, memory and library size per hour",
+    )
+    soak.add_argument("--hours", type=float, default=24.0, help="simulated hours (default 24)")
+    soak.add_argument("--users", type=int, default=6, help="people using the robot (default 6)")
+    soak.add_argument("--preset", default="novice", help="population preset (default novice)")
+    soak.add_argument("--gap", type=float, default=20.0,
+                      help="mean idle seconds between two visits (default 20)")  # fmt: skip
+    soak.add_argument("--takes", type=int, default=3,
+                      help="recorded takes per person and taught gesture (default 3)")  # fmt: skip
+    soak.add_argument("--max-history", type=int, default=100,
+                      help="set-aside examples kept per gesture (100; -1: all)")  # fmt: skip
+    soak.add_argument("--learn-below", type=float, default=None,
+                      help="online learning's guard (default: none, the paper's)")  # fmt: skip
+    soak.add_argument("--library", help="the library file to use (default: a temporary one)")
+    soak.add_argument("--seed", type=int, default=0)
+    soak.add_argument("--json", help="also write every figure to this JSON file")
+    soak.set_defaults(func=_soak)
     return parser
+
+
+def _soak(args: argparse.Namespace) -> int:
+    from .sim.soak import main_soak
+    from .sim.users import PRESETS
+
+    if args.preset not in PRESETS:
+        raise SystemExit(f"gesturebot soak: unknown preset {args.preset!r}; known: "
+                         f"{', '.join(PRESETS)}")  # fmt: skip
+    try:
+        return main_soak(args)
+    except ValueError as exc:
+        raise SystemExit(f"gesturebot soak: {exc}") from None
 
 
 def _drift(args: argparse.Namespace) -> int:

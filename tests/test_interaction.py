@@ -387,3 +387,44 @@ def test_a_one_frame_recording_is_refused_not_raised(skeletons):
     c._frames, c._idle_from = [frame], 0
     events = c._finish(1.0)
     assert kinds(events) == ["recorded", "refused"] and c.state == "waiting"
+
+
+@pytest.mark.parametrize("in_the_way", [True, False])
+def test_a_simulated_behaviour_stops_for_a_person_in_its_path(in_the_way):
+    """The study's behaviours run under the robot's path guard (``path_blocked``): a
+    forward drive stops short of a person standing 1.7 m ahead; with the person beside the
+    path it drives its full metre.
+
+    The person is injected into the tracker's output (a frame whose torso stays put in the
+    world as the robot drives): the simulated tracker, like a Kinect, cannot see a whole
+    adult closer than about 1.5 m, and reports the last skeleton of someone who left the
+    view, so a real humanoid that close would not be seen (docs/reliability.md).
+    """
+    from gesturebot.interaction.behaviours import BEHAVIOURS, Drive
+    from gesturebot.sim.study import _Session
+
+    sc = load_scenario(ROOT / "scenarios" / "paper_study.yaml")
+    register("test_forward", lambda: Behaviour("test_forward", [Drive(1.0)]))
+    try:
+        session = _Session(sc, SimUser(), 0, None)
+        with session.world:
+            frame = seen_pose(1.75, POSES["idle"])
+            where = np.array([1.7, 0.0 if in_the_way else 1.2, 0.0])
+            real_poll = session.tracker.poll
+
+            def poll():
+                ahead = where - [session.robot.odometry().x, 0.0, 0.0]
+                pos = frame.positions - frame.positions[2] + ahead
+                return [*real_poll(), SkeletonFrame(session.world.time, 99, pos, frame.confidence)]
+
+            session.tracker.poll = poll
+            session._behave("test_forward")
+            x = session.robot.odometry().x
+            if in_the_way:
+                assert session.path_stops == 1
+                assert 0.5 < x < 1.7 - 0.8  # stopped at the guard's clearance
+            else:
+                assert session.path_stops == 0 and x == pytest.approx(1.0, abs=0.1)
+            assert session.collisions == 0
+    finally:
+        BEHAVIOURS.pop("test_forward", None)

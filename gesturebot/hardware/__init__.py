@@ -12,6 +12,6 @@
 Nothing here is imported by ``import gesturebot``; ROS is imported only by ``ros1``.
 """
 
-from .loop import CommandedBase, LiveLoop, LoopConfig
+from .loop import CommandedBase, LiveLoop, LoopConfig, path_blocked
 
-__all__ = ["CommandedBase", "LiveLoop", "LoopConfig"]
+__all__ = ["CommandedBase", "LiveLoop", "LoopConfig", "path_blocked"]

@@ -32,7 +32,7 @@ from __future__ import annotations
 import contextlib
 import math
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import TextIO
 
@@ -41,7 +41,7 @@ from ..interaction.behaviours import BEHAVIOURS, Behaviour, make
 from ..interaction.controller import ControllerConfig, Event, InteractionController
 from ..sensing.skeleton import JOINT_INDEX, SkeletonFrame
 
-__all__ = ["CommandedBase", "LiveLoop", "LoopConfig"]
+__all__ = ["CommandedBase", "LiveLoop", "LoopConfig", "path_blocked"]
 
 _TORSO = JOINT_INDEX["torso"]
 
@@ -81,6 +81,26 @@ class LoopConfig:
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ValueError(f"LoopConfig.{name} must be a positive number of seconds, "
                                  f"got {value!r}")  # fmt: skip
+
+
+def path_blocked(torsos: Iterable[tuple[int, float, float]], v: float,
+                 config: LoopConfig) -> str | None:  # fmt: skip
+    """The path guard's verdict: why a behaviour must stop now, or None.
+
+    ``torsos``: (user id, x, y) of everyone tracked now, metres in the sensor frame (x
+    forward, y left); ``v``: the base's forward speed, m/s. Stop when someone is within
+    ``personal_space``, or — driving forward — less than ``path_clearance`` plus half a
+    second of travel ahead inside the ``corridor`` (see :class:`LoopConfig`). Shared by
+    :class:`LiveLoop` and the simulated studies.
+    """
+    ahead = config.path_clearance + 0.5 * max(v, 0.0)
+    for uid, x, y in torsos:
+        distance = math.hypot(x, y)
+        if distance < config.personal_space:
+            return f"user {uid} {distance:.2f} m from the robot"
+        if v > 0.01 and 0.0 < x < ahead and abs(y) < config.corridor / 2:
+            return f"user {uid} {x:.2f} m ahead, in the path"
+    return None
 
 
 class CommandedBase(BaseDriver):
@@ -343,16 +363,9 @@ class LiveLoop:
             v = float(self.driver.odometry().v)
         except Exception:  # no odometry: the odometry check deals with it
             v = 0.0
-        ahead = cfg.path_clearance + 0.5 * max(v, 0.0)
-        for uid, (seen, x, y) in self._torsos.items():
-            if now - seen > cfg.lose_after:
-                continue
-            distance = math.hypot(x, y)
-            if distance < cfg.personal_space:
-                return f"user {uid} {distance:.2f} m from the robot"
-            if v > 0.01 and 0.0 < x < ahead and abs(y) < cfg.corridor / 2:
-                return f"user {uid} {x:.2f} m ahead, in the path"
-        return None
+        fresh = [(uid, x, y) for uid, (seen, x, y) in self._torsos.items()
+                 if now - seen <= cfg.lose_after]  # fmt: skip
+        return path_blocked(fresh, v, cfg)
 
     def _control(self, now: float) -> list[Event]:
         if self.behaviour is None:

@@ -60,7 +60,7 @@ def report_dict(result: StudyResult, gestures: list[str], wall: float | None = N
             "false_positives_per_hour": result.everyday_false_positives_per_hour(),
         },
         "tracking": {"user_lost": result.user_lost, "reacquired": result.reacquired},
-        "safety": {"collisions": result.collisions},
+        "safety": {"collisions": result.collisions, "path_stops": result.path_stops},
         "simulated_seconds": result.simulated_seconds,
         "wall_seconds": wall,
         "commands": [
@@ -164,7 +164,8 @@ def report_markdown(rep: dict) -> str:
         f"Tracking: the user was lost {tr['user_lost']} times (mostly while the robot "
         f"turned) and re-acquired {tr['reacquired']} times.",
         f"Safety: the robot touched a person in {rep['safety']['collisions']} control steps "
-        "(PyBullet contact points).",
+        "(PyBullet contact points); the path guard stopped "
+        f"{rep['safety'].get('path_stops', 0)} behaviours.",
         f"Simulated {rep['simulated_seconds']:.0f} s"
         + (f" in {rep['wall_seconds']:.0f} s of wall time." if rep["wall_seconds"] else "."),
         "",

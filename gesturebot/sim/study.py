@@ -24,17 +24,22 @@ from pathlib import Path
 
 import numpy as np
 
+from ..hardware.loop import LoopConfig, path_blocked
 from ..interaction.behaviours import face_user
 from ..interaction.behaviours import make as make_behaviour
 from ..interaction.controller import ControllerConfig, Event, InteractionController
 from ..recognition import Recognizer
 from ..recognition.engine import _workers  # the cores this process may use
 from ..scenario import Scenario
+from ..sensing.skeleton import JOINT_INDEX
 from .camera import CameraSpec, DepthNoise
 from .tracker import TrackerConfig
 from .users import Population, SimUser, sequence
 
 __all__ = ["CommandResult", "StudyResult", "run_study"]
+
+_TORSO = JOINT_INDEX["torso"]
+_GUARD = LoopConfig()  # the path guard's distances, as on the robot
 
 
 @dataclass
@@ -62,6 +67,7 @@ class StudyResult:
     user_lost: int = 0
     reacquired: int = 0
     collisions: int = 0  # control steps in which the robot touched a person
+    path_stops: int = 0  # behaviours the path guard stopped (someone in the way)
     everyday_seconds: float = 0.0
     simulated_seconds: float = 0.0
 
@@ -160,6 +166,7 @@ class _Session:
         self.lost = 0
         self.reacquired = 0
         self.collisions = 0
+        self.path_stops = 0  # behaviours the path guard stopped
         self._was_tracked = False
         self._last_id: int | None = None
 
@@ -229,16 +236,30 @@ class _Session:
         return events
 
     def _behave(self, label: str) -> list[Event]:
+        """Run behaviour ``label`` on the simulated base at 10 Hz, under the path guard of
+        the robot's loop (:func:`~gesturebot.hardware.loop.path_blocked`): anyone the
+        tracker sees too close, or ahead in the path of a forward drive, stops it."""
+        blocked = None
         if self.sc["world"]["behaviours"]:
             b = make_behaviour(label)
             while b.step(self.robot):
                 self.world.run(0.1)
                 self.collisions += bool(self.world.people_touching(self.robot))
+                torsos = {}
                 for f in self.tracker.poll():  # the controller ignores them while behaving
                     if self.tracker.owner(f.user_id) is self.human:
                         self.controller.feed(f)
+                    torsos[f.user_id] = (f.user_id, float(f.positions[_TORSO, 0]),
+                                         float(f.positions[_TORSO, 1]))  # fmt: skip
+                blocked = path_blocked(torsos.values(), self.robot.odometry().v, _GUARD)
+                if blocked is not None:
+                    self.robot.stop()
+                    self.path_stops += 1
+                    break
             self.world.run(0.5)
             self._face_user()
+        if blocked is not None:
+            return self.controller.behaviour_cancelled(self.world.time, label, blocked)
         return self.controller.behaviour_finished(self.world.time, label)
 
     def _face_user(self) -> None:
@@ -346,6 +367,7 @@ def _run_user(scenario: Scenario, user: SimUser, u: int) -> dict:
         "lost": s.lost,
         "reacquired": s.reacquired,
         "collisions": s.collisions,
+        "path_stops": s.path_stops,
         "everyday_seconds": everyday_s,
         "simulated": s.world.time,
         "log": log.getvalue(),
@@ -393,6 +415,7 @@ def run_study(
         result.user_lost += out["lost"]
         result.reacquired += out["reacquired"]
         result.collisions += out["collisions"]
+        result.path_stops += out["path_stops"]
         result.everyday_seconds += out["everyday_seconds"]
         result.simulated_seconds += out["simulated"]
     if out_dir is not None:

@@ -15,7 +15,7 @@ import numpy as np
 from ..sensing.skeleton import SkeletonFrame
 from .session import watch
 from .tracker import TrackerConfig
-from .users import PRESETS, Population, sequence
+from .users import PRESETS, Population, SimUser, sequence
 from .world import World
 
 __all__ = ["COMMAND", "TEACH_AND_COMMAND", "protocol_take"]
@@ -36,18 +36,22 @@ def COMMAND(gesture: str, tail: float = 12.0) -> list[tuple]:  # noqa: N802
 
 
 def protocol_take(steps: list[tuple], seed: int = 0, preset: str = "expert",
-                  distance: float = 3.9, height: float = 1.75) -> list[SkeletonFrame]:  # fmt: skip
+                  distance: float = 3.9, height: float = 1.75,
+                  user: SimUser | None = None) -> list[SkeletonFrame]:  # fmt: skip
     """The tracker's frames of one simulated user performing ``steps``.
 
-    The user (``preset`` of :data:`~gesturebot.sim.users.PRESETS`, ``height`` m) stands
-    ``distance`` m in front of a stationary TurtleBot; the tracker has its default depth
-    noise (no rendering, so no occlusion). Stamps start at 0 with the first frame.
-    Deterministic for a given seed.
+    The user (``preset`` of :data:`~gesturebot.sim.users.PRESETS`, ``height`` m; or
+    ``user``, a given :class:`~gesturebot.sim.users.SimUser`, whose own height is used)
+    stands ``distance`` m in front of a stationary TurtleBot; the tracker has its default
+    depth noise (no rendering, so no occlusion). Stamps start at 0 with the first frame.
+    Deterministic for a given seed (which, with ``user`` given, only varies the execution).
     """
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
     rng = np.random.default_rng(np.random.SeedSequence([seed, 8]))
-    user = Population(preset, seed=seed, overrides={"height": height}).draw(1)[0]
+    if user is None:
+        user = Population(preset, seed=seed, overrides={"height": height}).draw(1)[0]
+    height = float(user.height)
     world = World(seed=seed)
     with world:
         robot = world.add_turtlebot()
