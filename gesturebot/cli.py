@@ -189,6 +189,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, help="override the scenario's seed")
     run.add_argument("--users", type=int, help="override the number of users")
     run.add_argument("--workers", type=int, help="processes (default: all cores)")
+    run.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                     help="override a scenario key, e.g. world.sway_deg=0 (repeat)")  # fmt: skip
     run.set_defaults(func=_run)
 
     agents = sub.add_parser(
@@ -212,6 +214,11 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument("--ros", action="store_true", required=True,
                       help="use the ROS 1 adapter (the only one so far)")  # fmt: skip
     live.add_argument("--library", help="gesture library file (default gestures.gbl)")
+    live.add_argument(
+        "--features",
+        help="feature set of a new library: paper (default), "
+        "body, body_velocity, arms, whole_body (a library keeps its own)",
+    )
     live.add_argument("--camera-frame", help="openni_tracker's frame (openni_depth_frame)")
     live.add_argument("--not-mirrored", action="store_true",
                       help="the tracker names the user's own sides "
@@ -317,7 +324,40 @@ def build_parser() -> argparse.ArgumentParser:
     soak.add_argument("--seed", type=int, default=0)
     soak.add_argument("--json", help="also write every figure to this JSON file")
     soak.set_defaults(func=_soak)
+
+    sweep = sub.add_parser(
+        "sweep",
+        help="a grid of recogniser variants (band, features, rule, preset, seeds) over a "
+        "scenario's users, in parallel (local processes or Ray); one table",
+    )
+    sweep.add_argument("scenario", help="a scenario file: its users and protocol are swept")
+    sweep.add_argument("--band", default="10", help="Sakoe-Chiba R values, e.g. 5,10,15")
+    sweep.add_argument("--features", default="paper",
+                       help="feature sets, e.g. paper,body,arms")  # fmt: skip
+    sweep.add_argument("--rule", action="append",
+                       help="an acceptance rule, with parameters: margin:ratio=0.9 (repeat "
+                       "for more; default: paper)")  # fmt: skip
+    sweep.add_argument("--preset", help="population presets, e.g. novice,expert "
+                       "(default: the scenario's)")  # fmt: skip
+    sweep.add_argument("--seeds", default="0", help="seeds, e.g. 0,1,2")
+    sweep.add_argument("--users", type=int, help="users per population (default: scenario's)")
+    sweep.add_argument("--workers", type=int, help="local processes (default: all cores)")
+    sweep.add_argument("--ray", help="run on Ray: a cluster address, or 'local'")
+    sweep.add_argument("--cache", help="keep recorded takes here and reuse them")
+    sweep.add_argument("--out", help="folder for sweep.md and sweep.json")
+    sweep.set_defaults(func=_sweep)
     return parser
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from .scenario import ScenarioError
+    from .sim.sweep import main_sweep
+
+    args.rule = args.rule or ["paper"]
+    try:
+        return main_sweep(args)
+    except (ScenarioError, ValueError, KeyError, RuntimeError) as exc:
+        raise SystemExit(f"gesturebot sweep: {exc}") from None
 
 
 def _soak(args: argparse.Namespace) -> int:

@@ -10,8 +10,11 @@ the closest known names), every type and range, and reports problems as
 from __future__ import annotations
 
 import difflib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from .sensing.features import FEATURE_SETS
 
 __all__ = ["SCHEMA", "Scenario", "ScenarioError", "load_scenario"]
 
@@ -33,6 +36,19 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "camera_width": (int, 160, lambda v: 8 <= v <= 1024, "depth image width, px"),
         "camera_height": (int, 120, lambda v: 8 <= v <= 1024, "depth image height, px"),
         "behaviours": (bool, True, None, "run the recognised behaviours (the robot moves)"),
+        "sway_deg": (
+            float,
+            0.0,
+            lambda v: 0 <= v <= 60,
+            "while users act, the robot's heading sways ± this many degrees",
+        ),
+        "sway_speed": (
+            float,
+            0.0,
+            lambda v: 0 <= v <= 0.5,
+            "and it drives back and forth at up to this speed, m/s",
+        ),
+        "sway_period": (float, 8.0, lambda v: 1 <= v <= 120, "s, one sway cycle"),
     },
     "tracker": {
         "calibration_delay": (float, 3.0, lambda v: v >= 0, "s"),
@@ -43,6 +59,13 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "band": (int, 10, lambda v: v >= -1, "Sakoe-Chiba R (-1: none)"),
         "max_examples": (int, 5, lambda v: v >= 1, "examples kept per gesture"),
         "rule": (str, "paper", None, "acceptance rule by name"),
+        "rule_params": (dict, {}, None, "the rule's parameters, e.g. {ratio: 0.9}"),
+        "features": (
+            str,
+            "paper",
+            lambda v: v in FEATURE_SETS,
+            "feature set: " + ", ".join(FEATURE_SETS),
+        ),
     },
     "users": {
         "preset": (str, "novice", None, "user preset: ideal, expert, novice, nervous"),
@@ -79,7 +102,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
             list,
             ["scratch_head", "stretch", "check_watch", "fold_arms", "hands_on_hips"],
             None,
-            "the everyday motions to draw from",
+            "the everyday motions to draw from (or gestures that are not taught)",
         ),
     },
     "bystanders": {
@@ -112,8 +135,11 @@ def _line(node) -> int:
     return node.start_mark.line + 1
 
 
-def load_scenario(path: str | Path, seed: int | None = None) -> Scenario:
-    """Read and validate a scenario file; ``seed`` overrides the file's."""
+def load_scenario(path: str | Path, seed: int | None = None,
+                  overrides: Sequence[str] = ()) -> Scenario:  # fmt: skip
+    """Read and validate a scenario file; ``seed`` overrides the file's, and each of
+    ``overrides`` (``"section.key=value"``, the value in YAML, e.g. ``world.sway_deg=0``)
+    one key, validated like the file's."""
     import yaml
 
     path = Path(path)
@@ -151,6 +177,8 @@ def load_scenario(path: str | Path, seed: int | None = None) -> Scenario:
                 + (f" (did you mean {hint[0]!r}?)" if hint else "")
                 + f"; known: {', '.join(known)}"
             )
+    for text in overrides:
+        _override(name, text, values, loader)
     if seed is not None:
         values[""]["seed"] = int(seed)
     _check_names(name, values)
@@ -179,8 +207,29 @@ def _set(name: str, section: str, knode, vnode, values: dict, loader) -> None:
     values[section][key] = value
 
 
+def _override(name: str, text: str, values: dict, loader) -> None:
+    """Apply one ``section.key=value`` override (the value parsed as YAML)."""
+    import yaml
+
+    target, eq, raw = text.partition("=")
+    section, dot, key = target.strip().rpartition(".")
+    if not eq or not key:
+        raise ScenarioError(f"{name}: override {text!r}: expected section.key=value")
+    if section not in SCHEMA or (not dot and key not in SCHEMA[""]):
+        known = ", ".join(k for k in SCHEMA if k)
+        raise ScenarioError(f"{name}: override {text!r}: unknown section {section!r}; "
+                            f"known: {known}")  # fmt: skip
+    try:
+        node = yaml.compose(f"{key}: {raw.strip() or 'null'}")
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"{name}: override {text!r}: not valid YAML: {exc}") from exc
+    knode, vnode = node.value[0]
+    _set(f"{name} (override)", section, knode, vnode, values, loader)
+
+
 def _check_names(name: str, values: dict) -> None:
     from .interaction.behaviours import BEHAVIOURS
+    from .recognition.rules import make_rule
     from .sim.gestures import EVERYDAY, GESTURES
     from .sim.users import PRESETS, SimUser
 
@@ -191,13 +240,14 @@ def _check_names(name: str, values: dict) -> None:
                 f"{name}: protocol.teach: unknown gesture {g!r}; known: {', '.join(GESTURES)}"
             )
     for g in p["everyday"]:
-        if g not in EVERYDAY:
+        if g in p["teach"] or (g not in EVERYDAY and g not in GESTURES):
             raise ScenarioError(
-                f"{name}: protocol.everyday: unknown motion {g!r}; known: {', '.join(EVERYDAY)}"
+                f"{name}: protocol.everyday: {g!r} is not an everyday motion or a gesture "
+                f"that is not taught; known motions: {', '.join(EVERYDAY)}"
             )
     for g in p["teach"]:
         b = p["behaviour_of"].get(g, g)
-        if b not in BEHAVIOURS:
+        if b not in BEHAVIOURS and values["world"]["behaviours"]:
             raise ScenarioError(
                 f"{name}: protocol: gesture {g!r} means behaviour {b!r}, which "
                 f"does not exist; known: {', '.join(BEHAVIOURS)}"
@@ -207,6 +257,11 @@ def _check_names(name: str, values: dict) -> None:
             f"{name}: users.preset: unknown preset "
             f"{values['users']['preset']!r}; known: {', '.join(PRESETS)}"
         )
+    r = values["recognizer"]
+    try:
+        make_rule(r["rule"], **r["rule_params"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ScenarioError(f"{name}: recognizer.rule: {exc}") from exc
     try:
         SimUser(**values["users"]["overrides"])
     except (TypeError, ValueError) as exc:

@@ -1,16 +1,24 @@
-# The robot's own behaviours lose and regain the user: every command ends in a behaviour
-# that turns the base (turn back and forth, rotate in a circle), faster than the tracker
-# can follow; the report counts the losses and re-acquisitions.
+# A moving robot: while users act, the robot sways (its heading ±10°, and a drive back and
+# forth at up to 0.05 m/s, one cycle per 10 s), and every command ends in a behaviour that
+# moves the base, so users are lost and re-acquired; the report counts the losses and
+# re-acquisitions. The stationary twin for comparison:
+#   gesturebot run scenarios/moving_robot.yaml --set world.sway_deg=0 \
+#     --set world.sway_speed=0 --set world.behaviours=false
 name: moving_robot
-description: behaviours that turn the robot lose the user; the tracker must re-acquire
+description: recognition while the robot turns and drives; the tracker must re-acquire
 seed: 0
 world:
   behaviours: true
+  sway_deg: 10.0
+  sway_speed: 0.05
+  sway_period: 10.0
 tracker:
   rotation_loss: true
 users:
   preset: novice
-  count: 4
+  count: 6
+recognizer:
+  features: body_velocity
 protocol:
-  teach: [turn_back_and_forth, rotate_in_circle]
+  teach: [move_right, move_left, turn_back_and_forth, rotate_in_circle]
   commands_each: 6

@@ -428,3 +428,43 @@ def test_a_simulated_behaviour_stops_for_a_person_in_its_path(in_the_way):
             assert session.collisions == 0
     finally:
         BEHAVIOURS.pop("test_forward", None)
+
+
+def test_scenario_keys_can_be_overridden_one_by_one_and_are_validated(tmp_path):
+    path = ROOT / "scenarios" / "moving_robot.yaml"
+    changes = ["world.sway_deg=0", "recognizer.features=paper", "recognizer.rule=margin",
+               "recognizer.rule_params={ratio: 0.9}", "seed=4"]  # fmt: skip
+    sc = load_scenario(path, overrides=changes)
+    assert sc["world"]["sway_deg"] == 0.0 and sc["recognizer"]["features"] == "paper"
+    assert sc["recognizer"]["rule_params"] == {"ratio": 0.9} and sc.seed == 4
+    for bad, message in (("world.sway=3", "unknown key"), ("planet.x=1", "unknown section"),
+                         ("world.sway_deg=90", "out of range"), ("nothing", "section.key=value"),
+                         ("recognizer.features=elbows", "out of range"),
+                         ("recognizer.rule_params={ratio: 0.9}", "bad parameters")):  # fmt: skip
+        with pytest.raises(ScenarioError, match=message):
+            load_scenario(path, overrides=[bad])
+
+
+def test_a_swaying_robot_turns_its_heading_within_the_scenario_s_bounds():
+    from gesturebot.sim.study import _Session
+
+    sc = load_scenario(ROOT / "scenarios" / "moving_robot.yaml")
+    session = _Session(sc, SimUser(), 0, None)
+    with session.world:
+        headings, xs = [], []
+        for _ in range(int(sc["world"]["sway_period"] * 10)):
+            session._step(0.1)
+            odom = session.robot.odometry()
+            headings.append(math.degrees(odom.theta))
+            xs.append(odom.x)
+    bound = sc["world"]["sway_deg"]
+    assert bound * 0.6 < max(headings) <= bound * 1.2 and -bound * 1.2 <= min(headings) < 0
+    assert 0.02 < max(xs) - min(xs) < 0.2  # it drove back and forth too
+
+
+def test_the_robot_s_loop_records_the_features_its_library_was_built_with():
+    from gesturebot.hardware.loop import CommandedBase, LiveLoop
+
+    rec = Recognizer(features="body_velocity")
+    loop = LiveLoop(rec, CommandedBase(lambda v, w: None, lambda: 0.0), ask=lambda o: None)
+    assert loop.controller.config.features == "body_velocity"

@@ -33,7 +33,7 @@ import contextlib
 import math
 from collections import deque
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TextIO
 
 from ..interaction.base import BaseDriver, DriveLimits, Odometry, VelocityLimiter
@@ -244,9 +244,12 @@ class LiveLoop:
                  log: TextIO | None = None) -> None:  # fmt: skip
         self.config = config or LoopConfig()
         self.driver = driver
+        # the library decides the feature set: record what its templates are made of
+        controller = replace(self.config.controller,
+                             features=getattr(recognizer, "features", "paper"))  # fmt: skip
         self.controller = InteractionController(
             recognizer, list(behaviours) if behaviours is not None else list(BEHAVIOURS), ask,
-            self.config.controller, log,
+            controller, log,
         )  # fmt: skip
         self.on_event = on_event
         self.behaviour: Behaviour | None = None

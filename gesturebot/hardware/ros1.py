@@ -96,6 +96,7 @@ class NodeConfig:
     behaviours: list[str] | None = None
     limits: DriveLimits = field(default_factory=DriveLimits)
     loop: LoopConfig = field(default_factory=LoopConfig)
+    features: str | None = None  # feature set of a new library (an existing one keeps its own)
 
     def __post_init__(self) -> None:
         if self.ask not in ("console", "topic"):
@@ -164,7 +165,8 @@ class RosNode:
             c.record.parent.mkdir(parents=True, exist_ok=True)
             self._bag = rosbag.Bag(str(c.record), "w")
         self._events_log = open(c.events_log, "a") if c.events_log else None  # noqa: SIM115
-        self.recognizer = Recognizer.open(c.library)
+        self.recognizer = Recognizer.open(c.library, **({"features": c.features}
+                                                         if c.features else {}))  # fmt: skip
         warm_up()  # load the DTW kernels now, not in the tick that first recognises
         self.cmd_pub = rospy.Publisher(c.cmd_topic, Twist, queue_size=5)
         self.events_pub = rospy.Publisher("~events", String, queue_size=100)
@@ -532,6 +534,7 @@ def main_live(args) -> int:
             max_turn_rate=float(param("max_turn_rate", args.max_turn_rate, math.pi)),
         ),
         loop=loop,
+        features=param("features", getattr(args, "features", None), None),
     )
     node = RosNode(config)
     g = node.recognizer.gestures

@@ -30,7 +30,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import TextIO
 
-from ..sensing.features import hands_minus_torso
+from ..sensing.features import DEFAULT_FEATURES, FEATURE_SETS, features
 from ..sensing.skeleton import SkeletonFrame
 from .poses import PoseThresholds, detect_pose
 
@@ -39,7 +39,9 @@ __all__ = ["ControllerConfig", "Event", "InteractionController", "ask_console"]
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """Timings in seconds."""
+    """Timings in seconds; ``features``: the feature set of the recordings
+    (:data:`~gesturebot.sensing.features.FEATURE_SETS`; the recogniser must have been built
+    with the same)."""
 
     pose_hold: float = 1.0  # T-pose or attention held this long arms the controller
     idle_hold: float = 1.0  # idle held this long ends a recording
@@ -49,6 +51,12 @@ class ControllerConfig:
     arm_timeout: float = 10.0
     max_gap: float = 0.5
     thresholds: PoseThresholds = field(default_factory=PoseThresholds)
+    features: str = DEFAULT_FEATURES
+
+    def __post_init__(self) -> None:
+        if self.features not in FEATURE_SETS:
+            raise ValueError(f"unknown feature set {self.features!r}; known: "
+                             f"{', '.join(FEATURE_SETS)}")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -104,6 +112,11 @@ class InteractionController:
         self.behaviours = list(behaviours)
         self.ask = ask
         self.config = config or ControllerConfig()
+        built = getattr(recognizer, "features", DEFAULT_FEATURES)
+        if built != self.config.features:
+            wanted = self.config.features
+            raise ValueError(f"the recogniser was built for features {built!r}, the "
+                             f"controller records {wanted!r}: use the same")  # fmt: skip
         self.log = log
         self.state = WAITING
         self.mode: str | None = None  # "teach" or "command" once armed
@@ -279,7 +292,7 @@ class InteractionController:
             )
             self._reset()
             return events
-        features = hands_minus_torso(frames)
+        sequence = features(frames, self.config.features)
         if mode == "teach":
             label = self.ask(list(self.behaviours))
             if label is None:
@@ -287,11 +300,11 @@ class InteractionController:
             elif label in self.recognizer:  # forget it first to teach it anew
                 events.append(Event("refused", t, user, label=label, reason="already taught"))
             else:
-                self.recognizer.teach(label, features)
-                events.append(Event("labelled", t, user, label=label, frames=len(features)))
+                self.recognizer.teach(label, sequence)
+                events.append(Event("labelled", t, user, label=label, frames=len(sequence)))
             self._reset()
             return events
-        r = self.recognizer.recognize(features)
+        r = self.recognizer.recognize(sequence)
         costs = {k: float(v) for k, v in r.costs.items()}
         if r.accepted:
             events.append(

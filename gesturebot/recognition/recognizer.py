@@ -66,6 +66,8 @@ DEFAULT_MAX_FRAMES = 100
 #: Set-aside examples kept per gesture as history (undo walks back through them); the
 #: oldest beyond this are deleted, so months of use keep memory and the file bounded.
 DEFAULT_MAX_HISTORY = 100
+#: Spliced negatives a calibrated rule's calibration uses at most (:meth:`Recognizer.calibration`).
+MAX_SPLICES = 200
 #: Shortest sequence the recogniser takes; a single frame is a pose, not a gesture.
 DEFAULT_MIN_FRAMES = 2
 
@@ -267,6 +269,10 @@ class Recognizer:
         back; when a gesture has more, the oldest are deleted in the same transaction as
         the learning that set the newest aside. None keeps all (memory and file then grow
         with every learned input); 0 keeps none.
+    features : str
+        Which feature set (:data:`~gesturebot.sensing.features.FEATURE_SETS`) the sequences
+        are: kept with the library so that a controller recording other features is refused
+        rather than compared with the wrong kind of template. Default ``"paper"``.
 
     Sequences are float arrays of shape (N, D): N frames of D features. The first taught
     gesture fixes D. Thread safety: one recogniser is used from one thread at a time.
@@ -290,6 +296,7 @@ class Recognizer:
         pruning: bool | None = None,
         learn_below: float | None = None,
         max_history: int | None = DEFAULT_MAX_HISTORY,
+        features: str = "paper",
     ) -> None:
         as_band(band)
         # online learning's guard: an accepted input is kept as an example only when its J
@@ -299,6 +306,11 @@ class Recognizer:
             self._learn_below = finite_float(learn_below, "learn_below", minimum=0.0, strict=True)
         self._band = band if band is None else int(band)
         self._max_examples = positive_int(max_examples, "max_examples")
+        from ..sensing.features import FEATURE_SETS
+
+        if features not in FEATURE_SETS:
+            raise ValueError(f"unknown feature set {features!r}; known: {', '.join(FEATURE_SETS)}")
+        self._features = str(features)
         self._max_history = None
         if max_history is not None:
             if isinstance(max_history, bool) or not isinstance(max_history, int | np.integer):
@@ -335,6 +347,11 @@ class Recognizer:
         self._pruning = pruning
         # the engine's store, kept in step with memory (None: build on next search)
         self._store: tuple[TemplateStore, list[Example | None], dict[int, int]] | None = None
+        # memory changes bump the version; the calibration (for calibrated rules) and its
+        # DTW distances (negative key, template id) -> distance are reused across versions
+        self._version = 0
+        self._calibrated: tuple[int, dict[str, float]] | None = None
+        self._negative_distances: dict[tuple, float] = {}
         #: Diagnostics of the last pruned search (a :class:`SearchResult`), or None.
         self.last_search: SearchResult | None = None
         self._memory: dict[str, list[Example]] = {}
@@ -349,6 +366,12 @@ class Recognizer:
     def band(self) -> int | None:
         """Sakoe-Chiba half-width R in frames, or None."""
         return self._band
+
+    @property
+    def features(self) -> str:
+        """The feature set the examples were made with (a label the recogniser keeps with
+        the library; :class:`~gesturebot.interaction.InteractionController` checks it)."""
+        return self._features
 
     @property
     def max_examples(self) -> int:
@@ -387,6 +410,7 @@ class Recognizer:
             "storage": self._storage,
             "learn_below": self._learn_below,
             "max_history": self._max_history,
+            "features": self._features,
         }
 
     # ------------------------------------------------------------------ read access
@@ -457,6 +481,7 @@ class Recognizer:
         if self._library is not None:
             self._library._write_forget(label)
         self._store = None
+        self._version += 1
         for example in self._memory.pop(label):
             self._thresholds.pop(example.id, None)
         self._set_aside = {k: v for k, v in self._set_aside.items() if v.label != label}
@@ -509,7 +534,11 @@ class Recognizer:
             costs, nearest, exact = self._search_pruned(seq, band)
         else:
             costs, nearest, exact = self._search_plain(seq, band)
-        decision = self._rule.decide(MappingProxyType(costs))
+        if getattr(self._rule, "needs_calibration", False):
+            calibration = MappingProxyType(self.calibration())
+            decision = self._rule.decide(MappingProxyType(costs), calibration)
+        else:
+            decision = self._rule.decide(MappingProxyType(costs))
         if decision.candidate is None:
             return Recognition(
                 None, False, math.inf, MappingProxyType(costs), None, None, math.inf, math.nan,
@@ -537,6 +566,55 @@ class Recognizer:
             reason=decision.reason,
             exact=exact,
         )
+
+    def calibration(self) -> dict[str, float]:
+        """Per known gesture, the lowest J that any negative of the library reaches against
+        it: the other gestures' stored examples, and unknown gestures spliced from the other
+        gestures' demonstrations (the first half of one's, the second half of another's; at
+        most :data:`MAX_SPLICES`, chosen deterministically). For calibrated acceptance rules
+        (:mod:`gesturebot.recognition.rules`); ``inf`` for a gesture with no negative.
+
+        Recomputed after each change of memory; DTW distances already computed are reused,
+        so learning one example costs about (examples + splices) DTWs.
+        """
+        if self._calibrated is not None and self._calibrated[0] == self._version:
+            return self._calibrated[1]
+        band = as_band(self._band)
+        negatives = [(("e", e.id), (e.label,), e.sequence)
+                     for exs in self._memory.values() for e in exs]  # fmt: skip
+        negatives += self._splices()
+        old, fresh = self._negative_distances, {}
+        result: dict[str, float] = {}
+        for label, templates in self._memory.items():
+            best = math.inf
+            for key, source, seq in negatives:
+                if label in source:  # its own examples, and splices holding half of it
+                    continue
+                for t in templates:
+                    k = (key, t.id)
+                    d = old.get(k)
+                    if d is None:
+                        d = float(_dtw_kernel(seq, t.sequence, band))
+                    fresh[k] = d
+                    best = min(best, d / self._thresholds[t.id])
+            result[label] = best
+        self._negative_distances = fresh
+        self._calibrated = (self._version, result)
+        return result
+
+    def _splices(self) -> list[tuple[tuple, tuple[str, str], np.ndarray]]:
+        """Synthetic negatives: first half of one demonstration, second half of another's."""
+        demos = [exs[0] for exs in self._memory.values()]
+        pairs = [(a, b) for a in demos for b in demos if a.label != b.label]
+        if len(pairs) > MAX_SPLICES:
+            rng = np.random.default_rng(len(pairs))  # deterministic for a set of gestures
+            pairs = [pairs[i] for i in sorted(rng.choice(len(pairs), MAX_SPLICES, False))]
+        out = []
+        for a, b in pairs:
+            seq = np.concatenate([a.sequence[: max(1, len(a.sequence) // 2)],
+                                  b.sequence[len(b.sequence) // 2 :]])  # fmt: skip
+            out.append((("s", a.id, b.id), (a.label, b.label), seq))
+        return out
 
     def _search_plain(
         self, seq: np.ndarray, band: int
@@ -615,6 +693,7 @@ class Recognizer:
         return self._store
 
     def _store_add(self, example: Example) -> None:
+        self._version += 1
         if self._store is None:
             return
         store, refs, where = self._store
@@ -624,6 +703,7 @@ class Recognizer:
         where[example.id] = k
 
     def _store_remove(self, example: Example) -> None:
+        self._version += 1
         if self._store is None:
             return
         store, refs, where = self._store
@@ -797,6 +877,7 @@ class Recognizer:
                 )
         self._memory = memory
         self._store = None
+        self._version += 1
         for example in active:
             self._thresholds[example.id] = self.threshold_of(example)
         self._set_aside = dict(set_aside)

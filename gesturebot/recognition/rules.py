@@ -12,6 +12,22 @@ A rule that looks only at the lowest J sets ``needs_all_costs = False``: the rec
 then computes only the lowest J exactly and gives every other gesture a lower bound of
 its J (always above the lowest), which lets the search skip most of the work. A rule
 without that attribute is given every gesture's exact J.
+
+A rule that sets ``needs_calibration = True`` is called as ``decide(costs, calibration)``:
+``calibration`` maps every known gesture to the lowest J that any *negative* of the
+library reaches against it — the other gestures' stored examples and synthetic unknown
+gestures spliced from their demonstrations (the first half of one, the second half of
+another, as Jackknife calibrates its rejection threshold) — computed by the recogniser
+from its memory and kept up to date as it learns (:meth:`Recognizer.calibration`).
+
+Rules shipped:
+
+* ``paper`` — the lowest J, accepted iff J < ``bound`` (the paper's);
+* ``margin`` — also requires the best J to be at most ``ratio`` × the second-best
+  gesture's J: an input about as close to two gestures is rejected, not guessed;
+* ``calibrated`` — the margin test, and the best J below ``factor`` × the lowest J any
+  negative reaches against that gesture: a gesture with a close neighbour in the library
+  accepts only inputs closer than the neighbour's own examples come.
 """
 
 from __future__ import annotations
@@ -25,7 +41,9 @@ from ._validate import finite_float
 
 __all__ = [
     "AcceptanceRule",
+    "CalibratedRule",
     "Decision",
+    "MarginRule",
     "PaperRule",
     "available_rules",
     "make_rule",
@@ -102,7 +120,100 @@ class PaperRule:
         return {"bound": self.bound}
 
 
-_REGISTRY: dict[str, Callable[..., AcceptanceRule]] = {"paper": PaperRule}
+def _two_lowest(costs: Mapping[str, float]) -> tuple[str | None, float, float]:
+    """The best gesture, its J and the second-best gesture's J (inf when alone)."""
+    label, best = lowest(costs)
+    second = math.inf
+    for other, cost in costs.items():
+        cost = math.inf if math.isnan(cost) else cost
+        if other != label and cost < second:
+            second = cost
+    return label, best, second
+
+
+def _with_margin(label: str, best: float, second: float, limit: float, ratio: float,
+                 over: str) -> Decision:  # fmt: skip
+    """Accept ``label`` iff ``best < limit`` (else ``over`` is the reason) and ``best <=
+    ratio · second``."""
+    if not best < limit:
+        return Decision(label, False, over)
+    if best > ratio * second:
+        return Decision(label, False, f"J = {best:.3f} for {label!r} is not clear of the next "
+                                      f"gesture's {second:.3f}")  # fmt: skip
+    return Decision(label, True, f"J = {best:.3f} < {limit:.3f} for {label!r}, next {second:.3f}")
+
+
+def _ratio(value: float) -> None:
+    finite_float(value, "ratio", minimum=0.0, strict=True)
+    if value > 1.0:
+        raise ValueError(f"ratio must be in (0, 1], got {value}")
+
+
+@dataclass(frozen=True, slots=True)
+class MarginRule:
+    """The paper's test, and a margin: accept the lowest J iff ``J < bound`` and
+    ``J <= ratio · J_second`` (the second-best gesture's best J). ``ratio`` 1 is the
+    paper's rule; lower rejects inputs that are nearly as close to another gesture."""
+
+    bound: float = 1.0
+    ratio: float = 0.8
+    name: str = "margin"
+    needs_all_costs: bool = True
+
+    def __post_init__(self) -> None:
+        finite_float(self.bound, "bound", minimum=0.0, strict=True)
+        _ratio(self.ratio)
+
+    def decide(self, costs: Mapping[str, float]) -> Decision:
+        label, best, second = _two_lowest(costs)
+        if label is None:
+            return Decision(None, False, "no gesture is known yet")
+        over = f"lowest J = {best:.3f} (for {label!r}) is not below {self.bound:g}"
+        return _with_margin(label, best, second, self.bound, self.ratio, over)
+
+    def params(self) -> dict[str, Any]:
+        return {"bound": self.bound, "ratio": self.ratio}
+
+
+@dataclass(frozen=True, slots=True)
+class CalibratedRule:
+    """Calibrated per library: accept the lowest J iff ``J < bound``, ``J <= ratio ·
+    J_second`` and ``J < factor · N_g``, where ``N_g`` is the lowest J that any negative
+    of the library (other gestures' examples, splices of their demonstrations) reaches
+    against gesture g (see the module docstring)."""
+
+    bound: float = 1.0
+    factor: float = 0.8
+    ratio: float = 0.8
+    name: str = "calibrated"
+    needs_all_costs: bool = True
+    needs_calibration: bool = True
+
+    def __post_init__(self) -> None:
+        finite_float(self.bound, "bound", minimum=0.0, strict=True)
+        finite_float(self.factor, "factor", minimum=0.0, strict=True)
+        _ratio(self.ratio)
+
+    def decide(self, costs: Mapping[str, float],
+               calibration: Mapping[str, float] | None = None) -> Decision:  # fmt: skip
+        label, best, second = _two_lowest(costs)
+        if label is None:
+            return Decision(None, False, "no gesture is known yet")
+        negative = math.inf if calibration is None else calibration.get(label, math.inf)
+        limit = min(self.bound, self.factor * negative)
+        over = (f"J = {best:.3f} for {label!r} is not below {limit:.3f} (nearest negative "
+                f"{negative:.3f})")  # fmt: skip
+        return _with_margin(label, best, second, limit, self.ratio, over)
+
+    def params(self) -> dict[str, Any]:
+        return {"bound": self.bound, "factor": self.factor, "ratio": self.ratio}
+
+
+_REGISTRY: dict[str, Callable[..., AcceptanceRule]] = {
+    "paper": PaperRule,
+    "margin": MarginRule,
+    "calibrated": CalibratedRule,
+}
 
 
 def register_rule(name: str, factory: Callable[..., AcceptanceRule]) -> None:

@@ -4,6 +4,24 @@ The paper's features (§IV): both hands minus the torso, in the sensor frame, sa
 10 Hz. Frames arrive at the tracker's rate (30 Hz) with their own time stamps, so the
 features are **resampled by time stamp**: sample k is the linear interpolation of the
 frames at ``start + k / rate_hz``. numpy only.
+
+Named feature sets (:data:`FEATURE_SETS`, :func:`features`), each joints minus the torso:
+
+* ``paper`` — both hands, sensor frame (6-D): the paper's, the default;
+* ``body`` — both hands in the user's own body frame (6-D): x forward out of the chest, y
+  to the user's left along the shoulders, z up the spine, origin the torso point. A
+  gesture then looks the same from any viewing angle and while the robot turns;
+* ``arms`` — hands and elbows, body frame (12-D);
+* ``whole_body`` — hands, elbows, knees and feet, body frame (24-D), for gestures of the
+  whole body;
+* ``body_velocity`` — ``body`` and the hands' displacement over the last 0.3 s (central
+  differences of the 10 Hz samples × 3; metres, like the positions) (12-D): the motion
+  itself, which an offset of the whole gesture does not change.
+
+The body frame of each frame: y along right shoulder → left shoulder, made horizontal
+against the spine (torso → neck) by Gram–Schmidt; z the spine made orthogonal to y; x = y ×
+z (forward, out of the chest). Positions are resampled first and rotated after, so the
+rotation of each sample is that of the interpolated skeleton.
 """
 
 from __future__ import annotations
@@ -14,11 +32,33 @@ import numpy as np
 
 from .skeleton import JOINT_INDEX, SkeletonFrame
 
-__all__ = ["FEATURE_RATE_HZ", "hands_minus_torso"]
+__all__ = [
+    "DEFAULT_FEATURES",
+    "FEATURE_RATE_HZ",
+    "FEATURE_SETS",
+    "body_frames",
+    "features",
+    "hands_minus_torso",
+]
 
 FEATURE_RATE_HZ = 10.0
 
 _L, _R, _T = JOINT_INDEX["left_hand"], JOINT_INDEX["right_hand"], JOINT_INDEX["torso"]
+_NECK, _LS, _RS = JOINT_INDEX["neck"], JOINT_INDEX["left_shoulder"], JOINT_INDEX["right_shoulder"]
+
+#: Feature sets by name: (the joints, minus the torso; in the body frame?).
+FEATURE_SETS: dict[str, tuple[tuple[str, ...], bool]] = {
+    "paper": (("left_hand", "right_hand"), False),
+    "body": (("left_hand", "right_hand"), True),
+    "arms": (("left_hand", "right_hand", "left_elbow", "right_elbow"), True),
+    "whole_body": (("left_hand", "right_hand", "left_elbow", "right_elbow", "left_knee",
+                    "right_knee", "left_foot", "right_foot"), True),
+    "body_velocity": (("left_hand", "right_hand"), True),
+}  # fmt: skip
+#: Feature sets that append the displacement over this many samples (central differences).
+_VELOCITY = {"body_velocity": 3.0}
+#: The feature set of the paper's mode.
+DEFAULT_FEATURES = "paper"
 
 
 def hands_minus_torso(
@@ -34,6 +74,14 @@ def hands_minus_torso(
     not extrapolated (the span is cut to the frames). Raises ValueError for fewer than
     two frames in the span, or stamps that do not increase.
     """
+    stamps, t = _sample_times(frames, start, end, rate_hz)
+    pos = np.stack([f.positions for f in frames])
+    feats = np.concatenate([pos[:, _L] - pos[:, _T], pos[:, _R] - pos[:, _T]], axis=1)
+    return np.stack([np.interp(t, stamps, feats[:, d]) for d in range(6)], axis=1)
+
+
+def _sample_times(frames, start, end, rate_hz) -> tuple[np.ndarray, np.ndarray]:
+    """The frames' stamps and the sample times, after the checks every feature set makes."""
     if len(frames) < 2:
         raise ValueError(f"need at least two frames to resample, got {len(frames)}")
     stamps = np.array([f.stamp for f in frames], dtype=np.float64)
@@ -47,9 +95,58 @@ def hands_minus_torso(
     hi = stamps[-1] if end is None else min(float(end), stamps[-1])
     if hi <= lo:
         raise ValueError(f"no frames between {start!r} and {end!r}")
-    pos = np.stack([f.positions for f in frames])
-    feats = np.concatenate([pos[:, _L] - pos[:, _T], pos[:, _R] - pos[:, _T]], axis=1)
     t = lo + np.arange(int(np.floor((hi - lo) * rate_hz + 1e-9)) + 1) / rate_hz
     if len(t) < 2:
         raise ValueError(f"the span {lo:.3f}–{hi:.3f} s holds fewer than two samples")
-    return np.stack([np.interp(t, stamps, feats[:, d]) for d in range(6)], axis=1)
+    return stamps, t
+
+
+def body_frames(positions: np.ndarray) -> np.ndarray:
+    """Rotations (T, 3, 3) from the sensor frame to each skeleton's body frame.
+
+    ``positions`` (T, 15, 3), m. Row 0 of each rotation is the body's x (forward), row 1
+    its y (left), row 2 its z (up), in sensor coordinates: ``R @ v`` expresses a sensor
+    vector v in the body frame. Degenerate skeletons (shoulders on the spine) fall back to
+    the identity.
+    """
+    y = positions[:, _LS] - positions[:, _RS]
+    z = positions[:, _NECK] - positions[:, _T]
+    z_norm = np.linalg.norm(z, axis=1, keepdims=True)
+    z = np.divide(z, z_norm, out=np.zeros_like(z), where=z_norm > 1e-9)
+    y = y - np.sum(y * z, axis=1, keepdims=True) * z
+    y_norm = np.linalg.norm(y, axis=1, keepdims=True)
+    y = np.divide(y, y_norm, out=np.zeros_like(y), where=y_norm > 1e-9)
+    x = np.cross(y, z)
+    rot = np.stack([x, y, z], axis=1)
+    bad = (z_norm[:, 0] <= 1e-9) | (y_norm[:, 0] <= 1e-9)
+    rot[bad] = np.eye(3)
+    return rot
+
+
+def features(
+    frames: Sequence[SkeletonFrame],
+    name: str = DEFAULT_FEATURES,
+    start: float | None = None,
+    end: float | None = None,
+    rate_hz: float = FEATURE_RATE_HZ,
+) -> np.ndarray:
+    """Features (N, 3·J) of feature set ``name`` (:data:`FEATURE_SETS`), m, at ``rate_hz``
+    from ``start`` to ``end`` — as :func:`hands_minus_torso` for ``"paper"`` (bit for bit),
+    with its checks; unknown names raise KeyError listing the known ones."""
+    if name not in FEATURE_SETS:
+        raise KeyError(f"unknown feature set {name!r}; known: {', '.join(FEATURE_SETS)}")
+    if name == "paper":
+        return hands_minus_torso(frames, start, end, rate_hz)
+    joints, _ = FEATURE_SETS[name]
+    stamps, t = _sample_times(frames, start, end, rate_hz)
+    pos = np.stack([f.positions for f in frames])  # (T, 15, 3)
+    flat = pos.reshape(len(frames), -1)
+    sampled = np.stack([np.interp(t, stamps, flat[:, c]) for c in range(flat.shape[1])], axis=1)
+    sampled = sampled.reshape(len(t), -1, 3)
+    rot = body_frames(sampled)
+    idx = [JOINT_INDEX[j] for j in joints]
+    rel = sampled[:, idx] - sampled[:, _T : _T + 1]  # (N, J, 3), sensor frame
+    out = np.einsum("nab,njb->nja", rot, rel).reshape(len(t), -1)
+    if name in _VELOCITY:
+        out = np.concatenate([out, _VELOCITY[name] * np.gradient(out, axis=0)], axis=1)
+    return out

@@ -206,7 +206,9 @@ def main_run(args) -> int:
     from ..scenario import ScenarioError, load_scenario
 
     try:
-        scenario = load_scenario(args.scenario, seed=args.seed)
+        scenario = load_scenario(
+            args.scenario, seed=args.seed, overrides=getattr(args, "set", None) or ()
+        )
     except ScenarioError as exc:
         print(f"gesturebot run: {exc}", file=sys.stderr)
         return 2

@@ -147,6 +147,8 @@ class _Session:
             band=None if r["band"] < 0 else r["band"],
             max_examples=r["max_examples"],
             rule=r["rule"],
+            rule_params=r["rule_params"],
+            features=r["features"],
             exact_costs=True,
             clock=lambda: self.world.time,
         )
@@ -157,7 +159,7 @@ class _Session:
             self.recognizer,
             sorted(set(self.behaviour_of.values())),
             ask=lambda options: self.answer,
-            config=ControllerConfig(),
+            config=ControllerConfig(features=r["features"]),
             log=events_log,
         )
         self.events: list[Event] = []
@@ -199,6 +201,7 @@ class _Session:
         out: list[Event] = []
         end = self.world.time + seconds
         while self.world.time < end - 1e-9:
+            self._sway()
             self.world.run(1.0 / 30.0)
             self.collisions += bool(self.world.people_touching(self.robot))
             for f in self.tracker.poll():  # everyone the tracker sees: bystanders too
@@ -217,6 +220,18 @@ class _Session:
             out = self._run_behaviours(out)
         self.events += out
         return out
+
+    def _sway(self) -> None:
+        """While users act, the robot sways (scenario keys ``world.sway_*``): its heading
+        ± ``sway_deg`` and a drive back and forth at up to ``sway_speed``, one cycle per
+        ``sway_period`` s — so recognition happens while the robot turns and drives."""
+        w = self.sc["world"]
+        if w["sway_deg"] <= 0 and w["sway_speed"] <= 0:
+            return
+        phase = 2.0 * math.pi * self.world.time / w["sway_period"]
+        rate = 2.0 * math.pi / w["sway_period"]
+        omega = math.radians(w["sway_deg"]) * rate * math.cos(phase)
+        self.robot.command(w["sway_speed"] * math.sin(phase), omega)
 
     def _glitched(self, f):
         """The frame with the current take's tracking glitch applied, if it falls in it."""

@@ -42,14 +42,17 @@ class CostTable:
         return self.mean[~np.eye(len(self.mean), dtype=bool)]
 
 
-def _stages(preset: str, users: int, seed: int, render: bool, stream: int):
+def _stages(preset: str, users: int, seed: int, render: bool, stream: int, only=None):
     """Per user of ``preset``: (index, user, rng, (world, human, tracker)) — the user 3.6 m
-    before the robot, at rest, the tracker calibrated. The caller closes the world."""
+    before the robot, at rest, the tracker calibrated. The caller closes the world.
+    ``only``: the indexes to stage (default all); each user's stage is the same either way."""
     from .tracker import TrackerConfig
     from .users import Population
     from .world import World
 
     for u, user in enumerate(Population(preset, seed).draw(users)):
+        if only is not None and u not in only:
+            continue
         rng = np.random.default_rng(np.random.SeedSequence([seed, u, stream]))
         config = TrackerConfig() if render else TrackerConfig(occlusion=False)
         world = World(seed=seed * 1000 + u)

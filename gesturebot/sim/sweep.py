@@ -1,0 +1,416 @@
+"""``gesturebot sweep``: a grid of recogniser variants over a scenario's users, in parallel.
+
+A sweep answers "which band R, feature set and acceptance rule should be the defaults?"
+on the people of a scenario. For each population preset and seed of the grid, the
+scenario's users are recorded once through the simulated tracker (PyBullet, no rendering:
+one user 3.6 m before the robot, as ``gesturebot users-table``): per user, every taught
+gesture ``commands_each + 1`` times (the first is the demonstration) and every motion of
+``protocol.everyday`` ``everyday_each`` times (never-taught gestures and everyday motions,
+all made after the attention pose: the harshest negatives). Then every variant (R × feature
+set × rule) replays those takes through a fresh :class:`~gesturebot.recognition.Recognizer`
+per user, as the robot would use it: teach each gesture from its demonstration, then the
+commands and the negatives in a seeded random order, learning online (the paper's
+``max_examples``). A command is a *true positive* when its own gesture is accepted, a
+*false positive* when another gesture is; a negative accepted as anything is a false
+positive of the *negatives*.
+
+The cells (recordings first, then variants) run on a local process pool by default, or on
+a Ray cluster (``--ray ADDRESS``; ``--ray local`` starts a local Ray instance). One table
+(Markdown and JSON) ranks the variants: no false positive first, then the most true
+positives, then the fewest accepted negatives. Takes can be cached between sweeps
+(``--cache DIR``: numpy ``.npz`` files, no pickle).
+
+The full closed loop (controller, poses, behaviours) is ``gesturebot run`` on the scenario
+with the chosen values; the sweep isolates what the recogniser decides.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Variant", "evaluate", "main_sweep", "parse_rule", "record_takes", "run_sweep"]
+
+#: A take: (stamps (T,), positions (T, 15, 3), confidence (15,), (segment start, end)).
+Take = tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, float]]
+_CACHE_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One cell of the grid: how the recogniser is set up, and whose takes it sees."""
+
+    band: int
+    features: str
+    rule: str
+    rule_params: tuple[tuple[str, float], ...]
+    preset: str
+    seed: int
+
+    @property
+    def config(self) -> str:
+        """The recogniser's part, as one label (``R=10 body margin:ratio=0.9``)."""
+        params = ",".join(f"{k}={v:g}" for k, v in self.rule_params)
+        return f"R={self.band} {self.features} {self.rule}{':' + params if params else ''}"
+
+
+@dataclass
+class TakeSet:
+    """The recorded takes of one population and seed: per user, per motion, a list."""
+
+    preset: str
+    seed: int
+    teach: list[str]
+    negatives: list[str]
+    takes: dict[tuple[int, str], list[Take]] = field(default_factory=dict)
+    lost: int = 0  # takes the tracker lost (left out)
+
+    @property
+    def users(self) -> list[int]:
+        return sorted({u for u, _ in self.takes})
+
+
+def parse_rule(text: str) -> tuple[str, dict[str, float]]:
+    """``"margin:ratio=0.9,bound=1"`` -> ``("margin", {"ratio": 0.9, "bound": 1.0})``."""
+    name, _, rest = text.partition(":")
+    params: dict[str, float] = {}
+    for item in filter(None, rest.split(",")):
+        key, eq, value = item.partition("=")
+        if not eq:
+            raise ValueError(f"rule parameter {item!r} in {text!r} is not key=value")
+        try:
+            params[key.strip()] = float(value)
+        except ValueError:
+            raise ValueError(f"rule parameter {key!r} in {text!r} is not a number") from None
+    from ..recognition.rules import make_rule
+
+    make_rule(name.strip(), **params)  # refuses unknown rules and bad parameters now
+    return name.strip(), params
+
+
+# -- recording --------------------------------------------------------------------------------
+def _cache_key(spec: dict) -> str:
+    text = json.dumps({**spec, "version": _CACHE_VERSION}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def record_takes(preset: str, seed: int, users: int, teach: Sequence[str],
+                 commands_each: int, negatives: Sequence[str], negatives_each: int,
+                 cache: str | os.PathLike[str] | None = None,
+                 user: int | None = None) -> TakeSet:  # fmt: skip
+    """Record a population's takes through the simulated tracker (see the module docstring):
+    all ``users``, or only user index ``user`` of them (each user's takes are the same
+    either way, so a population can be recorded in parallel and merged).
+
+    Deterministic for its arguments; with ``cache`` (a folder) an earlier recording with
+    the same arguments is read back instead.
+    """
+    spec = {"preset": preset, "seed": seed, "users": users, "teach": list(teach),
+            "commands_each": commands_each, "negatives": list(negatives),
+            "negatives_each": negatives_each, "user": user}  # fmt: skip
+    path = None
+    if cache is not None:
+        who = "all" if user is None else f"u{user}"
+        path = Path(cache) / f"takes-{preset}-{seed}-{who}-{_cache_key(spec)}.npz"
+        if path.exists():
+            try:
+                return _load(path, spec)
+            except (OSError, ValueError, KeyError):
+                pass  # a damaged cache file is recorded again (and replaced)
+    from .session import watch
+    from .table import _stages
+
+    out = TakeSet(preset, seed, list(teach), list(negatives))
+    plan = [(g, commands_each + 1) for g in teach] + [(g, negatives_each) for g in negatives]
+    only = None if user is None else {user}
+    for u, person, rng, (world, human, tracker) in _stages(preset, users, seed, False, 12, only):
+        with world:
+            for g, count in plan:
+                for k in range(count):
+                    training = g in teach and k == 0
+                    act = person.perform(g, rng, training=training)
+                    take = watch(world, human, tracker, act)
+                    if take.features is None:
+                        out.lost += 1
+                        continue
+                    a, b = take.segment
+                    mine = [f for f in take.frames if a - 0.2 <= f.stamp <= b + 0.2]
+                    stamps = np.array([f.stamp for f in mine])
+                    pos = np.stack([f.positions for f in mine])
+                    out.takes.setdefault((u, g), []).append(
+                        (stamps, pos, np.asarray(mine[0].confidence), (a, b)))  # fmt: skip
+    if path is not None:
+        _save(path, spec, out)
+    return out
+
+
+def _save(path: Path, spec: dict, ts: TakeSet) -> None:
+    arrays: dict[str, np.ndarray] = {"spec": np.array(json.dumps(spec)),
+                                     "lost": np.array(ts.lost)}  # fmt: skip
+    for (u, g), takes in ts.takes.items():
+        for k, (stamps, pos, conf, seg) in enumerate(takes):
+            key = f"{u}/{g}/{k}"
+            arrays[key + "/t"], arrays[key + "/p"] = stamps, pos
+            arrays[key + "/c"], arrays[key + "/s"] = conf, np.array(seg)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez_compressed(tmp, **arrays)
+    os.replace(tmp, path)
+
+
+def _merge(*parts: TakeSet) -> TakeSet:
+    """One population's TakeSet from its users' parts."""
+    first = parts[0]
+    out = TakeSet(first.preset, first.seed, first.teach, first.negatives)
+    for part in parts:
+        out.takes.update(part.takes)
+        out.lost += part.lost
+    return out
+
+
+def _load(path: Path, spec: dict) -> TakeSet:
+    with np.load(path, allow_pickle=False) as z:
+        if json.loads(str(z["spec"])) != spec:
+            raise ValueError("a cache file for other takes")
+        ts = TakeSet(spec["preset"], spec["seed"], spec["teach"], spec["negatives"],
+                     lost=int(z["lost"]))  # fmt: skip
+        parts = {tuple(k.split("/")[:3]) for k in z.files if k.count("/") == 3}
+        for u, g, k in sorted(parts, key=lambda p: (int(p[0]), p[1], int(p[2]))):
+            key = f"{u}/{g}/{k}"
+            a, b = (float(x) for x in z[key + "/s"])
+            take = (z[key + "/t"], z[key + "/p"], z[key + "/c"], (a, b))
+            ts.takes.setdefault((int(u), g), []).append(take)
+    return ts
+
+
+# -- evaluation -------------------------------------------------------------------------------
+def _features(take: Take, name: str) -> np.ndarray:
+    from ..sensing.features import features
+    from ..sensing.skeleton import SkeletonFrame
+
+    stamps, pos, conf, (a, b) = take
+    frames = [SkeletonFrame(float(t), 1, p, conf) for t, p in zip(stamps, pos, strict=True)]
+    return features(frames, name, a, b)
+
+
+def evaluate(ts: TakeSet, v: Variant, max_examples: int = 5) -> dict[str, Any]:
+    """Replay ``ts`` through recognisers set up as ``v`` (see the module docstring)."""
+    from ..recognition import Recognizer
+
+    counts = dict.fromkeys(("commands", "tp", "fp", "fn", "negatives", "negatives_fp"), 0)
+    confusions: dict[str, int] = {}
+    start = time.perf_counter()
+    for u in ts.users:
+        rec = Recognizer(band=None if v.band < 0 else v.band, max_examples=max_examples,
+                         rule=v.rule, rule_params=dict(v.rule_params), features=v.features,
+                         clock=lambda: 0.0)  # fmt: skip
+        stream: list[tuple[str, bool, Take]] = []
+        for g in ts.teach:
+            takes = ts.takes.get((u, g), [])
+            if not takes:
+                continue
+            rec.teach(g, _features(takes[0], v.features))
+            stream += [(g, True, t) for t in takes[1:]]
+        for g in ts.negatives:
+            stream += [(g, False, t) for t in ts.takes.get((u, g), [])]
+        rng = np.random.default_rng(np.random.SeedSequence([v.seed, u, 13]))
+        for i in rng.permutation(len(stream)):
+            g, taught, take = stream[i]
+            r = rec.recognize(_features(take, v.features))
+            if taught:
+                counts["commands"] += 1
+                if r.accepted and r.label == g:
+                    counts["tp"] += 1
+                elif r.accepted:
+                    counts["fp"] += 1
+                    confusions[f"{g}->{r.label}"] = confusions.get(f"{g}->{r.label}", 0) + 1
+                else:
+                    counts["fn"] += 1
+            else:
+                counts["negatives"] += 1
+                if r.accepted:
+                    counts["negatives_fp"] += 1
+                    key = f"{g}->{r.label}"
+                    confusions[key] = confusions.get(key, 0) + 1
+    return {**asdict(v), "config": v.config, **counts, "confusions": confusions,
+            "seconds": time.perf_counter() - start}  # fmt: skip
+
+
+# -- running ----------------------------------------------------------------------------------
+def _pool_map(tasks: list[tuple[Callable, tuple]], workers: int, say) -> list[Any]:
+    """Run ``fn(*args)`` for each task on a spawn process pool; results in task order."""
+    if workers <= 1:
+        out = []
+        for k, (fn, args) in enumerate(tasks):
+            out.append(fn(*args))
+            say(f"  [{k + 1}/{len(tasks)}]")
+        return out
+    results: list[Any] = [None] * len(tasks)
+    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+        futures = {pool.submit(fn, *args): k for k, (fn, args) in enumerate(tasks)}
+        for done, fut in enumerate(as_completed(futures), start=1):
+            results[futures[fut]] = fut.result()
+            say(f"  [{done}/{len(tasks)}]")
+    return results
+
+
+def run_sweep(scenario, bands: Iterable[int], feature_sets: Iterable[str],
+              rules: Iterable[str], presets: Iterable[str], seeds: Iterable[int],
+              workers: int | None = None, ray: str | None = None,
+              cache: str | os.PathLike[str] | None = None, users: int | None = None,
+              out=None) -> dict[str, Any]:  # fmt: skip
+    """Run the grid (see the module docstring) for a loaded scenario; returns the table."""
+    from ..sensing.features import FEATURE_SETS
+
+    say = (lambda text: print(text, file=out, flush=True)) if out is not None else (lambda t: None)
+    p, r = scenario["protocol"], scenario["recognizer"]
+    n_users = users or scenario["users"]["count"]
+    feature_sets = list(feature_sets)
+    for fs in feature_sets:
+        if fs not in FEATURE_SETS:
+            raise ValueError(f"unknown feature set {fs!r}; known: {', '.join(FEATURE_SETS)}")
+    parsed = [parse_rule(text) for text in rules]
+    grid = [Variant(int(b), fs, name, tuple(sorted(params.items())), preset, int(seed))
+            for preset in presets for seed in seeds for b in bands for fs in feature_sets
+            for name, params in parsed]  # fmt: skip
+    populations = sorted({(v.preset, v.seed) for v in grid})
+    workers = workers or os.cpu_count() or 1
+    start = time.perf_counter()
+    negatives = list(p["everyday"]) if p["everyday_each"] else []
+    where = None if cache is None else str(cache)
+    record_args = [(preset, seed, n_users, list(p["teach"]), p["commands_each"], negatives,
+                    p["everyday_each"], where, u)
+                   for preset, seed in populations for u in range(n_users)]  # fmt: skip
+    say(f"gesturebot sweep {scenario.name}: {len(grid)} variants "
+        f"({len(populations)} populations × {len(grid) // max(len(populations), 1)} "
+        f"recogniser set-ups), {n_users} users each, "
+        f"{'Ray ' + ray if ray else f'{workers} local processes'}")  # fmt: skip
+    if ray:
+        results, takesets = _run_ray(ray, record_args, grid, populations, n_users,
+                                     r["max_examples"], say)  # fmt: skip
+    else:
+        say("recording the takes through the simulated tracker")
+        parts = _pool_map([(record_takes, a) for a in record_args], workers, say)
+        takesets = {pop: _merge(*parts[k * n_users : (k + 1) * n_users])
+                    for k, pop in enumerate(populations)}  # fmt: skip
+        say("replaying them through every variant")
+        results = _pool_map([(evaluate, (takesets[(v.preset, v.seed)], v, r["max_examples"]))
+                             for v in grid], workers, say)  # fmt: skip
+    table = _table(results)
+    report = {"scenario": scenario.name, "users": n_users,
+              "lost_takes": {f"{k[0]}/{k[1]}": ts.lost for k, ts in takesets.items()},
+              "seconds": time.perf_counter() - start, "cells": results, "table": table}  # fmt: skip
+    return report
+
+
+def _run_ray(address: str, record_args, grid, populations, n_users, max_examples, say):
+    try:
+        import ray
+    except ImportError:
+        raise RuntimeError("--ray needs the ray package: pip install -e '.[sweep]'") from None
+    started = False
+    if not ray.is_initialized():
+        if address == "local":
+            ray.init(num_cpus=os.cpu_count(), include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(address=address, log_to_driver=False)
+        started = True
+    try:
+        say(f"  Ray: {ray.cluster_resources().get('CPU', 0):g} CPUs")
+        rec, merge, ev = ray.remote(record_takes), ray.remote(_merge), ray.remote(evaluate)
+        part_refs = [rec.remote(*args) for args in record_args]
+        # each part a top-level argument: Ray resolves those (not refs inside a list)
+        refs = {pop: merge.remote(*part_refs[k * n_users : (k + 1) * n_users])
+                for k, pop in enumerate(populations)}  # fmt: skip
+        pending = [ev.remote(refs[(v.preset, v.seed)], v, max_examples) for v in grid]
+        left = list(pending)
+        while left:
+            _, left = ray.wait(left, num_returns=1)
+            say(f"  [{len(pending) - len(left)}/{len(pending)}]")
+        results = ray.get(pending)
+        takesets = dict(zip(populations, ray.get(list(refs.values())), strict=True))
+        return results, takesets
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _table(results: list[dict]) -> list[dict]:
+    """One row per recogniser set-up and preset, summed over seeds, best first."""
+    rows: dict[tuple, dict] = {}
+    for c in results:
+        key = (c["config"], c["preset"])
+        row = rows.setdefault(key, {"config": c["config"], "preset": c["preset"], "band": c["band"],
+                                    "features": c["features"], "rule": c["rule"],
+                                    "rule_params": dict(c["rule_params"]), "seeds": [],
+                                    "commands": 0, "tp": 0, "fp": 0, "fn": 0, "negatives": 0,
+                                    "negatives_fp": 0})  # fmt: skip
+        row["seeds"].append(c["seed"])
+        for k in ("commands", "tp", "fp", "fn", "negatives", "negatives_fp"):
+            row[k] += c[k]
+    for row in rows.values():
+        row["tp_rate"] = row["tp"] / row["commands"] if row["commands"] else math.nan
+        row["negatives_fp_rate"] = (row["negatives_fp"] / row["negatives"]
+                                    if row["negatives"] else math.nan)  # fmt: skip
+    return sorted(rows.values(), key=lambda r: (r["fp"] > 0, -r["tp_rate"], r["negatives_fp_rate"],
+                                                r["config"]))  # fmt: skip
+
+
+def format_table(report: dict) -> str:
+    """The table as Markdown."""
+    lines = ["| rank | R | features | rule | preset | seeds | commands | true positives | "
+             "false positives | negatives accepted |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+    for k, row in enumerate(report["table"], start=1):
+        params = ",".join(f"{a}={b:g}" for a, b in row["rule_params"].items())
+        rule = row["rule"] + (f" ({params})" if params else "")
+        neg = (f"{row['negatives_fp']}/{row['negatives']} ({100 * row['negatives_fp_rate']:.1f} %)"
+               if row["negatives"] else "—")  # fmt: skip
+        lines.append(f"| {k} | {row['band']} | {row['features']} | {rule} | {row['preset']} | "
+                     f"{','.join(map(str, row['seeds']))} | {row['commands']} | "
+                     f"{100 * row['tp_rate']:.1f} % | {row['fp']} | {neg} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def main_sweep(args) -> int:
+    """CLI glue: ``gesturebot sweep``."""
+    from ..scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    report = run_sweep(
+        scenario,
+        bands=[int(b) for b in args.band.split(",")],
+        feature_sets=args.features.split(","),
+        rules=args.rule,
+        presets=args.preset.split(",") if args.preset else [scenario["users"]["preset"]],
+        seeds=[int(s) for s in args.seeds.split(",")],
+        workers=args.workers,
+        ray=args.ray,
+        cache=args.cache,
+        users=args.users,
+        out=sys.stdout,
+    )
+    text = format_table(report)
+    print("\n" + text)
+    best = report["table"][0]
+    print(f"\nbest: {best['config']} ({best['preset']}): {100 * best['tp_rate']:.1f} % true "
+          f"positives, {best['fp']} false positives over {best['commands']} commands; "
+          f"{report['seconds']:.0f} s")  # fmt: skip
+    folder = Path(args.out or f"runs/sweep-{scenario.name}")
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "sweep.json").write_text(json.dumps(report, indent=1, default=str))
+    (folder / "sweep.md").write_text(text + "\n")
+    print(f"wrote {folder / 'sweep.md'} and {folder / 'sweep.json'}")
+    return 0

@@ -1,0 +1,198 @@
+"""Feature sets beyond the paper's, and acceptance rules beyond its J < 1.
+
+Body-frame features must look the same from any viewing angle; the margin rule must refuse
+an input about as close to two gestures; the calibrated rule must know, per library, how
+close the nearest negative comes, and keep that up to date as the library learns.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from gesturebot.interaction.controller import ControllerConfig, InteractionController
+from gesturebot.recognition import Recognizer
+from gesturebot.recognition.rules import CalibratedRule, MarginRule, make_rule
+from gesturebot.sensing.features import FEATURE_SETS, body_frames, features, hands_minus_torso
+from gesturebot.sensing.skeleton import JOINT_INDEX, SkeletonFrame
+
+
+def _stream(seed: int = 0, n: int = 40, yaw: float = 0.0, shift=(0.0, 0.0, 0.0)):
+    """A person 3 m ahead facing the sensor, waving the right hand; the whole scene turned
+    by ``yaw`` about the vertical axis and moved by ``shift``."""
+    rng = np.random.default_rng(seed)
+    base = np.zeros((15, 3))
+    j = JOINT_INDEX
+    body = {"head": (0, 0, 0.75), "neck": (0, 0, 0.55), "torso": (0, 0, 0.3),
+            "left_shoulder": (0, 0.2, 0.5), "right_shoulder": (0, -0.2, 0.5),
+            "left_elbow": (0, 0.25, 0.25), "right_elbow": (0, -0.25, 0.25),
+            "left_hand": (0, 0.25, 0.0), "right_hand": (0, -0.25, 0.0),
+            "left_hip": (0, 0.1, 0.0), "right_hip": (0, -0.1, 0.0),
+            "left_knee": (0, 0.1, -0.45), "right_knee": (0, -0.1, -0.45),
+            "left_foot": (0, 0.1, -0.9), "right_foot": (0, -0.1, -0.9)}  # fmt: skip
+    for name, (x, y, z) in body.items():
+        # the person faces the sensor: their left is the sensor's right (−y), forward is −x
+        base[j[name]] = (3.0 - x, -y, z)
+    c, s = math.cos(yaw), math.sin(yaw)
+    rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    frames = []
+    for k in range(n):
+        pos = base.copy()
+        pos[j["right_hand"]] += (-0.3 * math.sin(k / 5), 0.2 * math.cos(k / 5), 0.4)
+        pos += rng.normal(0, 0.002, pos.shape)
+        pos = pos @ rot.T + np.asarray(shift)
+        frames.append(SkeletonFrame(k / 30.0, 1, pos, np.ones(15)))
+    return frames
+
+
+def test_paper_features_are_hands_minus_torso_bit_for_bit():
+    frames = _stream()
+    assert np.array_equal(features(frames, "paper"), hands_minus_torso(frames))
+    assert np.array_equal(features(frames), hands_minus_torso(frames))
+
+
+def test_every_feature_set_has_three_values_per_joint():
+    frames = _stream()
+    for name, (joints, _) in FEATURE_SETS.items():
+        f = features(frames, name)
+        per_joint = 6 if name == "body_velocity" else 3  # position and displacement
+        assert f.shape == (len(hands_minus_torso(frames)), per_joint * len(joints)), name
+        assert np.all(np.isfinite(f))
+    f = features(frames, "body_velocity")
+    np.testing.assert_allclose(f[:, :6], features(frames, "body"))
+    np.testing.assert_allclose(f[1:-1, 6:], 3 * (f[2:, :6] - f[:-2, :6]) / 2)
+
+
+@settings(max_examples=30, deadline=None)
+@given(yaw=st.floats(-math.pi, math.pi), dx=st.floats(-2, 2), dy=st.floats(-2, 2))
+def test_body_frame_features_look_the_same_from_any_viewing_angle(yaw, dx, dy):
+    ref = _stream(seed=1)
+    turned = _stream(seed=1, yaw=yaw, shift=(dx, dy, 0.0))
+    for name in ("body", "arms", "whole_body", "body_velocity"):
+        np.testing.assert_allclose(features(turned, name), features(ref, name), atol=1e-9)
+    if abs(yaw) > 0.2:  # the paper's features change with the viewing angle
+        assert not np.allclose(features(turned, "paper"), features(ref, "paper"), atol=1e-3)
+
+
+def test_the_body_frame_points_forward_out_of_the_chest_and_left_along_the_shoulders():
+    pos = np.stack([f.positions for f in _stream(n=1)])
+    rot = body_frames(pos)[0]
+    np.testing.assert_allclose(rot @ rot.T, np.eye(3), atol=1e-9)
+    assert rot[0] @ [-1, 0, 0] > 0.99  # the person faces the sensor: forward is −x
+    assert rot[1] @ [0, -1, 0] > 0.99  # their left is the sensor's right
+    assert rot[2] @ [0, 0, 1] > 0.99
+    degenerate = np.zeros((1, 15, 3))
+    np.testing.assert_array_equal(body_frames(degenerate)[0], np.eye(3))
+
+
+def test_unknown_feature_sets_are_refused_with_the_known_ones():
+    with pytest.raises(KeyError, match="known: paper, body"):
+        features(_stream(), "elbows")
+    with pytest.raises(ValueError, match="unknown feature set"):
+        Recognizer(features="elbows")
+    with pytest.raises(ValueError, match="unknown feature set"):
+        ControllerConfig(features="elbows")
+
+
+def test_a_controller_refuses_a_recogniser_built_for_other_features(tmp_path):
+    rec = Recognizer.open(tmp_path / "lib.gbl", features="body")
+    with pytest.raises(ValueError, match="built for features 'body'"):
+        InteractionController(rec, ["wave"], ask=lambda o: "wave")
+    InteractionController(
+        rec, ["wave"], ask=lambda o: "wave", config=ControllerConfig(features="body")
+    )
+    rec.close()
+    assert Recognizer.open(tmp_path / "lib.gbl").features == "body"  # kept with the library
+
+
+# ---------------------------------------------------------------------------- rules
+def test_the_margin_rule_refuses_an_input_about_as_close_to_two_gestures():
+    rule = MarginRule(ratio=0.8)
+    assert rule.decide({"a": 0.4, "b": 0.9}).accepted
+    d = rule.decide({"a": 0.4, "b": 0.45})
+    assert not d.accepted and d.candidate == "a" and "not clear" in d.reason
+    assert not rule.decide({"a": 1.2, "b": 3.0}).accepted  # the paper's bound still holds
+    assert rule.decide({"a": 0.5}).accepted  # alone: nothing to be confused with
+    assert not rule.decide({}).accepted
+    for bad in (0.0, 1.5, math.nan):
+        with pytest.raises(ValueError):
+            MarginRule(ratio=bad)
+
+
+def test_the_calibrated_rule_accepts_only_inputs_closer_than_the_nearest_negative():
+    rule = CalibratedRule(factor=1.0, ratio=1.0)
+    assert rule.decide({"a": 0.3, "b": 2.0}, {"a": 0.5, "b": 0.7}).accepted
+    d = rule.decide({"a": 0.6, "b": 2.0}, {"a": 0.5, "b": 0.7})
+    assert not d.accepted and "nearest negative 0.500" in d.reason
+    assert rule.decide({"a": 0.6, "b": 2.0}, None).accepted  # uncalibrated: the paper's
+    assert make_rule("calibrated", factor=0.9).params() == {"bound": 1.0, "factor": 0.9,
+                                                            "ratio": 0.8}  # fmt: skip
+
+
+def _walks(rng, n: int, frames: int = 30):
+    return [np.cumsum(rng.normal(0, 0.05, (frames, 6)), axis=0) for _ in range(n)]
+
+
+def test_the_calibration_is_the_nearest_negative_and_follows_learning():
+    rng = np.random.default_rng(4)
+    rec = Recognizer(rule="calibrated", clock=lambda: 0.0)
+    a, b, c = _walks(rng, 3)
+    for label, seq in zip("abc", (a, b, c), strict=True):
+        rec.teach(label, seq)
+    cal = rec.calibration()
+    assert set(cal) == {"a", "b", "c"} and all(0 < v < math.inf for v in cal.values())
+    # by hand for "a": b and c, and the splices of b and c (not those holding half of a)
+    from gesturebot.recognition import dtw_distance
+
+    thr = rec.threshold_of(rec.examples("a")[0])
+    negs = [b, c, np.concatenate([b[:15], c[15:]]), np.concatenate([c[:15], b[15:]])]
+    assert cal["a"] == pytest.approx(min(dtw_distance(n, a, 10) / thr for n in negs))
+    assert rec.calibration() is cal  # unchanged memory: cached
+    near_a = a + rng.normal(0, 0.01, a.shape)
+    rec.learn("b", near_a)  # a "b" example right next to "a": a's nearest negative falls
+    assert rec.calibration()["a"] < cal["a"]
+    assert rec.calibration()["a"] == pytest.approx(dtw_distance(near_a, a, 10) / thr)
+    rec.undo_last_learned()
+    assert rec.calibration() == pytest.approx(cal)
+
+
+def test_the_calibrated_rule_rejects_what_the_paper_would_guess_or_stretch_to():
+    """Two confusable gestures (b is a drifting copy of a): an input midway between them
+    is guessed by the paper's rule, rejected by the calibrated one (the margin); an input
+    farther from a than b's own demonstration is, yet below the paper's bound, is accepted
+    by the paper's rule and rejected by the calibrated one (the nearest negative)."""
+    rng = np.random.default_rng(5)
+    a = _walks(rng, 1)[0]
+    drift = np.linspace(0, 1, 30)[:, None]
+    paper = Recognizer(clock=lambda: 0.0)
+    calibrated = Recognizer(rule="calibrated", clock=lambda: 0.0)
+    for rec in (paper, calibrated):
+        rec.teach("a", a)
+        rec.teach("b", a + 0.4 * drift)
+    midway, stretched = a + 0.2 * drift, a - 0.35 * drift
+    assert paper.classify(midway).accepted and paper.classify(stretched).label == "a"
+    assert "not clear" in calibrated.classify(midway).reason
+    r = calibrated.classify(stretched)
+    assert not r.accepted and "nearest negative" in r.reason and r.cost < 1.0
+    assert calibrated.classify(a + 0.1 * drift).label == "a"
+    assert calibrated.classify(a + 0.3 * drift).label == "b"
+
+
+def test_scenarios_refuse_bad_rule_parameters(tmp_path):
+    from gesturebot.scenario import ScenarioError, load_scenario
+
+    path = tmp_path / "s.yaml"
+    path.write_text("recognizer:\n  rule: margin\n  rule_params: {ratio: 2.0}\n")
+    with pytest.raises(ScenarioError, match=r"recognizer\.rule"):
+        load_scenario(path)
+    path.write_text("recognizer:\n  features: elbows\n")
+    with pytest.raises(ScenarioError, match="features"):
+        load_scenario(path)
+    path.write_text("recognizer:\n  rule: calibrated\n  rule_params: {factor: 0.9}\n"
+                    "  features: body\n")  # fmt: skip
+    sc = load_scenario(path)
+    assert sc["recognizer"]["features"] == "body"
