@@ -1,7 +1,8 @@
 # A moving robot: while users act, the robot sways (its heading ±10°, and a drive back and
 # forth at up to 0.05 m/s, one cycle per 10 s), and every command ends in a behaviour that
 # moves the base, so users are lost and re-acquired; the report counts the losses and
-# re-acquisitions. The stationary twin for comparison:
+# re-acquisitions. The paper's features: --set recognizer.features=paper --set
+# recognizer.rule=paper --set 'recognizer.rule_params={}'. The stationary twin:
 #   gesturebot run scenarios/moving_robot.yaml --set world.sway_deg=0 \
 #     --set world.sway_speed=0 --set world.behaviours=false
 name: moving_robot
@@ -17,8 +18,10 @@ tracker:
 users:
   preset: novice
   count: 6
-recognizer:
+recognizer:               # the configuration the sweep chose (docs/sweep.md)
   features: body_velocity
+  rule: margin
+  rule_params: {ratio: 0.85}
 protocol:
   teach: [move_right, move_left, turn_back_and_forth, rotate_in_circle]
   commands_each: 6

@@ -92,8 +92,9 @@ def test_the_body_frame_points_forward_out_of_the_chest_and_left_along_the_shoul
 def test_unknown_feature_sets_are_refused_with_the_known_ones():
     with pytest.raises(KeyError, match="known: paper, body"):
         features(_stream(), "elbows")
-    with pytest.raises(ValueError, match="unknown feature set"):
-        Recognizer(features="elbows")
+    for bad in ("", "two words", 3):
+        with pytest.raises(ValueError, match="feature-set name"):
+            Recognizer(features=bad)
     with pytest.raises(ValueError, match="unknown feature set"):
         ControllerConfig(features="elbows")
 

@@ -36,6 +36,8 @@ __all__ = [
     "DEFAULT_MAX_FRAMES",
     "DEFAULT_MAX_HISTORY",
     "ENGINE_MIN_EXAMPLES",
+    "MAX_SPLICES",
+    "RECOMMENDED",
     "Example",
     "ExampleRef",
     "Gesture",
@@ -66,6 +68,11 @@ DEFAULT_MAX_FRAMES = 100
 #: Set-aside examples kept per gesture as history (undo walks back through them); the
 #: oldest beyond this are deleted, so months of use keep memory and the file bounded.
 DEFAULT_MAX_HISTORY = 100
+#: The configuration ``gesturebot sweep`` chose beyond the paper (docs/sweep.md): body-frame
+#: hands and their motion, the margin rule. ``Recognizer(**RECOMMENDED)``; the paper's values
+#: stay the defaults.
+RECOMMENDED: dict = {"band": 10, "features": "body_velocity", "rule": "margin",
+                     "rule_params": {"ratio": 0.85}}  # fmt: skip
 #: Spliced negatives a calibrated rule's calibration uses at most (:meth:`Recognizer.calibration`).
 MAX_SPLICES = 200
 #: Shortest sequence the recogniser takes; a single frame is a pose, not a gesture.
@@ -270,9 +277,10 @@ class Recognizer:
         the learning that set the newest aside. None keeps all (memory and file then grow
         with every learned input); 0 keeps none.
     features : str
-        Which feature set (:data:`~gesturebot.sensing.features.FEATURE_SETS`) the sequences
-        are: kept with the library so that a controller recording other features is refused
-        rather than compared with the wrong kind of template. Default ``"paper"``.
+        The name of the feature set the sequences are (e.g. one of
+        ``gesturebot.sensing.features.FEATURE_SETS``): kept with the library so that a
+        controller recording other features is refused rather than compared with the wrong
+        kind of template. Default ``"paper"``.
 
     Sequences are float arrays of shape (N, D): N frames of D features. The first taught
     gesture fixes D. Thread safety: one recogniser is used from one thread at a time.
@@ -306,11 +314,11 @@ class Recognizer:
             self._learn_below = finite_float(learn_below, "learn_below", minimum=0.0, strict=True)
         self._band = band if band is None else int(band)
         self._max_examples = positive_int(max_examples, "max_examples")
-        from ..sensing.features import FEATURE_SETS
-
-        if features not in FEATURE_SETS:
-            raise ValueError(f"unknown feature set {features!r}; known: {', '.join(FEATURE_SETS)}")
-        self._features = str(features)
+        # a name only: the recogniser compares sequences of any D; which features they are
+        # is the controller's business (it checks this name against its own)
+        if not isinstance(features, str) or not features.isidentifier():
+            raise ValueError(f"features must be a feature-set name, got {features!r}")
+        self._features = features
         self._max_history = None
         if max_history is not None:
             if isinstance(max_history, bool) or not isinstance(max_history, int | np.integer):
