@@ -12,7 +12,7 @@ import pytest
 
 from gesturebot.interaction import DriveLimits
 from gesturebot.interaction.behaviours import BEHAVIOURS, Behaviour, Turn, make, register
-from gesturebot.interaction.controller import ControllerConfig, InteractionController
+from gesturebot.interaction.controller import ControllerConfig, InteractionController, _Track
 from gesturebot.interaction.poses import detect_pose
 from gesturebot.recognition import Recognizer
 from gesturebot.scenario import ScenarioError, load_scenario
@@ -74,8 +74,8 @@ def skeletons():
 class Script:
     """Frames at 30 Hz made by holding and blending the reference skeletons."""
 
-    def __init__(self, skeletons, user=1):
-        self.s, self.t, self.user, self.frames = skeletons, 0.0, user, []
+    def __init__(self, skeletons, user=1, start=0.0):
+        self.s, self.t, self.user, self.frames = skeletons, start, user, []
 
     def hold(self, name, seconds):
         for _ in range(round(seconds * 30)):
@@ -181,13 +181,43 @@ def test_an_arming_pose_held_without_a_gesture_times_out(skeletons):
 
 
 def test_another_users_frames_do_not_disturb_the_user_being_served(skeletons):
-    c = controller()
+    """Every user has their own interaction: a second person holding the attention pose
+    is armed too, but their frames never enter the first user's recording."""
     s = Script(skeletons).hold("t_pose", 1.2).hold("idle", 0.4).gesture(2.0).hold("idle", 1.3)
+    alone = run(controller(), s.frames)
     other = Script(skeletons, user=7).hold("attention", len(s.frames) / 30)
     mixed = sorted(s.frames + other.frames, key=lambda f: (f.stamp, f.user_id))
-    events = run(c, mixed)
-    assert kinds(events) == ["teaching_started", "recording_started", "recorded", "labelled"]
-    assert all(e.user in (1, None) for e in events)
+    events = run(controller(), mixed)
+    mine = [e for e in events if e.user == 1]
+    assert kinds(mine) == ["teaching_started", "recording_started", "recorded", "labelled"]
+    assert [e.frames for e in mine] == [e.frames for e in alone]  # nothing of user 7 in it
+    assert kinds([e for e in events if e.user == 7]) == ["command_started"]
+
+
+def test_two_users_command_side_by_side_and_the_robot_serves_the_first_recognised(skeletons):
+    """User 1 teaches; then users 1 and 2 command at the same time, user 2 a little later:
+    both are recorded; user 1's command is recognised first, its behaviour starts, and user
+    2's interaction is abandoned with a reason; after the behaviour, user 2 can command."""
+    c = controller()
+    run(c, Script(skeletons).hold("t_pose", 1.2).hold("idle", 0.4).gesture(2.0)
+        .hold("idle", 1.3).frames)  # fmt: skip
+    t0 = 10.0
+    first = Script(skeletons, start=t0).hold("attention", 1.2).hold("idle", 0.4).gesture(2.0)
+    first.hold("idle", 1.3)
+    second = Script(skeletons, user=2, start=t0 + 0.5).hold("attention", 1.2).hold("idle", 0.4)
+    second.gesture(2.0).hold("idle", 1.3)
+    events = run(c, sorted(first.frames + second.frames, key=lambda f: (f.stamp, f.user_id)))
+    by_user = {u: kinds([e for e in events if e.user == u]) for u in (1, 2)}
+    assert by_user[1] == ["command_started", "recording_started", "recorded", "recognised",
+                          "behaviour_started"]  # fmt: skip
+    assert by_user[2][:2] == ["command_started", "recording_started"]
+    assert by_user[2][-1] == "refused"
+    assert [e.reason for e in events if e.kind == "refused"] == ["the robot serves user 1"]
+    assert c.state == "behaving" and c.user == 1
+    c.behaviour_finished(20.0, "wave")
+    again = Script(skeletons, user=2, start=21.0).hold("attention", 1.2).hold("idle", 0.4)
+    again.gesture(2.0).hold("idle", 1.3)
+    assert "recognised" in kinds(run(c, again.frames))
 
 
 def test_every_event_is_logged_as_a_json_line(skeletons, tmp_path):
@@ -383,9 +413,8 @@ def test_a_one_frame_recording_is_refused_not_raised(skeletons):
     c = InteractionController(Recognizer(), ["wave"], ask=lambda o: "wave",
                               config=ControllerConfig(min_gesture=0.0))  # fmt: skip
     frame = SkeletonFrame(1.0, 1, skeletons["g3"], np.ones(15))
-    c.state, c.mode, c.user = "recording", "teach", 1
-    c._frames, c._idle_from = [frame], 0
-    events = c._finish(1.0)
+    c._tracks[1] = _Track("recording", "teach", 1.0, frames=[frame], idle_from=0, last=1.0)
+    events = c._finish(1, 1.0)
     assert kinds(events) == ["recorded", "refused"] and c.state == "waiting"
 
 
@@ -440,7 +469,7 @@ def test_scenario_keys_can_be_overridden_one_by_one_and_are_validated(tmp_path):
     for bad, message in (("world.sway=3", "unknown key"), ("planet.x=1", "unknown section"),
                          ("world.sway_deg=90", "out of range"), ("nothing", "section.key=value"),
                          ("recognizer.features=elbows", "out of range"),
-                         ("recognizer.rule_params={ratio: 0.9}", "bad parameters")):  # fmt: skip
+                         ("recognizer.rule_params={factor: 2}", "bad parameters")):  # fmt: skip
         with pytest.raises(ScenarioError, match=message):
             load_scenario(path, overrides=[bad])
 

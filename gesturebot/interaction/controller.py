@@ -87,10 +87,25 @@ class Event:
 
 
 WAITING, ARMED, READY, RECORDING, BEHAVING = "waiting", "armed", "ready", "recording", "behaving"
+_RANK = {ARMED: 1, READY: 2, RECORDING: 3}
+
+
+@dataclass
+class _Track:
+    """One user's interaction in progress: armed by a held pose, then ready, recording."""
+
+    state: str
+    mode: str  # "teach" or "command"
+    armed_at: float
+    released: bool = False  # the arming pose has been let go
+    rest_since: float | None = None
+    frames: list[SkeletonFrame] = field(default_factory=list)
+    idle_from: int | None = None  # index of the first idle frame at the end of a recording
+    last: float = 0.0  # stamp of the user's latest frame
 
 
 class InteractionController:
-    """Feeds on one user's skeleton frames and drives teaching and commanding.
+    """Feeds on tracked users' skeleton frames and drives teaching and commanding.
 
     ``recognizer`` is a :class:`~gesturebot.recognition.Recognizer`; ``ask(options)``
     returns the behaviour the user picks for a taught gesture (or None to discard it);
@@ -98,6 +113,14 @@ class InteractionController:
     :meth:`tick` as time passes without frames; both return the events they caused.
     After a ``behaviour_started`` event the controller ignores frames until
     :meth:`behaviour_finished`.
+
+    Several people: every tracked user has their own interaction (pose filter, armed,
+    ready, recording), so two people can teach or command side by side and a bystander's
+    motion is never part of anyone else's recording; only a held T-pose or attention pose
+    starts one. When a command of one user is recognised and its behaviour starts, the
+    robot attends to that user: every other interaction in progress is abandoned
+    (``refused``, "the robot serves user N"), since the base can carry out one behaviour
+    at a time.
     """
 
     def __init__(
@@ -118,35 +141,66 @@ class InteractionController:
             raise ValueError(f"the recogniser was built for features {built!r}, the "
                              f"controller records {wanted!r}: use the same")  # fmt: skip
         self.log = log
-        self.state = WAITING
-        self.mode: str | None = None  # "teach" or "command" once armed
-        self.user: int | None = None
-        self._pose: str | None = None
-        self._last = 0.0  # the served user's latest frame
         # per user id: (latest stamp, recent raw poses, filtered pose, since when)
         self._seen: dict[int, tuple] = {}
-        self._armed_at = 0.0
-        self._released = False
-        self._rest_since: float | None = None
-        self._frames: list[SkeletonFrame] = []
-        self._idle_from: int | None = None
+        # per user id: that user's interaction in progress (no entry: waiting)
+        self._tracks: dict[int, _Track] = {}
+        self._behaving: int | None = None  # whose command the running behaviour carries out
+        self._pose: str | None = None
+
+    # -- what is going on ------------------------------------------------------------------
+    @property
+    def state(self) -> str:
+        """``behaving`` while a behaviour runs; else the state of the user furthest along
+        (recording, ready, armed; see :attr:`user`), or ``waiting``."""
+        if self._behaving is not None:
+            return BEHAVING
+        focus = self._focus()
+        return WAITING if focus is None else self._tracks[focus].state
+
+    @property
+    def user(self) -> int | None:
+        """The user the running behaviour serves; else the user furthest along (the one
+        armed first among equals); None when nobody is."""
+        return self._behaving if self._behaving is not None else self._focus()
+
+    @property
+    def mode(self) -> str | None:
+        """``"teach"`` or ``"command"`` of :attr:`user`'s interaction (None: none)."""
+        if self._behaving is not None:
+            return "command"
+        focus = self._focus()
+        return None if focus is None else self._tracks[focus].mode
+
+    @property
+    def users(self) -> dict[int, str]:
+        """Every user with an interaction in progress, and its state."""
+        return {uid: track.state for uid, track in self._tracks.items()}
+
+    def _focus(self) -> int | None:
+        best, key = None, None
+        for uid, track in self._tracks.items():
+            k = (_RANK[track.state], -track.armed_at, -uid)
+            if key is None or k > key:
+                best, key = uid, k
+        return best
 
     # -- inputs --------------------------------------------------------------------------
     def feed(self, frame: SkeletonFrame) -> list[Event]:
-        """Process one frame of the user (frames of other ids are ignored while one user is
-        being served)."""
+        """Process one frame of one tracked user. Every user has their own interaction:
+        any of them may arm the controller with a held pose and record, side by side;
+        while a behaviour runs, frames are ignored."""
         events: list[Event] = []
         uid = frame.user_id
-        if self.user is not None and uid != self.user:
-            return events  # someone else, while this user is served
         last = self._seen.get(uid)
         if last is not None and frame.stamp <= last[0]:
             return events  # a repeated or out-of-order frame: ignored
-        if self.user is not None and frame.stamp - self._last > self.config.max_gap:
-            events += self._lost(frame.stamp, "gap in the tracker's frames")
-        self._last = frame.stamp
-        if self.state == BEHAVING:
-            return self._emit(events)
+        if self._behaving is not None:
+            return events
+        track = self._tracks.get(uid)
+        if track is not None and frame.stamp - track.last > self.config.max_gap:
+            events += self._lost(uid, frame.stamp, "gap in the tracker's frames")
+            track, last = None, None
         # per user, a majority over the last five frames: one noisy frame does not break
         # a pose, and two users' frames never mix
         if last is None or frame.stamp - last[0] > self.config.max_gap:
@@ -163,94 +217,89 @@ class InteractionController:
         held = frame.stamp - since
         t = frame.stamp
         cfg = self.config
-        if self.state == WAITING:
+        if track is None:
             if pose in ("t_pose", "attention") and held >= cfg.pose_hold - 1e-9:
-                self.state, self.mode, self.user = (
-                    ARMED,
-                    ("teach" if pose == "t_pose" else "command"),
-                    frame.user_id,
-                )
-                self._armed_at, self._released, self._rest_since = t, False, None
-                kind = "teaching_started" if self.mode == "teach" else "command_started"
-                events.append(Event(kind, t, self.user))
-        elif self.state == ARMED:
+                mode = "teach" if pose == "t_pose" else "command"
+                self._tracks[uid] = _Track(ARMED, mode, t, last=t)
+                kind = "teaching_started" if mode == "teach" else "command_started"
+                events.append(Event(kind, t, uid))
+            return self._emit(events)
+        track.last = t
+        if track.state == ARMED:
             if pose not in ("t_pose", "attention"):
-                self._released = True
-            if self._released and pose == "idle":
-                if self._rest_since is None:
-                    self._rest_since = t
-                if t - self._rest_since >= cfg.rest_min - 1e-9:
-                    self.state = READY
+                track.released = True
+            if track.released and pose == "idle":
+                if track.rest_since is None:
+                    track.rest_since = t
+                if t - track.rest_since >= cfg.rest_min - 1e-9:
+                    track.state = READY
             elif pose != "idle":
-                self._rest_since = None
-            if self.state == ARMED and t - self._armed_at > cfg.arm_timeout:
-                events.append(Event("timeout", t, self.user, reason="no rest after the pose"))
-                self._reset()
-        elif self.state == READY:
+                track.rest_since = None
+            if track.state == ARMED and t - track.armed_at > cfg.arm_timeout:
+                events.append(Event("timeout", t, uid, reason="no rest after the pose"))
+                self._reset(uid)
+        elif track.state == READY:
             if pose != "idle":
-                self.state = RECORDING
-                self._frames, self._idle_from = [frame], None
-                events.append(Event("recording_started", t, self.user))
-            elif t - self._armed_at > cfg.arm_timeout:
-                events.append(Event("timeout", t, self.user, reason="the gesture never began"))
-                self._reset()
-        elif self.state == RECORDING:
-            self._frames.append(frame)
+                track.state = RECORDING
+                track.frames, track.idle_from = [frame], None
+                events.append(Event("recording_started", t, uid))
+            elif t - track.armed_at > cfg.arm_timeout:
+                events.append(Event("timeout", t, uid, reason="the gesture never began"))
+                self._reset(uid)
+        elif track.state == RECORDING:
+            track.frames.append(frame)
             if pose == "idle":
-                if self._idle_from is None:
-                    self._idle_from = len(self._frames) - 1
-                if t - self._frames[self._idle_from].stamp >= cfg.idle_hold - 1e-9:
-                    events += self._finish(t)
+                if track.idle_from is None:
+                    track.idle_from = len(track.frames) - 1
+                if t - track.frames[track.idle_from].stamp >= cfg.idle_hold - 1e-9:
+                    events += self._finish(uid, t)
             else:
-                self._idle_from = None
-                if t - self._frames[0].stamp > cfg.max_gesture + cfg.idle_hold:
-                    events.append(
-                        Event(
-                            "refused",
-                            t,
-                            self.user,
-                            reason="too long",
-                            duration=t - self._frames[0].stamp,
-                        )
-                    )
-                    self._reset()
+                track.idle_from = None
+                if t - track.frames[0].stamp > cfg.max_gesture + cfg.idle_hold:
+                    duration = t - track.frames[0].stamp
+                    events.append(Event("refused", t, uid, reason="too long", duration=duration))
+                    self._reset(uid)
         return self._emit(events)
 
     def tick(self, now: float) -> list[Event]:
-        """Time passes without frames: a recording or a wait ends if the gap is too long."""
-        if self.state in (ARMED, READY, RECORDING) and now - self._last > self.config.max_gap:
-            return self._emit(self._lost(now, "the tracker stopped reporting the user"))
-        return []
+        """Time passes without frames: a recording or a wait ends if its user's frames
+        stopped for too long."""
+        events: list[Event] = []
+        for uid, track in list(self._tracks.items()):
+            if now - track.last > self.config.max_gap:
+                events += self._lost(uid, now, "the tracker stopped reporting the user")
+        return self._emit(events)
 
     def user_lost(self, now: float, user: int | None = None) -> list[Event]:
-        """The tracker reports that it lost ``user`` (default: the one being served)."""
-        if user is not None:
-            self._seen.pop(user, None)
-            if user != self.user:
+        """The tracker reports that it lost ``user`` (default: :attr:`user`)."""
+        if user is None:
+            user = self.user
+            if user is None:
                 return []
-        return self._emit(self._lost(now, "lost by the tracker"))
+        self._seen.pop(user, None)
+        return self._emit(self._lost(user, now, "lost by the tracker"))
 
     def behaviour_finished(self, now: float, label: str) -> list[Event]:
         """The running behaviour is done; the controller waits for the next pose."""
-        if self.state != BEHAVING:
+        if self._behaving is None:
             return []
-        self._reset()
+        self._reset_all()
         return self._emit([Event("behaviour_finished", now, label=label)])
 
     def behaviour_cancelled(self, now: float, label: str, reason: str) -> list[Event]:
         """The running behaviour was stopped before its end (a watchdog, a shutdown, a
         fault of the base); the controller waits for the next pose."""
-        if self.state != BEHAVING:
+        if self._behaving is None:
             return []
-        user = self.user
-        self._reset()
+        user = self._behaving
+        self._reset_all()
         return self._emit([Event("behaviour_cancelled", now, user, label=label, reason=reason)])
 
     def error(self, now: float, reason: str) -> list[Event]:
         """Something failed outside the controller (the caller caught it): logged as an
-        ``error`` event; the interaction in progress is abandoned."""
+        ``error`` event; every interaction in progress is abandoned."""
         user = self.user
-        self._reset()
+        self._reset_all()
         return self._emit([Event("error", now, user, reason=reason)])
 
     # -- internals -------------------------------------------------------------------------
@@ -260,71 +309,67 @@ class InteractionController:
                 self.log.write(e.to_json() + "\n")
         return events
 
-    def _lost(self, now: float, reason: str) -> list[Event]:
-        if self.state in (ARMED, READY, RECORDING):
-            user = self.user
-            self._reset()
-            return [Event("user_lost", now, user, reason=reason)]
+    def _lost(self, uid: int, now: float, reason: str) -> list[Event]:
+        if uid in self._tracks:
+            self._reset(uid)
+            return [Event("user_lost", now, uid, reason=reason)]
         return []
 
-    def _reset(self) -> None:
-        if self.user is not None:
-            self._seen.pop(self.user, None)  # the next pose must be held afresh
-        self.state, self.mode, self.user = WAITING, None, None
-        self._frames, self._idle_from, self._rest_since = [], None, None
+    def _reset(self, uid: int) -> None:
+        """End ``uid``'s interaction; the next pose must be held afresh."""
+        self._tracks.pop(uid, None)
+        self._seen.pop(uid, None)
+        if not self._tracks:
+            self._pose = None
+
+    def _reset_all(self) -> None:
+        if self._behaving is not None:
+            self._seen.pop(self._behaving, None)
+        for uid in list(self._tracks):
+            self._reset(uid)
+        self._behaving = None
         self._pose = None
 
-    def _finish(self, t: float) -> list[Event]:
+    def _finish(self, uid: int, t: float) -> list[Event]:
         cfg = self.config
-        frames = self._frames[: self._idle_from + 1]  # trim the idle frames that end it
-        user, mode = self.user, self.mode
+        track = self._tracks[uid]
+        frames = track.frames[: track.idle_from + 1]  # trim the idle frames that end it
+        mode = track.mode
         duration = frames[-1].stamp - frames[0].stamp
-        events = [Event("recorded", t, user, frames=len(frames), duration=duration)]
+        events = [Event("recorded", t, uid, frames=len(frames), duration=duration)]
         if len(frames) < 2 or not cfg.min_gesture - 1e-9 <= duration <= cfg.max_gesture + 1e-9:
-            events.append(
-                Event(
-                    "refused",
-                    t,
-                    user,
-                    duration=duration,
-                    reason="too short" if duration < cfg.min_gesture else "too long",
-                )
-            )
-            self._reset()
+            reason = "too short" if duration < cfg.min_gesture else "too long"
+            events.append(Event("refused", t, uid, duration=duration, reason=reason))
+            self._reset(uid)
             return events
         sequence = features(frames, self.config.features)
         if mode == "teach":
             label = self.ask(list(self.behaviours))
             if label is None:
-                events.append(Event("refused", t, user, reason="no behaviour chosen"))
+                events.append(Event("refused", t, uid, reason="no behaviour chosen"))
             elif label in self.recognizer:  # forget it first to teach it anew
-                events.append(Event("refused", t, user, label=label, reason="already taught"))
+                events.append(Event("refused", t, uid, label=label, reason="already taught"))
             else:
                 self.recognizer.teach(label, sequence)
-                events.append(Event("labelled", t, user, label=label, frames=len(sequence)))
-            self._reset()
+                events.append(Event("labelled", t, uid, label=label, frames=len(sequence)))
+            self._reset(uid)
             return events
         r = self.recognizer.recognize(sequence)
         costs = {k: float(v) for k, v in r.costs.items()}
-        if r.accepted:
-            events.append(
-                Event(
-                    "recognised",
-                    t,
-                    user,
-                    label=r.label,
-                    cost=float(r.cost),
-                    costs=costs,
-                    learned=bool(r.learned),
-                )
-            )
-            if r.label in self.behaviours:
-                self.state = BEHAVING
-                events.append(Event("behaviour_started", t, user, label=r.label))
-                return events
-        else:
-            events.append(Event("rejected", t, user, cost=float(r.cost), costs=costs))
-        self._reset()
+        self._reset(uid)
+        if not r.accepted:
+            events.append(Event("rejected", t, uid, cost=float(r.cost), costs=costs))
+            return events
+        events.append(Event("recognised", t, uid, label=r.label, cost=float(r.cost),
+                            costs=costs, learned=bool(r.learned)))  # fmt: skip
+        if r.label in self.behaviours:
+            # the robot attends to this user: everyone else's interaction is abandoned
+            for other in sorted(self._tracks):
+                events.append(Event("refused", t, other,
+                                    reason=f"the robot serves user {uid}"))  # fmt: skip
+            self._reset_all()
+            self._behaving = uid
+            events.append(Event("behaviour_started", t, uid, label=r.label))
         return events
 
 
