@@ -157,7 +157,13 @@ def test_two_processes_writing_one_library_never_corrupt_it(tmp_path):
                                       stderr=subprocess.PIPE, text=True))  # fmt: skip
     for p in procs:
         assert "ready" in p.stdout.readline(), p.stderr.read()
-    time.sleep(2.0)  # both write, one transaction at a time (BEGIN IMMEDIATE)
+    # both write, one transaction at a time (BEGIN IMMEDIATE): let them run for 2 s, and on
+    # a slow machine until each has had a write through (a liveness wait, not a time bound)
+    time.sleep(2.0)
+    waited = 2.0
+    while waited < 120.0 and not all(j.read_text().strip() for j in (j1, j2)):
+        time.sleep(0.5)
+        waited += 0.5
     for p in procs:
         assert p.poll() is None, f"a writer died: {p.stderr.read()}"
         p.kill()
