@@ -356,7 +356,9 @@ def _sweep(args: argparse.Namespace) -> int:
     args.rule = args.rule or ["paper"]
     try:
         return main_sweep(args)
-    except (ScenarioError, ValueError, KeyError, RuntimeError) as exc:
+    except KeyError as exc:
+        raise SystemExit(f"gesturebot sweep: {exc.args[0]}") from None
+    except (ScenarioError, ValueError, RuntimeError) as exc:
         raise SystemExit(f"gesturebot sweep: {exc}") from None
 
 
