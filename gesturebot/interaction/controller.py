@@ -146,7 +146,6 @@ class InteractionController:
         # per user id: that user's interaction in progress (no entry: waiting)
         self._tracks: dict[int, _Track] = {}
         self._behaving: int | None = None  # whose command the running behaviour carries out
-        self._pose: str | None = None
 
     # -- what is going on ------------------------------------------------------------------
     @property
@@ -213,7 +212,6 @@ class InteractionController:
         if pose != prev:
             since = frame.stamp
         self._seen[uid] = (frame.stamp, recent, pose, since)
-        self._pose = pose
         held = frame.stamp - since
         t = frame.stamp
         cfg = self.config
@@ -319,8 +317,6 @@ class InteractionController:
         """End ``uid``'s interaction; the next pose must be held afresh."""
         self._tracks.pop(uid, None)
         self._seen.pop(uid, None)
-        if not self._tracks:
-            self._pose = None
 
     def _reset_all(self) -> None:
         if self._behaving is not None:
@@ -328,7 +324,6 @@ class InteractionController:
         for uid in list(self._tracks):
             self._reset(uid)
         self._behaving = None
-        self._pose = None
 
     def _finish(self, uid: int, t: float) -> list[Event]:
         cfg = self.config
