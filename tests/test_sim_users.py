@@ -162,6 +162,37 @@ def test_arm_ik_reaches_what_arm_fk_reached(f, a, r, e):
         assert lo - 1e-9 <= v[0] <= hi + 1e-9
 
 
+def test_a_target_out_of_the_arms_limits_never_makes_the_hand_jump():
+    # The right hand swept across the chest past what the shoulder's limits allow: the
+    # hand stops at the limit and follows the target back, it never folds the arm over
+    # the shoulder (a metre between two frames, as the IK once did).
+    body = BodyProportions.from_height(1.75)
+    y = np.concatenate([np.linspace(-0.2, 0.45, 60), np.linspace(0.45, -0.2, 60)])
+    targets = np.stack([np.full_like(y, 0.35), y, np.full_like(y, 0.3)], axis=1)
+    angles = arm_ik(body, "right", targets)
+    _, hand = arm_fk(body, "right", *angles.values())
+    steps = np.linalg.norm(np.diff(hand, axis=0), axis=1)
+    assert steps.max() < 0.05  # the target moves 0.011 m per frame
+    assert np.linalg.norm(hand - targets, axis=1)[:5].max() < 1e-6  # reachable: reached
+
+
+@pytest.mark.parametrize("preset", ["novice", "nervous"])
+def test_no_gesture_moves_a_hand_faster_than_a_person_can(preset):
+    users = Population(preset, seed=0).draw(4)
+    worst = {}
+    for name in sorted(GESTURES):
+        for k, user in enumerate(users):
+            perf = user.perform(name, np.random.default_rng(k))
+            for side in ("left", "right"):
+                arm = [perf.angles[f"{side}_{n}"] for n in ("shoulder_flexion",
+                       "shoulder_abduction", "shoulder_rotation", "elbow_flexion")]  # fmt: skip
+                _, hand = arm_fk(user.body, side, *arm)
+                step = float(np.linalg.norm(np.diff(hand, axis=0), axis=1).max())
+                worst[name] = max(worst.get(name, 0.0), step)
+    # 0.35 m per 1/30 s is 10 m/s, beyond any arm; a flipped arm moves the hand ~1 m
+    assert max(worst.values()) < 0.35, sorted(worst.items(), key=lambda kv: -kv[1])[:3]
+
+
 def test_arm_fk_is_the_humanoids_own():
     rng = np.random.default_rng(1)
     body = BodyProportions.from_height(1.75)

@@ -11,7 +11,9 @@ Inverse kinematics is analytic: the elbow angle follows from the shoulder–hand
 (law of cosines); the arm's swivel about the shoulder–hand line is the one free degree
 of freedom, chosen per frame from a grid of shoulder rotations as the solution inside the
 joint limits nearest the previous frame's (so a path gives a smooth joint trajectory).
-Targets out of reach are pulled in along their direction to the reach.
+Targets out of reach are pulled in along their direction to the reach; where no posture
+inside the limits reaches a target, the hand slides as near it as the limits allow, from
+the previous posture (never a jump to a far-away clipped posture).
 """
 
 from __future__ import annotations
@@ -119,10 +121,37 @@ def arm_ik(body: BodyProportions, side: str, targets: np.ndarray,
         inside = np.all((cand[:, :4] >= lo - 1e-9) & (cand[:, :4] <= hi + 1e-9), axis=1)
         inside &= cand[:, 4] < 1e-6
         # nearest the previous posture, with a mild preference for little rotation
-        cost = np.sum((cand[:, :4] - prev) ** 2, axis=1) + 0.05 * cand[:, 2] ** 2
-        cost = np.where(inside, cost, cost + 1e6 + 1e3 * cand[:, 4])
-        best = cand[int(np.argmin(cost)), :4]
+        if inside.any():
+            cost = np.sum((cand[:, :4] - prev) ** 2, axis=1) + 0.05 * cand[:, 2] ** 2
+            best = cand[int(np.argmin(np.where(inside, cost, np.inf))), :4]
+        else:
+            # No posture inside the limits reaches the target. Ranking the clipped
+            # candidates can pick an arm folded over the shoulder (the hand jumps by a
+            # metre between two frames, which no person does), so instead the hand slides
+            # as near the target as the limits allow, starting from the previous posture:
+            # a few damped least-squares steps, clipped to the limits.
+            best = _reach_within_limits(body, side, t[k], prev, lo, hi)
         best = np.clip(best, lo, hi)
         out[k] = best
         prev = best
     return {n: out[:, i].copy() for i, n in enumerate(names)}
+
+
+def _reach_within_limits(body: BodyProportions, side: str, target: np.ndarray,
+                         start: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                         steps: int = 12) -> np.ndarray:  # fmt: skip
+    """The posture (4,) within [lo, hi] near ``start`` whose hand is nearest ``target``
+    (3,), shoulder frame, m: damped least squares on a numeric Jacobian, clipped."""
+    q = np.clip(np.asarray(start, dtype=np.float64), lo, hi)
+    shoulder = shoulder_offset(body, side)
+    h = 1e-4
+    for _ in range(steps):
+        probe = np.vstack([q, q + h * np.eye(4)])
+        _, hand = arm_fk(body, side, *probe.T)
+        err = target - (hand[0] - shoulder)
+        if float(err @ err) < 1e-8:
+            break
+        jac = (hand[1:] - hand[0]).T / h  # (3, 4)
+        step = jac.T @ np.linalg.solve(jac @ jac.T + 1e-3 * np.eye(3), err)
+        q = np.clip(q + step, lo, hi)
+    return q
