@@ -53,7 +53,7 @@ def test_the_table_has_a_row_per_set_up_that_adds_up_best_first(local):
         assert row["commands"] == 2 * 3 * 1  # users × gestures × commands each
         assert row["tp"] + row["fp"] + row["fn"] == row["commands"]
         assert row["negatives"] == 2 * 2 * 1
-    keys = [(r["fp"] > 0, -r["tp_rate"], r["negatives_fp_rate"]) for r in table]
+    keys = [(r["fp"], -r["tp_rate"], r["negatives_fp_rate"]) for r in table]
     assert keys == sorted(keys)
     text = format_table(report)
     assert text.count("\n") == 1 + len(table) and "| 1 |" in text

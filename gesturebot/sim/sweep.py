@@ -16,7 +16,7 @@ positive of the *negatives*.
 
 The cells (recordings first, then variants) run on a local process pool by default, or on
 a Ray cluster (``--ray ADDRESS``; ``--ray local`` starts a local Ray instance). One table
-(Markdown and JSON) ranks the variants: no false positive first, then the most true
+(Markdown and JSON) ranks the variants: the fewest false positives first, then the most true
 positives, then the fewest accepted negatives. Takes can be cached between sweeps
 (``--cache DIR``: numpy ``.npz`` files, no pickle).
 
@@ -45,7 +45,7 @@ __all__ = ["Variant", "evaluate", "main_sweep", "parse_rule", "record_takes", "r
 
 #: A take: (stamps (T,), positions (T, 15, 3), confidence (15,), (segment start, end)).
 Take = tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, float]]
-_CACHE_VERSION = 1
+_CACHE_VERSION = 2  # 2: the humanoid's arm no longer flips at its joint limits
 
 
 @dataclass(frozen=True)
@@ -364,7 +364,7 @@ def _table(results: list[dict]) -> list[dict]:
         row["tp_rate"] = row["tp"] / row["commands"] if row["commands"] else math.nan
         row["negatives_fp_rate"] = (row["negatives_fp"] / row["negatives"]
                                     if row["negatives"] else math.nan)  # fmt: skip
-    return sorted(rows.values(), key=lambda r: (r["fp"] > 0, -r["tp_rate"], r["negatives_fp_rate"],
+    return sorted(rows.values(), key=lambda r: (r["fp"], -r["tp_rate"], r["negatives_fp_rate"],
                                                 r["config"]))  # fmt: skip
 
 
