@@ -17,7 +17,13 @@ from hypothesis import strategies as st
 from gesturebot.interaction.controller import ControllerConfig, InteractionController
 from gesturebot.recognition import Recognizer
 from gesturebot.recognition.rules import CalibratedRule, MarginRule, make_rule
-from gesturebot.sensing.features import FEATURE_SETS, body_frames, features, hands_minus_torso
+from gesturebot.sensing.features import (
+    FEATURE_SETS,
+    body_frames,
+    drop_glitches,
+    features,
+    hands_minus_torso,
+)
 from gesturebot.sensing.skeleton import JOINT_INDEX, SkeletonFrame
 
 
@@ -87,6 +93,59 @@ def test_the_body_frame_points_forward_out_of_the_chest_and_left_along_the_shoul
     assert rot[2] @ [0, 0, 1] > 0.99
     degenerate = np.zeros((1, 15, 3))
     np.testing.assert_array_equal(body_frames(degenerate)[0], np.eye(3))
+
+
+def _arm_stream(n: int = 60, shoulder_noise: float = 0.0, seed: int = 0):
+    """A person 3 m ahead facing the sensor, the right forearm (0.3 m, rigid) swinging
+    about a still elbow; depth noise of ``shoulder_noise`` m on the shoulders only."""
+    rng = np.random.default_rng(seed)
+    j = JOINT_INDEX
+    frames = []
+    for k in range(n):
+        pos = np.zeros((15, 3))
+        pos[:] = (3.0, 0.0, 0.3)
+        pos[j["neck"]] = (3.0, 0.0, 0.55)
+        pos[j["left_shoulder"]] = (3.0, -0.18, 0.5)
+        pos[j["right_shoulder"]] = (3.0, 0.18, 0.5)
+        pos[j["left_elbow"]] = (3.0, -0.22, 0.25)
+        pos[j["left_hand"]] = (3.0, -0.22, -0.05)
+        pos[j["right_elbow"]] = (3.0, 0.22, 0.25)
+        a = 0.8 * math.sin(k / 15)
+        forearm = 0.3 * np.array([-math.sin(a), 0.0, math.cos(a)])
+        pos[j["right_hand"]] = pos[j["right_elbow"]] + forearm
+        for side in ("left_shoulder", "right_shoulder"):
+            pos[j[side], 0] += rng.normal(0.0, shoulder_noise)
+        frames.append(SkeletonFrame(k / 30.0, 1, pos, np.ones(15)))
+    return frames
+
+
+def test_a_hand_the_tracker_misplaces_for_a_moment_is_put_back_from_its_neighbours():
+    clean = _arm_stream()
+    glitched = []
+    for k, f in enumerate(clean):
+        pos = f.positions.copy()
+        if 20 <= k < 32:  # 0.4 s, as openni_tracker's jumps: the hand 0.4 m off
+            pos[JOINT_INDEX["right_hand"]] += (0.3, -0.2, 0.2)
+        glitched.append(SkeletonFrame(f.stamp, 1, pos, f.confidence))
+    for name in ("body", "body_velocity", "arms"):
+        err = np.abs(features(glitched, name) - features(clean, name)).max()
+        assert err < 0.03, (name, err)  # the swing, interpolated over 0.4 s
+    assert np.abs(features(glitched, "paper") - features(clean, "paper")).max() > 0.25
+    # a take without glitches is left exactly as it is
+    pos = np.stack([f.positions for f in clean])
+    assert np.array_equal(drop_glitches(pos, ("left_hand", "right_hand")), pos)
+
+
+def test_the_body_frame_does_not_wobble_with_the_noise_on_the_shoulders():
+    # 2 cm of depth noise on each shoulder turns a per-frame body frame by ~6°; the
+    # resting left hand (0.55 m below and beside the torso) must still stay put
+    still = features(_arm_stream(n=150, shoulder_noise=0.0), "body")[:, :3]
+    noisy = features(_arm_stream(n=150, shoulder_noise=0.02, seed=3), "body")[:, :3]
+    per_frame = np.stack([body_frames(f.positions[None])[0] @ (
+        f.positions[JOINT_INDEX["left_hand"]] - f.positions[JOINT_INDEX["torso"]])
+        for f in _arm_stream(n=150, shoulder_noise=0.02, seed=3)])  # fmt: skip
+    wobble = np.sqrt(np.mean((noisy - still) ** 2))
+    assert wobble < 0.7 * np.sqrt(np.mean((per_frame - still[:1]) ** 2)), wobble
 
 
 def test_unknown_feature_sets_are_refused_with_the_known_ones():

@@ -18,10 +18,27 @@ Named feature sets (:data:`FEATURE_SETS`, :func:`features`), each joints minus t
   differences of the 10 Hz samples × 3; metres, like the positions) (12-D): the motion
   itself, which an offset of the whole gesture does not change.
 
-The body frame of each frame: y along right shoulder → left shoulder, made horizontal
+The body frame of each sample: y along right shoulder → left shoulder, made horizontal
 against the spine (torso → neck) by Gram–Schmidt; z the spine made orthogonal to y; x = y ×
-z (forward, out of the chest). Positions are resampled first and rotated after, so the
-rotation of each sample is that of the interpolated skeleton.
+z (forward, out of the chest). Positions are resampled first and rotated after. The
+shoulders, neck and torso that give the rotation are averaged over
+:data:`BODY_FRAME_WINDOW_S` (0.5 s, centred): the depth noise on the two shoulder points
+(σ ≈ 2 cm each at 3.6 m, 0.35 m apart) makes a frame-by-frame rotation wobble by several
+degrees, which moves a hand 0.5 m from the torso by centimetres every sample. A body turns
+far slower than that window, and an average of rotated points is the rotated average, so
+the features stay exactly invariant to the viewpoint.
+
+Tracker glitches: a body-frame set first checks every limb it uses against the take's own
+limb lengths (forearm for a hand, upper arm for an elbow, shin for a foot, thigh for a
+knee). Where a limb's length strays from its median over the take by more than
+:data:`GLITCH_TOLERANCE_M` (0.15 m; a person's limbs do not stretch, depth noise moves a
+joint by a few cm), the joint is taken to be misplaced by the tracker and its position
+relative to the torso is interpolated from the take's sound frames. A take with more than
+half of its frames flagged for a joint is left as it is (the median is then not the
+person's). This catches the jumps of openni_tracker that put a hand tens of centimetres
+off for part of a second — the glitch a demonstration can suffer (docs/users.md). (The
+tracker's *estimated* joints, confidence 0.5, are not dropped: an estimate holds the
+joint's last offset from the torso, so its limb keeps its length.)
 """
 
 from __future__ import annotations
@@ -33,10 +50,13 @@ import numpy as np
 from .skeleton import JOINT_INDEX, SkeletonFrame
 
 __all__ = [
+    "BODY_FRAME_WINDOW_S",
     "DEFAULT_FEATURES",
     "FEATURE_RATE_HZ",
     "FEATURE_SETS",
+    "GLITCH_TOLERANCE_M",
     "body_frames",
+    "drop_glitches",
     "features",
     "hands_minus_torso",
 ]
@@ -59,6 +79,17 @@ FEATURE_SETS: dict[str, tuple[tuple[str, ...], bool]] = {
 _VELOCITY = {"body_velocity": 3.0}
 #: The feature set of the paper's mode.
 DEFAULT_FEATURES = "paper"
+#: Span of the centred average of the joints that give the body frame, s.
+BODY_FRAME_WINDOW_S = 0.5
+#: How far a limb's length may stray from its median over a take before its distal joint
+#: counts as misplaced by the tracker, m.
+GLITCH_TOLERANCE_M = 0.15
+#: Distal joint → the joint at the other end of its limb.
+_LIMBS = {"left_hand": "left_elbow", "right_hand": "right_elbow",
+          "left_elbow": "left_shoulder", "right_elbow": "right_shoulder",
+          "left_knee": "left_hip", "right_knee": "right_hip",
+          "left_foot": "left_knee", "right_foot": "right_knee"}  # fmt: skip
+_FRAME_JOINTS = [_LS, _RS, _NECK, _T]
 
 
 def hands_minus_torso(
@@ -139,14 +170,56 @@ def features(
         return hands_minus_torso(frames, start, end, rate_hz)
     joints, _ = FEATURE_SETS[name]
     stamps, t = _sample_times(frames, start, end, rate_hz)
-    pos = np.stack([f.positions for f in frames])  # (T, 15, 3)
+    pos = drop_glitches(np.stack([f.positions for f in frames]), joints)  # (T, 15, 3)
     flat = pos.reshape(len(frames), -1)
     sampled = np.stack([np.interp(t, stamps, flat[:, c]) for c in range(flat.shape[1])], axis=1)
     sampled = sampled.reshape(len(t), -1, 3)
-    rot = body_frames(sampled)
+    steady = sampled.copy()
+    steady[:, _FRAME_JOINTS] = _centred_mean(
+        sampled[:, _FRAME_JOINTS], max(1, round(BODY_FRAME_WINDOW_S * rate_hz))
+    )
+    rot = body_frames(steady)
     idx = [JOINT_INDEX[j] for j in joints]
     rel = sampled[:, idx] - sampled[:, _T : _T + 1]  # (N, J, 3), sensor frame
     out = np.einsum("nab,njb->nja", rot, rel).reshape(len(t), -1)
     if name in _VELOCITY:
         out = np.concatenate([out, _VELOCITY[name] * np.gradient(out, axis=0)], axis=1)
     return out
+
+
+def drop_glitches(positions: np.ndarray, joints: Sequence[str],
+                  tolerance: float = GLITCH_TOLERANCE_M) -> np.ndarray:  # fmt: skip
+    """``positions`` (T, 15, 3), m, with each of ``joints`` interpolated (relative to the
+    torso) over the frames where its limb's length strays from the take's median by more
+    than ``tolerance`` m (see the module docstring). Joints without a limb (the torso,
+    the head) are kept. Returns a new array; the input is not changed."""
+    out = np.array(positions, dtype=np.float64, copy=True)
+    n = len(out)
+    frame = np.arange(n)
+    for joint in joints:
+        parent = _LIMBS.get(joint)
+        if parent is None:
+            continue
+        j, p = JOINT_INDEX[joint], JOINT_INDEX[parent]
+        length = np.linalg.norm(out[:, j] - out[:, p], axis=1)
+        bad = np.abs(length - np.median(length)) > tolerance
+        if not bad.any() or 2 * int(bad.sum()) > n:
+            continue
+        rel = out[:, j] - out[:, _T]
+        for d in range(3):
+            rel[bad, d] = np.interp(frame[bad], frame[~bad], rel[~bad, d])
+        out[:, j] = out[:, _T] + rel
+    return out
+
+
+def _centred_mean(x: np.ndarray, width: int) -> np.ndarray:
+    """Centred moving average of ``x`` (N, ...) along axis 0 over ``width`` samples, the
+    ends padded with the first and last sample."""
+    if width <= 1 or len(x) < 2:
+        return x
+    left = width // 2
+    padded = np.concatenate([np.repeat(x[:1], left, axis=0), x,
+                             np.repeat(x[-1:], width - 1 - left, axis=0)])  # fmt: skip
+    csum = np.cumsum(padded, axis=0)
+    csum = np.concatenate([np.zeros_like(csum[:1]), csum])
+    return (csum[width:] - csum[:-width]) / width
