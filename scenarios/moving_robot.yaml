@@ -21,7 +21,7 @@ users:
 recognizer:               # the configuration the sweep chose (docs/sweep.md)
   features: body_velocity
   rule: margin
-  rule_params: {ratio: 0.85}
+  rule_params: {ratio: 0.8}
 protocol:
   teach: [move_right, move_left, turn_back_and_forth, rotate_in_circle]
   commands_each: 6

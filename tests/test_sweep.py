@@ -102,10 +102,13 @@ def test_the_command_writes_the_table_and_the_figures(scenario, tmp_path, capsys
     from gesturebot.cli import main
 
     out = tmp_path / "out"
-    code = main(["sweep", scenario.path, "--features", "body", "--rule", "paper", "--workers",
-                 "1", "--users", "1", "--out", str(out)])  # fmt: skip
+    code = main(["sweep", scenario.path, "--features", "body,paper", "--rule", "paper",
+                 "--workers", "1", "--users", "1", "--out", str(out)])  # fmt: skip
     assert code == 0
     printed = capsys.readouterr().out
-    assert "best: R=10 body paper" in printed
+    assert "best: R=10 " in printed
+    # the paper's method is named beside the best, in the output and in the file
+    assert "the paper's method: R=10 paper paper (novice)" in printed
+    assert "the paper's method: R=10 paper paper" in (out / "sweep.md").read_text()
     report = json.loads((out / "sweep.json").read_text())
     assert report["table"][0]["commands"] == 3 and os.path.exists(out / "sweep.md")

@@ -72,7 +72,7 @@ DEFAULT_MAX_HISTORY = 100
 #: hands and their motion, the margin rule. ``Recognizer(**RECOMMENDED)``; the paper's values
 #: stay the defaults.
 RECOMMENDED: dict = {"band": 10, "features": "body_velocity", "rule": "margin",
-                     "rule_params": {"ratio": 0.85}}  # fmt: skip
+                     "rule_params": {"ratio": 0.8}}  # fmt: skip
 #: Spliced negatives a calibrated rule's calibration uses at most (:meth:`Recognizer.calibration`).
 MAX_SPLICES = 200
 #: Shortest sequence the recogniser takes; a single frame is a pose, not a gesture.

@@ -384,6 +384,11 @@ def format_table(report: dict) -> str:
     return "\n".join(lines)
 
 
+def _summary(what: str, row: dict) -> str:
+    return (f"{what}: {row['config']} ({row['preset']}): {100 * row['tp_rate']:.1f} % true "
+            f"positives, {row['fp']} false positives over {row['commands']} commands")  # fmt: skip
+
+
 def main_sweep(args) -> int:
     """CLI glue: ``gesturebot sweep``."""
     from ..scenario import load_scenario
@@ -404,10 +409,12 @@ def main_sweep(args) -> int:
     )
     text = format_table(report)
     print("\n" + text)
-    best = report["table"][0]
-    print(f"\nbest: {best['config']} ({best['preset']}): {100 * best['tp_rate']:.1f} % true "
-          f"positives, {best['fp']} false positives over {best['commands']} commands; "
-          f"{report['seconds']:.0f} s")  # fmt: skip
+    summary = [_summary("best", report["table"][0])]
+    paper = [r for r in report["table"] if r["config"] == "R=10 paper paper"]
+    if paper:
+        summary.append(_summary("the paper's method", paper[0]))
+    text += "\n\n" + "\n".join(summary)
+    print("\n" + "\n".join(summary) + f"\n({report['seconds']:.0f} s)")
     folder = Path(args.out or f"runs/sweep-{scenario.name}")
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "sweep.json").write_text(json.dumps(report, indent=1, default=str))
