@@ -368,3 +368,26 @@ def test_the_node_stops_the_base_when_it_is_shut_down(ros, teach_take, command_t
         time.sleep(0.3)
         final = [t for t in base.twists if t[0] >= sent_at]
     assert final and all(v == 0.0 and w == 0.0 for _, v, w in final)
+
+
+def test_the_node_builds_a_new_library_with_the_features_asked_for_and_refuses_a_mismatch(
+    ros, tmp_path
+):
+    from gesturebot.recognition import Recognizer
+
+    library = tmp_path / "robot.gbl"
+    with _robot(ros, library, "--features", "body_velocity") as (node, _, _):
+        assert _stop_node(node) == 0, "".join(node.lines)
+    with Recognizer.open(library, readonly=True) as rec:
+        assert rec.features == "body_velocity"
+    # a library keeps its features: asking for others is refused with both names, and the
+    # node never comes up (rather than comparing the wrong kind of template)
+    out = subprocess.run(
+        [sys.executable, "-m", "gesturebot", "live", "--ros", "--library", str(library),
+         "--ask", "topic", "--cmd-topic", "/test/cmd_vel", "--odom-topic", "/test/odom",
+         "--features", "paper"],
+        env=ros.env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    text = out.stdout + out.stderr
+    assert out.returncode != 0 and "gesturebot: ready" not in text, text
+    assert "body_velocity" in text and "paper" in text, text
