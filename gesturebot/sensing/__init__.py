@@ -5,6 +5,7 @@ numpy only. The simulator's tracker, recordings and the ROS adapter all produce
 """
 
 from .skeleton import (
+    BONES,
     CONFIDENCE_ESTIMATED,
     CONFIDENCE_LOST,
     CONFIDENCE_TRACKED,
@@ -15,6 +16,7 @@ from .skeleton import (
 from .source import ReplaySource, SkeletonSource
 
 __all__ = [
+    "BONES",
     "CONFIDENCE_ESTIMATED",
     "CONFIDENCE_LOST",
     "CONFIDENCE_TRACKED",

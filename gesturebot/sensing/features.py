@@ -47,7 +47,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .skeleton import JOINT_INDEX, SkeletonFrame
+from .skeleton import BONES, JOINT_INDEX, SkeletonFrame
 
 __all__ = [
     "BODY_FRAME_WINDOW_S",
@@ -84,11 +84,10 @@ BODY_FRAME_WINDOW_S = 0.5
 #: How far a limb's length may stray from its median over a take before its distal joint
 #: counts as misplaced by the tracker, m.
 GLITCH_TOLERANCE_M = 0.15
-#: Distal joint → the joint at the other end of its limb.
-_LIMBS = {"left_hand": "left_elbow", "right_hand": "right_elbow",
-          "left_elbow": "left_shoulder", "right_elbow": "right_shoulder",
-          "left_knee": "left_hip", "right_knee": "right_hip",
-          "left_foot": "left_knee", "right_foot": "right_knee"}  # fmt: skip
+#: Joint further out → the joint at the torso's end of its limb (forearm, upper arm, shin,
+#: thigh), from the skeleton's bones.
+_LIMBS = {outer: inner for inner, outer in BONES if outer.endswith(("hand", "elbow", "knee",
+                                                                   "foot"))}  # fmt: skip
 _FRAME_JOINTS = [_LS, _RS, _NECK, _T]
 
 

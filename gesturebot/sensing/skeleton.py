@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = [
+    "BONES",
     "CONFIDENCE_ESTIMATED",
     "CONFIDENCE_LOST",
     "CONFIDENCE_TRACKED",
@@ -48,6 +49,17 @@ JOINTS: tuple[str, ...] = (
 )
 #: Joint name → row in a (15, 3) positions array.
 JOINT_INDEX: dict[str, int] = {name: i for i, name in enumerate(JOINTS)}
+
+#: The skeleton's bones, each (the joint nearer the torso, the joint further out).
+BONES: tuple[tuple[str, str], ...] = (
+    ("head", "neck"), ("neck", "torso"),
+    ("neck", "left_shoulder"), ("left_shoulder", "left_elbow"), ("left_elbow", "left_hand"),
+    ("neck", "right_shoulder"), ("right_shoulder", "right_elbow"),
+    ("right_elbow", "right_hand"),
+    ("torso", "left_hip"), ("left_hip", "left_knee"), ("left_knee", "left_foot"),
+    ("torso", "right_hip"), ("right_hip", "right_knee"), ("right_knee", "right_foot"),
+    ("left_hip", "right_hip"),
+)  # fmt: skip
 
 CONFIDENCE_TRACKED = 1.0
 CONFIDENCE_ESTIMATED = 0.5

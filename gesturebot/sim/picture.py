@@ -16,21 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..sensing.skeleton import JOINT_INDEX, SkeletonFrame
+from ..sensing.skeleton import BONES, JOINT_INDEX, SkeletonFrame
 from .camera import CameraSpec
 
 __all__ = ["BONES", "colorize_depth", "draw_skeleton", "scene_picture", "write_png"]
-
-#: Pairs of joints drawn as bones.
-BONES: tuple[tuple[str, str], ...] = (
-    ("head", "neck"), ("neck", "torso"),
-    ("neck", "left_shoulder"), ("left_shoulder", "left_elbow"), ("left_elbow", "left_hand"),
-    ("neck", "right_shoulder"), ("right_shoulder", "right_elbow"),
-    ("right_elbow", "right_hand"),
-    ("torso", "left_hip"), ("left_hip", "left_knee"), ("left_knee", "left_foot"),
-    ("torso", "right_hip"), ("right_hip", "right_knee"), ("right_knee", "right_foot"),
-    ("left_hip", "right_hip"),
-)  # fmt: skip
 
 
 def write_png(path: str | Path, rgb: np.ndarray) -> Path:
