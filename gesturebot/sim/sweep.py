@@ -384,6 +384,15 @@ def format_table(report: dict) -> str:
     return "\n".join(lines)
 
 
+def _is_papers_method(row: dict) -> bool:
+    """The paper's band, features and rule, with the rule's own parameters."""
+    from ..recognition.recognizer import DEFAULT_BAND
+    from ..sensing.features import DEFAULT_FEATURES
+
+    return (row["band"] == DEFAULT_BAND and row["features"] == DEFAULT_FEATURES
+            and row["rule"] == "paper" and not row["rule_params"])  # fmt: skip
+
+
 def _summary(what: str, row: dict) -> str:
     return (f"{what}: {row['config']} ({row['preset']}): {100 * row['tp_rate']:.1f} % true "
             f"positives, {row['fp']} false positives over {row['commands']} commands")  # fmt: skip
@@ -410,7 +419,7 @@ def main_sweep(args) -> int:
     text = format_table(report)
     print("\n" + text)
     summary = [_summary("best", report["table"][0])]
-    paper = [r for r in report["table"] if r["config"] == "R=10 paper paper"]
+    paper = [r for r in report["table"] if _is_papers_method(r)]
     if paper:
         summary.append(_summary("the paper's method", paper[0]))
     text += "\n\n" + "\n".join(summary)
