@@ -84,6 +84,13 @@ SCHEMA: dict[str, dict[str, tuple]] = {
             "same name unless 'behaviours' maps it",
         ),
         "behaviour_of": (dict, {}, None, "gesture -> behaviour, where they differ"),
+        "teach_attempts": (
+            int,
+            3,
+            lambda v: 1 <= v <= 10,
+            "a demonstration the robot did not take (refused, never recorded) is made "
+            "again, up to this many times in all",
+        ),
         "commands_each": (int, 4, lambda v: v >= 0, "commands per taught gesture"),
         "order": (
             str,

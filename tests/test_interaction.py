@@ -45,6 +45,31 @@ def test_static_poses_are_detected_at_every_body_size(height):
     assert detect_pose(seen_pose(height, mid_gesture)) is None
 
 
+def test_a_novice_s_lowest_attention_poses_still_arm_the_robot():
+    """A novice's attention pose (every angle off by σ 0.08 rad) is the one that the robot
+    missed in 1 % of commands with the old 0.15 a threshold: the lowest of 2000 holds are
+    detected, and an arm held out at shoulder height is not an attention pose."""
+    from gesturebot.sim.kinematics import arm_fk, arm_lengths, shoulder_offset
+    from gesturebot.sim.users import Population
+
+    user = Population("novice", 0, {"height": 1.75}).draw(1)[0]
+    rng = np.random.default_rng(0)
+    poses = [user.pose("attention", rng) for _ in range(2000)]
+    body = user.body
+
+    def height(a):
+        _, hand = arm_fk(body, "left", *(a[f"left_{n}"] for n in ("shoulder_flexion",
+                         "shoulder_abduction", "shoulder_rotation", "elbow_flexion")))  # fmt: skip
+        return (hand[0, 2] - shoulder_offset(body, "left")[2]) / sum(arm_lengths(body))
+
+    lowest = sorted(poses, key=height)[:6]
+    assert height(lowest[0]) < 0.15  # the old threshold's misses are among them
+    for a in lowest:
+        assert detect_pose(seen_pose(1.75, a)) == "attention"
+    level = {"left_shoulder_abduction": math.pi / 2, "right_shoulder_abduction": 0.06}
+    assert detect_pose(seen_pose(1.75, level)) is None
+
+
 def test_the_attention_pose_is_seen_by_the_kinect_of_a_tall_user():
     # the raised hand must stay inside the 43° vertical view at the study's 3.9 m
     with World() as world:
@@ -352,6 +377,45 @@ def test_the_same_seed_gives_the_same_report_on_any_number_of_cores(small_study)
     a = report_dict(result, list(sc["protocol"]["teach"]))
     b = report_dict(again, list(sc["protocol"]["teach"]))
     assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
+@pytest.mark.parametrize("attempts", [1, 2])
+def test_a_demonstration_the_robot_did_not_take_is_made_again(tmp_path, monkeypatch,
+                                                              attempts):  # fmt: skip
+    """The simulated person does not answer the robot's question the first time (the
+    demonstration is refused): with ``teach_attempts`` 2 they demonstrate again and the
+    gesture is taught; with 1 it stays untaught and its command is a false negative."""
+    from gesturebot.sim import study
+
+    act = study._Session.act
+    asked = []
+
+    def forgetful(self, pose, gesture, training):
+        if training and not asked:  # the first demonstration: no answer
+            asked.append(gesture)
+            answer, self.answer = self.answer, None
+            try:
+                return act(self, pose, gesture, training)
+            finally:
+                self.answer = answer
+        return act(self, pose, gesture, training)
+
+    monkeypatch.setattr(study._Session, "act", forgetful)
+    path = tmp_path / "retry.yaml"
+    path.write_text("name: retry\nusers: {count: 1, preset: expert}\n"
+                    "world: {render: false, behaviours: false}\n"
+                    f"protocol: {{teach: [move_right], commands_each: 1, "
+                    f"teach_attempts: {attempts}}}\n")  # fmt: skip
+    out = tmp_path / "out"
+    result = run_study(load_scenario(path), out, workers=1)
+    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    refused = [e for e in events if e["kind"] == "refused"]
+    assert asked == ["move_right"]
+    assert refused and refused[0]["reason"] == "no behaviour chosen"
+    if attempts == 1:
+        assert result.taught[1] == [] and result.commands[0].outcome == "fn"
+    else:
+        assert result.taught[1] == ["move_right"] and result.commands[0].outcome == "tp"
 
 
 def test_the_run_command_writes_the_report(tmp_path, capsys):

@@ -13,7 +13,7 @@ pose           test (a = arm length, heights and offsets relative to the same si
 =============  ===============================================================================
 ``t_pose``     both hands out to their own side by ≥ 0.7 a, within 0.3 a of shoulder height,
                and within 0.45 a of the shoulder plane (not in front)
-``attention``  the left hand ≥ 0.15 a above the left shoulder; the right hand below the
+``attention``  the left hand ≥ 0.05 a above the left shoulder; the right hand below the
                torso
 ``idle``       both hands ≥ 0.7 a below their shoulder and within 0.35 a of the
                shoulder's vertical (hanging at the sides)
@@ -48,7 +48,10 @@ class PoseThresholds:
     t_forward: float = 0.45
     idle_drop: float = 0.7
     idle_spread: float = 0.35
-    attention_raise: float = 0.15
+    # 0.05 a: a novice raising the hand "beside the head" (the simulated pose, angles off
+    # by σ 0.08 rad) brings it 0.32 a above the shoulder on average but under 0.15 a in
+    # 1 % of holds — each a command the robot never notices (docs/interaction.md)
+    attention_raise: float = 0.05
 
 
 def body_coordinates(frame: SkeletonFrame) -> tuple[np.ndarray, float]:

@@ -3,7 +3,8 @@
 For each user, a World with the robot, the user (and any bystanders), the tracker and an
 :class:`~gesturebot.interaction.InteractionController`. The user's actions follow the
 scenario's protocol: teach each gesture once (T-pose, rest, gesture, idle, then answer the
-controller's question with the behaviour), then the commands (attention pose, rest,
+controller's question with the behaviour; a demonstration the robot did not take is made
+again, up to ``protocol.teach_attempts`` times in all), then the commands (attention pose, rest,
 gesture, idle) in a seeded order, then any everyday motions. Nothing is bypassed: the
 humanoid performs, the tracker sees, the controller segments by the poses, the recogniser
 decides, and a recognised command runs its behaviour on the simulated base, which can
@@ -354,9 +355,13 @@ def _run_user(scenario: Scenario, user: SimUser, u: int) -> dict:
     taught = []
     for g in p["teach"]:
         s.answer = s.behaviour_of[g]
-        ev = s.act("t_pose", g, training=True)
-        if any(e.kind == "labelled" for e in ev):
-            taught.append(g)
+        # a person sees whether the robot asked for the behaviour; if it did not (the
+        # demonstration was refused or never recorded), they demonstrate again
+        for _ in range(p["teach_attempts"]):
+            ev = s.act("t_pose", g, training=True)
+            if any(e.kind == "labelled" for e in ev):
+                taught.append(g)
+                break
     order = [g for g in p["teach"] for _ in range(p["commands_each"])]
     if p["order"] == "shuffled":
         s.rng.shuffle(order)
