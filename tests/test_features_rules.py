@@ -136,6 +136,39 @@ def test_a_hand_the_tracker_misplaces_for_a_moment_is_put_back_from_its_neighbou
     assert np.array_equal(drop_glitches(pos, ("left_hand", "right_hand")), pos)
 
 
+def test_a_hand_that_jumps_without_stretching_its_forearm_is_put_back_too():
+    """A jump of the hand to a place as far from the elbow as the hand is (the forearm
+    keeps its length, so the limb test cannot see it: the glitch that taught one user's
+    ``turn_back_and_forth`` as ``clap`` in the closed loop) is found by the jump and the
+    jump back; a single fast step that stays is movement and is kept."""
+    j = JOINT_INDEX
+    clean = _arm_stream()
+    glitched, stepped = [], []
+    for k, f in enumerate(clean):
+        pos = f.positions.copy()
+        if 20 <= k < 38:  # 0.6 s: the forearm swung 80° toward the camera
+            elbow, hand = pos[j["right_elbow"]], pos[j["right_hand"]]
+            fore = hand - elbow
+            c, s = math.cos(1.4), math.sin(1.4)
+            turned = np.array([c * fore[0] - s * fore[2], fore[1], s * fore[0] + c * fore[2]])
+            pos[j["right_hand"]] = elbow + turned
+        glitched.append(SkeletonFrame(f.stamp, 1, pos, f.confidence))
+        pos = f.positions.copy()
+        if k >= 30:
+            pos[j["right_hand"]] += (0.0, 0.0, 0.25)  # a 0.25 m step that stays
+        stepped.append(SkeletonFrame(f.stamp, 1, pos, f.confidence))
+    moved = np.linalg.norm(glitched[25].positions[j["right_hand"]]
+                           - clean[25].positions[j["right_hand"]])  # fmt: skip
+    fore = [np.linalg.norm(f.positions[j["right_hand"]] - f.positions[j["right_elbow"]])
+            for f in glitched]  # fmt: skip
+    assert moved > 0.3 and np.ptp(fore) < 1e-9  # far off, the forearm as long as ever
+    for name in ("body", "body_velocity"):
+        err = np.abs(features(glitched, name) - features(clean, name)).max()
+        assert err < 0.05, (name, err)  # the swing, interpolated over 0.6 s (0.33 m off)
+    pos = np.stack([f.positions for f in stepped])
+    assert np.array_equal(drop_glitches(pos, ("right_hand",)), pos)
+
+
 def test_the_body_frame_does_not_wobble_with_the_noise_on_the_shoulders():
     # 2 cm of depth noise on each shoulder turns a per-frame body frame by ~6°; the
     # resting left hand (0.55 m below and beside the torso) must still stay put

@@ -28,9 +28,13 @@ degrees, which moves a hand 0.5 m from the torso by centimetres every sample. A 
 far slower than that window, and an average of rotated points is the rotated average, so
 the features stay exactly invariant to the viewpoint.
 
-Tracker glitches: a body-frame set first checks every limb it uses against the take's own
-limb lengths (forearm for a hand, upper arm for an elbow, shin for a foot, thigh for a
-knee). Where a limb's length strays from its median over the take by more than
+Tracker glitches: a body-frame set first checks every joint it uses for the two marks of a
+tracker that put it in the wrong place. A jump: the joint (relative to the torso) moves
+further between two frames than a hand can (:data:`GLITCH_JUMP_M` + :data:`MAX_JOINT_SPEED`
+× Δt, 0.17 m at 30 Hz) and jumps back within :data:`GLITCH_MAX_S`; the frames between are
+misplaced whatever the direction of the jump. And the limb: every limb it uses is checked
+against the take's own limb lengths (forearm for a hand, upper arm for an elbow, shin for a
+foot, thigh for a knee). Where a limb's length strays from its median over the take by more than
 :data:`GLITCH_TOLERANCE_M` (0.15 m; a person's limbs do not stretch, depth noise moves a
 joint by a few cm), the joint is taken to be misplaced by the tracker and its position
 relative to the torso is interpolated from the take's sound frames. A take with more than
@@ -84,6 +88,14 @@ BODY_FRAME_WINDOW_S = 0.5
 #: How far a limb's length may stray from its median over a take before its distal joint
 #: counts as misplaced by the tracker, m.
 GLITCH_TOLERANCE_M = 0.15
+#: A joint (relative to the torso) that moves further than this between two frames, on top
+#: of what :data:`MAX_JOINT_SPEED` allows in the time between them, has jumped, m.
+GLITCH_JUMP_M = 0.1
+#: The fastest a hand or elbow moves relative to the torso in a gesture, m/s (brisk swipes
+#: stay under 1.5 m/s; the jump test allows this much on top of GLITCH_JUMP_M).
+MAX_JOINT_SPEED = 2.0
+#: A jump and the jump back that ends a glitch are at most this far apart, s.
+GLITCH_MAX_S = 1.5
 #: Joint further out → the joint at the torso's end of its limb (forearm, upper arm, shin,
 #: thigh), from the skeleton's bones.
 _LIMBS = {outer: inner for inner, outer in BONES if outer.endswith(("hand", "elbow", "knee",
@@ -169,7 +181,7 @@ def features(
         return hands_minus_torso(frames, start, end, rate_hz)
     joints, _ = FEATURE_SETS[name]
     stamps, t = _sample_times(frames, start, end, rate_hz)
-    pos = drop_glitches(np.stack([f.positions for f in frames]), joints)  # (T, 15, 3)
+    pos = drop_glitches(np.stack([f.positions for f in frames]), joints, stamps=stamps)
     flat = pos.reshape(len(frames), -1)
     sampled = np.stack([np.interp(t, stamps, flat[:, c]) for c in range(flat.shape[1])], axis=1)
     sampled = sampled.reshape(len(t), -1, 3)
@@ -187,28 +199,60 @@ def features(
 
 
 def drop_glitches(positions: np.ndarray, joints: Sequence[str],
-                  tolerance: float = GLITCH_TOLERANCE_M) -> np.ndarray:  # fmt: skip
+                  tolerance: float = GLITCH_TOLERANCE_M,
+                  stamps: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
     """``positions`` (T, 15, 3), m, with each of ``joints`` interpolated (relative to the
-    torso) over the frames where its limb's length strays from the take's median by more
-    than ``tolerance`` m (see the module docstring). Joints without a limb (the torso,
-    the head) are kept. Returns a new array; the input is not changed."""
+    torso) over the frames the tracker misplaced it (see the module docstring): where its
+    limb's length strays from the take's median by more than ``tolerance`` m, and between
+    a jump of the joint and its jump back (:func:`_jumped`). ``stamps`` (T,) s, the
+    frames' times (default: 30 Hz). Joints without a limb (the torso, the head) are kept.
+    Returns a new array; the input is not changed."""
     out = np.array(positions, dtype=np.float64, copy=True)
     n = len(out)
     frame = np.arange(n)
+    times = np.arange(n) / 30.0 if stamps is None else np.asarray(stamps, dtype=np.float64)
     for joint in joints:
         parent = _LIMBS.get(joint)
         if parent is None:
             continue
         j, p = JOINT_INDEX[joint], JOINT_INDEX[parent]
         length = np.linalg.norm(out[:, j] - out[:, p], axis=1)
-        bad = np.abs(length - np.median(length)) > tolerance
+        rel = out[:, j] - out[:, _T]
+        bad = (np.abs(length - np.median(length)) > tolerance) | _jumped(rel, times)
         if not bad.any() or 2 * int(bad.sum()) > n:
             continue
-        rel = out[:, j] - out[:, _T]
         for d in range(3):
             rel[bad, d] = np.interp(frame[bad], frame[~bad], rel[~bad, d])
         out[:, j] = out[:, _T] + rel
     return out
+
+
+def _jumped(rel: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Frames (T,) bool where a joint's position ``rel`` (T, 3), m, is off after a jump:
+    a step between two frames longer than ``GLITCH_JUMP_M + MAX_JOINT_SPEED · Δt``, and
+    a later step of the same kind, within ``GLITCH_MAX_S``, that undoes it (the two steps
+    sum to less than the same limit). The frames from the first jump to the jump back are
+    flagged. A jump without its return in the take is left alone: it may be a fast
+    movement."""
+    bad = np.zeros(len(rel), dtype=bool)
+    if len(rel) < 3:
+        return bad
+    step = np.diff(rel, axis=0)
+    limit = GLITCH_JUMP_M + MAX_JOINT_SPEED * np.maximum(np.diff(times), 0.0)
+    jumps = np.flatnonzero(np.linalg.norm(step, axis=1) > limit)
+    k = 0
+    while k < len(jumps):
+        a = jumps[k]
+        for m in range(k + 1, len(jumps)):
+            b = jumps[m]
+            if times[b] - times[a] > GLITCH_MAX_S:
+                break
+            if np.linalg.norm(step[a] + step[b]) < max(limit[a], limit[b]):
+                bad[a + 1 : b + 1] = True
+                k = m
+                break
+        k += 1
+    return bad
 
 
 def _centred_mean(x: np.ndarray, width: int) -> np.ndarray:
