@@ -169,6 +169,33 @@ def test_a_hand_that_jumps_without_stretching_its_forearm_is_put_back_too():
     assert np.array_equal(drop_glitches(pos, ("right_hand",)), pos)
 
 
+def test_the_body_sets_average_away_the_depth_noise_the_paper_s_set_keeps(monkeypatch):
+    """Kinect depth noise (σ 2.5 cm, the study's 3.9 m) on every joint: averaging each
+    joint over 1/6 s before resampling brings the features nearer the noise-free take's
+    than one interpolated frame per sample does, and the velocities most."""
+    import gesturebot.sensing.features as fm
+
+    rng = np.random.default_rng(3)
+    clean = _arm_stream(n=90)
+    noisy = []
+    for f in clean:
+        pos = f.positions.copy()
+        pos[:, 0] += rng.normal(0.0, 0.025, 15)  # along the optical axis
+        noisy.append(SkeletonFrame(f.stamp, 1, pos, f.confidence))
+
+    def rms(name):
+        return float(np.sqrt(np.mean((features(noisy, name) - features(clean, name)) ** 2,
+                                     axis=0)).mean())  # fmt: skip
+
+    smoothed = rms("body_velocity")
+    monkeypatch.setattr(fm, "SMOOTH_WINDOW_S", 0.0)
+    raw = rms("body_velocity")
+    assert smoothed < 0.6 * raw, (smoothed, raw)
+    # the paper's features are the paper's: one interpolated frame per sample
+    monkeypatch.undo()
+    assert np.array_equal(features(noisy, "paper"), hands_minus_torso(noisy))
+
+
 def test_the_body_frame_does_not_wobble_with_the_noise_on_the_shoulders():
     # 2 cm of depth noise on each shoulder turns a per-frame body frame by ~6°; the
     # resting left hand (0.55 m below and beside the torso) must still stay put

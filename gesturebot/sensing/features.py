@@ -28,6 +28,13 @@ degrees, which moves a hand 0.5 m from the torso by centimetres every sample. A 
 far slower than that window, and an average of rotated points is the rotated average, so
 the features stay exactly invariant to the viewpoint.
 
+Depth noise: after the glitch check (below), a body-frame set averages every joint over the
+frames within :data:`SMOOTH_WINDOW_S` (1/6 s, centred: 5 frames at 30 Hz) before
+resampling, where the paper's set takes one interpolated frame per sample. The Kinect's depth noise grows with the
+square of the distance (σ 2.1 cm at 3.6 m, 2.5 cm at 3.9 m) and is independent from frame
+to frame, while a hand's path hardly bends in 0.17 s; and the velocity features, a
+difference of samples, double the noise they are given.
+
 Tracker glitches: a body-frame set first checks every joint it uses for the two marks of a
 tracker that put it in the wrong place. A jump: the joint (relative to the torso) moves
 further between two frames than a hand can (:data:`GLITCH_JUMP_M` + :data:`MAX_JOINT_SPEED`
@@ -85,6 +92,9 @@ _VELOCITY = {"body_velocity": 3.0}
 DEFAULT_FEATURES = "paper"
 #: Span of the centred average of the joints that give the body frame, s.
 BODY_FRAME_WINDOW_S = 0.5
+#: Span of the centred average of every joint's frames before resampling, s (5 frames at
+#: 30 Hz): the body-frame sets' answer to depth noise.
+SMOOTH_WINDOW_S = 1.0 / 6.0
 #: How far a limb's length may stray from its median over a take before its distal joint
 #: counts as misplaced by the tracker, m.
 GLITCH_TOLERANCE_M = 0.15
@@ -182,7 +192,7 @@ def features(
     joints, _ = FEATURE_SETS[name]
     stamps, t = _sample_times(frames, start, end, rate_hz)
     pos = drop_glitches(np.stack([f.positions for f in frames]), joints, stamps=stamps)
-    flat = pos.reshape(len(frames), -1)
+    flat = _smoothed(stamps, pos.reshape(len(frames), -1), SMOOTH_WINDOW_S / 2.0)
     sampled = np.stack([np.interp(t, stamps, flat[:, c]) for c in range(flat.shape[1])], axis=1)
     sampled = sampled.reshape(len(t), -1, 3)
     steady = sampled.copy()
@@ -225,6 +235,18 @@ def drop_glitches(positions: np.ndarray, joints: Sequence[str],
             rel[bad, d] = np.interp(frame[bad], frame[~bad], rel[~bad, d])
         out[:, j] = out[:, _T] + rel
     return out
+
+
+def _smoothed(stamps: np.ndarray, x: np.ndarray, half: float) -> np.ndarray:
+    """Each row of ``x`` (T, C) replaced by the mean of the rows whose ``stamps`` (T,) s
+    lie within ± ``half`` s of its own (fewer at the ends of the take and across a gap in
+    the frames)."""
+    if half <= 0.0 or len(x) < 2:
+        return x
+    lo = np.searchsorted(stamps, stamps - half - 1e-9, side="left")
+    hi = np.searchsorted(stamps, stamps + half + 1e-9, side="right")
+    csum = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(x, axis=0)])
+    return (csum[hi] - csum[lo]) / (hi - lo)[:, None]
 
 
 def _jumped(rel: np.ndarray, times: np.ndarray) -> np.ndarray:
