@@ -69,21 +69,23 @@ def test_a_local_ray_instance_gives_the_same_table(scenario, local):
     assert strip(on_ray["table"]) == strip(report["table"])
 
 
-def test_recorded_takes_replay_from_the_cache_and_a_damaged_file_is_recorded_again(local):
+def test_recorded_takes_replay_from_the_cache_and_a_damaged_file_is_recorded_again(scenario, local):
     _, cache = local
     files = sorted(cache.glob("*.npz"))
     assert len(files) == 2  # one per user
     args = ("novice", 0, 2, ["move_right", "move_left", "wave"], 1,
             ["scratch_head", "small_circle"], 1)  # fmt: skip
-    fresh = record_takes(*args, user=1)
-    cached = record_takes(*args, cache=cache, user=1)
+    at = scenario["users"]["distance"]  # the sweep records where the scenario's users stand
+    fresh = record_takes(*args, user=1, distance=at)
+    cached = record_takes(*args, cache=cache, user=1, distance=at)
+    assert sorted(cache.glob("*.npz")) == files  # read back, not recorded again
     assert fresh.takes.keys() == cached.takes.keys()
     for key in fresh.takes:
         for a, b in zip(fresh.takes[key], cached.takes[key], strict=True):
             assert all((x == y).all() for x, y in zip(a[:3], b[:3], strict=True)) and a[3] == b[3]
     target = next(f for f in files if "-u1-" in f.name)
     target.write_bytes(b"not a zip file")
-    again = record_takes(*args, cache=cache, user=1)
+    again = record_takes(*args, cache=cache, user=1, distance=at)
     assert again.takes.keys() == fresh.takes.keys()
     assert target.stat().st_size > 1000  # replaced by a good recording
 

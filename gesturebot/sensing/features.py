@@ -30,10 +30,10 @@ the features stay exactly invariant to the viewpoint.
 
 Depth noise: after the glitch check (below), a body-frame set averages every joint over the
 frames within :data:`SMOOTH_WINDOW_S` (1/6 s, centred: 5 frames at 30 Hz) before
-resampling, where the paper's set takes one interpolated frame per sample. The Kinect's depth noise grows with the
-square of the distance (σ 2.1 cm at 3.6 m, 2.5 cm at 3.9 m) and is independent from frame
-to frame, while a hand's path hardly bends in 0.17 s; and the velocity features, a
-difference of samples, double the noise they are given.
+resampling, where the paper's set takes one interpolated frame per sample. The Kinect's
+depth noise grows with the square of the distance (σ 2.1 cm at 3.6 m, 2.5 cm at 3.9 m) and
+is independent from frame to frame, while a hand's path hardly bends in 0.17 s; and the
+velocity features, a difference of samples, double the noise they are given.
 
 Tracker glitches: a body-frame set first checks every joint it uses for the two marks of a
 tracker that put it in the wrong place. A jump: the joint (relative to the torso) moves

@@ -3,7 +3,8 @@
 A sweep answers "which band R, feature set and acceptance rule should be the defaults?"
 on the people of a scenario. For each population preset and seed of the grid, the
 scenario's users are recorded once through the simulated tracker (PyBullet, no rendering:
-one user 3.6 m before the robot, as ``gesturebot users-table``): per user, every taught
+one user at the scenario's ``users.distance`` before the robot — the depth noise grows
+with the square of it): per user, every taught
 gesture ``commands_each + 1`` times (the first is the demonstration) and every motion of
 ``protocol.everyday`` ``everyday_each`` times (never-taught gestures and everyday motions,
 all made after the attention pose: the harshest negatives). Then every variant (R × feature
@@ -45,7 +46,7 @@ __all__ = ["Variant", "evaluate", "main_sweep", "parse_rule", "record_takes", "r
 
 #: A take: (stamps (T,), positions (T, 15, 3), confidence (15,), (segment start, end)).
 Take = tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, float]]
-_CACHE_VERSION = 2  # 2: the humanoid's arm no longer flips at its joint limits
+_CACHE_VERSION = 3  # 2: the arm no longer flips at its joint limits; 3: users.distance
 
 
 @dataclass(frozen=True)
@@ -109,17 +110,19 @@ def _cache_key(spec: dict) -> str:
 def record_takes(preset: str, seed: int, users: int, teach: Sequence[str],
                  commands_each: int, negatives: Sequence[str], negatives_each: int,
                  cache: str | os.PathLike[str] | None = None,
-                 user: int | None = None) -> TakeSet:  # fmt: skip
+                 user: int | None = None, distance: float = 3.6) -> TakeSet:  # fmt: skip
     """Record a population's takes through the simulated tracker (see the module docstring):
     all ``users``, or only user index ``user`` of them (each user's takes are the same
-    either way, so a population can be recorded in parallel and merged).
+    either way, so a population can be recorded in parallel and merged), each standing
+    ``distance`` m before the robot.
 
     Deterministic for its arguments; with ``cache`` (a folder) an earlier recording with
     the same arguments is read back instead.
     """
     spec = {"preset": preset, "seed": seed, "users": users, "teach": list(teach),
             "commands_each": commands_each, "negatives": list(negatives),
-            "negatives_each": negatives_each, "user": user}  # fmt: skip
+            "negatives_each": negatives_each, "user": user,
+            "distance": float(distance)}  # fmt: skip
     path = None
     if cache is not None:
         who = "all" if user is None else f"u{user}"
@@ -135,7 +138,8 @@ def record_takes(preset: str, seed: int, users: int, teach: Sequence[str],
     out = TakeSet(preset, seed, list(teach), list(negatives))
     plan = [(g, commands_each + 1) for g in teach] + [(g, negatives_each) for g in negatives]
     only = None if user is None else {user}
-    for u, person, rng, (world, human, tracker) in _stages(preset, users, seed, False, 12, only):
+    stages = _stages(preset, users, seed, False, 12, only, distance)
+    for u, person, rng, (world, human, tracker) in stages:
         with world:
             for g, count in plan:
                 for k in range(count):
@@ -291,7 +295,7 @@ def run_sweep(scenario, bands: Iterable[int], feature_sets: Iterable[str],
     negatives = list(p["everyday"]) if p["everyday_each"] else []
     where = None if cache is None else str(cache)
     record_args = [(preset, seed, n_users, list(p["teach"]), p["commands_each"], negatives,
-                    p["everyday_each"], where, u)
+                    p["everyday_each"], where, u, scenario["users"]["distance"])
                    for preset, seed in populations for u in range(n_users)]  # fmt: skip
     say(f"gesturebot sweep {scenario.name}: {len(grid)} variants "
         f"({len(populations)} populations × {len(grid) // max(len(populations), 1)} "

@@ -42,10 +42,12 @@ class CostTable:
         return self.mean[~np.eye(len(self.mean), dtype=bool)]
 
 
-def _stages(preset: str, users: int, seed: int, render: bool, stream: int, only=None):
-    """Per user of ``preset``: (index, user, rng, (world, human, tracker)) — the user 3.6 m
-    before the robot, at rest, the tracker calibrated. The caller closes the world.
-    ``only``: the indexes to stage (default all); each user's stage is the same either way."""
+def _stages(preset: str, users: int, seed: int, render: bool, stream: int, only=None,
+            distance: float = 3.6):  # fmt: skip
+    """Per user of ``preset``: (index, user, rng, (world, human, tracker)) — the user
+    ``distance`` m before the robot, at rest, the tracker calibrated. The caller closes the
+    world. ``only``: the indexes to stage (default all); each user's stage is the same
+    either way."""
     from .tracker import TrackerConfig
     from .users import Population
     from .world import World
@@ -57,7 +59,7 @@ def _stages(preset: str, users: int, seed: int, render: bool, stream: int, only=
         config = TrackerConfig() if render else TrackerConfig(occlusion=False)
         world = World(seed=seed * 1000 + u)
         robot = world.add_turtlebot()
-        human = world.add_humanoid(user.height, x=3.6, y=0.0)
+        human = world.add_humanoid(user.height, x=distance, y=0.0)
         tracker = world.add_tracker(robot, config, render=render)
         human.set_angles(user.pose("idle", rng))
         world.run(config.calibration_delay + 0.5)
