@@ -164,6 +164,30 @@ def test_teaching_then_commanding_runs_the_whole_cycle(skeletons):
     assert c.state == "waiting"
 
 
+def test_a_resting_hand_near_the_idle_line_does_not_start_a_recording(skeletons):
+    """A novice's right hand resting 0.32–0.39 a from the shoulder's vertical (the idle
+    test's line is 0.35 a) flickers across the line with depth noise. Once at rest the user
+    stays at rest until the hand is 0.1 a beyond it, so the recording starts with the
+    gesture and not a second early, at a flicker (as one simulated user's demonstration of
+    turn_back_and_forth did, which then matched their commands worse than clap)."""
+    rest = {n: seen_pose(1.75, {"right_shoulder_abduction": math.asin(v)}).positions
+            for n, v in (("in", 0.32), ("out", 0.39), ("away", 0.5))}  # fmt: skip
+    frame = SkeletonFrame(0.0, 1, rest["out"], np.ones(15))
+    assert detect_pose(frame) is None and detect_pose(frame, held="idle") == "idle"
+    away = SkeletonFrame(0.0, 1, rest["away"], np.ones(15))
+    assert detect_pose(away, held="idle") is None
+    c = controller()
+    script = Script({**skeletons, **rest}).hold("idle", 0.5).hold("t_pose", 1.3)
+    script.hold("idle", 0.3)
+    for _ in range(4):  # 1.6 s of rest, in and out of the line every 0.2 s
+        script.hold("in", 0.2).hold("out", 0.2)
+    start = script.t
+    script.gesture(2.0).hold("idle", 1.3)
+    events = run(c, script.frames)
+    assert kinds(events) == ["teaching_started", "recording_started", "recorded", "labelled"]
+    assert events[1].time >= start  # not at a flicker of the rest before the gesture
+
+
 def test_a_command_nobody_taught_is_rejected(skeletons):
     c = controller()
     c.recognizer.teach("move_right", np.cumsum(np.full((30, 6), 0.05), axis=0))

@@ -205,7 +205,7 @@ class InteractionController:
         if last is None or frame.stamp - last[0] > self.config.max_gap:
             last = (frame.stamp, [], None, frame.stamp)
         _, recent, prev, since = last
-        recent = [*recent[-4:], detect_pose(frame, self.config.thresholds)]
+        recent = [*recent[-4:], detect_pose(frame, self.config.thresholds, held=prev)]
         pose = max(set(recent), key=recent.count)
         if recent.count(pose) < 3:
             pose = prev

@@ -16,7 +16,8 @@ pose           test (a = arm length, heights and offsets relative to the same si
 ``attention``  the left hand ≥ 0.05 a above the left shoulder; the right hand below the
                torso
 ``idle``       both hands ≥ 0.7 a below their shoulder and within 0.35 a of the
-               shoulder's vertical (hanging at the sides)
+               shoulder's vertical (hanging at the sides); once at rest, a user stays
+               at rest until a hand is 0.1 a beyond those limits (hysteresis)
 =============  ===============================================================================
 """
 
@@ -52,6 +53,10 @@ class PoseThresholds:
     # by σ 0.08 rad) brings it 0.32 a above the shoulder on average but under 0.15 a in
     # 1 % of holds — each a command the robot never notices (docs/interaction.md)
     attention_raise: float = 0.05
+    # a user at rest stays at rest until a hand leaves it by this much more (hysteresis):
+    # a sloppy resting hand near the 0.35 a line flickers in and out of idle with the
+    # depth noise, and a recording that starts at a flicker holds a second of rest
+    idle_hysteresis: float = 0.1
 
 
 def body_coordinates(frame: SkeletonFrame) -> tuple[np.ndarray, float]:
@@ -74,8 +79,14 @@ def body_coordinates(frame: SkeletonFrame) -> tuple[np.ndarray, float]:
     return coords, arm / 2.0
 
 
-def detect_pose(frame: SkeletonFrame, th: PoseThresholds = PoseThresholds()) -> str | None:
-    """Which static pose the frame shows ("t_pose", "attention", "idle") or None."""
+def detect_pose(frame: SkeletonFrame, th: PoseThresholds = PoseThresholds(),
+                held: str | None = None) -> str | None:  # fmt: skip
+    """Which static pose the frame shows ("t_pose", "attention", "idle") or None.
+
+    ``held``: the pose the user held until now (the controller's filtered pose). A user
+    at rest stays at rest until a hand is ``idle_hysteresis`` a beyond the idle test's
+    limits (lower than ``idle_drop`` − h below the shoulder, or further than
+    ``idle_spread`` + h from its vertical)."""
     try:
         c, a = body_coordinates(frame)
     except ValueError:
@@ -92,6 +103,8 @@ def detect_pose(frame: SkeletonFrame, th: PoseThresholds = PoseThresholds()) -> 
         return "t_pose"
     if lt[2] >= th.attention_raise and c[J["right_hand"], 2] < 0.0:
         return "attention"
-    if all(r[2] <= -th.idle_drop and np.hypot(r[0], r[1]) <= th.idle_spread for r in (lt, rt)):
+    h = th.idle_hysteresis if held == "idle" else 0.0
+    drop, spread = th.idle_drop - h, th.idle_spread + h
+    if all(r[2] <= -drop and np.hypot(r[0], r[1]) <= spread for r in (lt, rt)):
         return "idle"
     return None
