@@ -20,8 +20,8 @@ users:
   count: 6
 recognizer:               # the configuration the sweep chose (docs/sweep.md)
   features: body_velocity
-  rule: margin
-  rule_params: {ratio: 0.8}
+  rule: calibrated
+  rule_params: {factor: 1, ratio: 0.9}
 protocol:
   teach: [move_right, move_left, turn_back_and_forth, rotate_in_circle]
   commands_each: 6

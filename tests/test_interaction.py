@@ -557,7 +557,7 @@ def test_scenario_keys_can_be_overridden_one_by_one_and_are_validated(tmp_path):
     for bad, message in (("world.sway=3", "unknown key"), ("planet.x=1", "unknown section"),
                          ("world.sway_deg=90", "out of range"), ("nothing", "section.key=value"),
                          ("recognizer.features=elbows", "out of range"),
-                         ("recognizer.rule_params={factor: 2}", "bad parameters")):  # fmt: skip
+                         ("recognizer.rule_params={size: 2}", "bad parameters")):  # fmt: skip
         with pytest.raises(ScenarioError, match=message):
             load_scenario(path, overrides=[bad])
 

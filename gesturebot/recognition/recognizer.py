@@ -69,10 +69,10 @@ DEFAULT_MAX_FRAMES = 100
 #: oldest beyond this are deleted, so months of use keep memory and the file bounded.
 DEFAULT_MAX_HISTORY = 100
 #: The configuration ``gesturebot sweep`` chose beyond the paper (docs/sweep.md): body-frame
-#: hands and their motion, the margin rule. ``Recognizer(**RECOMMENDED)``; the paper's values
-#: stay the defaults.
-RECOMMENDED: dict = {"band": 10, "features": "body_velocity", "rule": "margin",
-                     "rule_params": {"ratio": 0.8}}  # fmt: skip
+#: hands and their motion, the rule calibrated on the library's own negatives.
+#: ``Recognizer(**RECOMMENDED)``; the paper's values stay the defaults.
+RECOMMENDED: dict = {"band": 10, "features": "body_velocity", "rule": "calibrated",
+                     "rule_params": {"factor": 1.0, "ratio": 0.9}}  # fmt: skip
 #: Spliced negatives a calibrated rule's calibration uses at most (:meth:`Recognizer.calibration`).
 MAX_SPLICES = 200
 #: Shortest sequence the recogniser takes; a single frame is a pose, not a gesture.
