@@ -138,9 +138,9 @@ def test_a_hand_the_tracker_misplaces_for_a_moment_is_put_back_from_its_neighbou
 
 def test_a_hand_that_jumps_without_stretching_its_forearm_is_put_back_too():
     """A jump of the hand to a place as far from the elbow as the hand is (the forearm
-    keeps its length, so the limb test cannot see it: the glitch that taught one user's
-    ``turn_back_and_forth`` as ``clap`` in the closed loop) is found by the jump and the
-    jump back; a single fast step that stays is movement and is kept."""
+    keeps its length, so the limb test cannot see it: a glitch of this kind was in one
+    closed-loop user's demonstration) is found by the jump and the jump back; a single
+    fast step that stays is movement and is kept."""
     j = JOINT_INDEX
     clean = _arm_stream()
     glitched, stepped = [], []
