@@ -42,6 +42,8 @@ from typing import Any
 
 import numpy as np
 
+from .table import STAGE_DISTANCE_M
+
 __all__ = ["Variant", "evaluate", "main_sweep", "parse_rule", "record_takes", "run_sweep"]
 
 #: A take: (stamps (T,), positions (T, 15, 3), confidence (15,), (segment start, end)).
@@ -110,7 +112,8 @@ def _cache_key(spec: dict) -> str:
 def record_takes(preset: str, seed: int, users: int, teach: Sequence[str],
                  commands_each: int, negatives: Sequence[str], negatives_each: int,
                  cache: str | os.PathLike[str] | None = None,
-                 user: int | None = None, distance: float = 3.6) -> TakeSet:  # fmt: skip
+                 user: int | None = None,
+                 distance: float = STAGE_DISTANCE_M) -> TakeSet:  # fmt: skip
     """Record a population's takes through the simulated tracker (see the module docstring):
     all ``users``, or only user index ``user`` of them (each user's takes are the same
     either way, so a population can be recorded in parallel and merged), each standing

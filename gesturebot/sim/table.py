@@ -24,6 +24,9 @@ from .gestures import PAPER_GESTURES
 
 __all__ = ["PAPER_TABLE_II", "CostTable", "cost_table", "gesture_takes", "main_users_table"]
 
+#: Where a staged user stands before the robot unless told otherwise, m.
+STAGE_DISTANCE_M = 3.6
+
 
 @dataclass
 class CostTable:
@@ -43,7 +46,7 @@ class CostTable:
 
 
 def _stages(preset: str, users: int, seed: int, render: bool, stream: int, only=None,
-            distance: float = 3.6):  # fmt: skip
+            distance: float = STAGE_DISTANCE_M):  # fmt: skip
     """Per user of ``preset``: (index, user, rng, (world, human, tracker)) — the user
     ``distance`` m before the robot, at rest, the tracker calibrated. The caller closes the
     world. ``only``: the indexes to stage (default all); each user's stage is the same
