@@ -83,8 +83,8 @@ def _child(path: Path, mode: str) -> str:
     return r.stdout
 
 
-def _library_with_a(path: Path, learned: int = 2) -> None:
-    with Recognizer.open(path) as rec:
+def _library_with_a(path: Path, learned: int = 2, **settings) -> None:
+    with Recognizer.open(path, **settings) as rec:
         rec.teach("a", _walk(0))
         for k in range(learned):
             rec.learn("a", _walk(1 + k))
@@ -146,7 +146,9 @@ def test_a_read_only_file_gives_a_clear_error_and_keeps_the_last_good_state(tmp_
 
 def test_two_processes_writing_one_library_never_corrupt_it(tmp_path):
     path, j1, j2 = tmp_path / "lib.gbl", tmp_path / "j1.jsonl", tmp_path / "j2.jsonl"
-    _library_with_a(path)
+    # every journalled write must stay checkable, as in the kill test: no history cap
+    # deleting set-aside examples (a fast writer learns > 100 into one gesture in 2 s)
+    _library_with_a(path, max_history=None)
     procs = []
     for journal, seed in ((j1, 1), (j2, 2)):
         journal.touch()
