@@ -422,25 +422,6 @@ def test_a_foreign_wal_database_is_refused_without_touching_it_or_its_wal(tmp_pa
     writer.close()
 
 
-def test_a_second_writer_cannot_silently_diverge_from_the_file(tmp_path, rng, style):
-    path = tmp_path / "m.db"
-    first = Recognizer.open(path)
-    first.teach("a", perform("move_right", rng, style))
-    second = Recognizer.open(path)
-    assert first.recognize(perform("move_right", rng, style)).learned is not None
-    before = snapshot(second)
-    with pytest.raises(LibraryError, match="no longer matches"):
-        second.recognize(perform("move_right", rng, style))
-    with pytest.raises(LibraryError, match="no longer matches"):
-        second.teach("b", perform("move_left", rng, style))
-    assert snapshot(second) == before
-    first.close()
-    second.close()
-    with GestureLibrary.open(path) as lib:
-        assert lib.check() == []
-        assert len(lib.load().examples("a")) == 2
-
-
 def test_a_rule_object_can_be_passed_when_opening(tmp_path, rng, style):
     from gesturebot.recognition import PaperRule
 

@@ -13,12 +13,18 @@ Recognizer, Recognition, Example, ExampleRef, Gesture
     The one-shot recogniser and its values.
 AcceptanceRule, Decision, PaperRule, make_rule, register_rule, available_rules
     Pluggable acceptance rules; ``"paper"`` is the default.
-GestureLibrary, LibraryError
-    The recogniser's memory in SQLite.
+GestureLibrary, LibraryError, LibraryLockedError
+    The recogniser's memory in SQLite, shared safely by several processes.
 """
 
 from .dtw import band_limits, dtw_distance, dtw_path
-from .library import APPLICATION_ID, SCHEMA_VERSION, GestureLibrary, LibraryError
+from .library import (
+    APPLICATION_ID,
+    SCHEMA_VERSION,
+    GestureLibrary,
+    LibraryError,
+    LibraryLockedError,
+)
 from .recognizer import (
     DEFAULT_BAND,
     DEFAULT_MAX_EXAMPLES,
@@ -67,6 +73,7 @@ __all__ = [
     "Gesture",
     "GestureLibrary",
     "LibraryError",
+    "LibraryLockedError",
     "MarginRule",
     "PaperRule",
     "Recognition",

@@ -13,15 +13,24 @@ never written to.
 
 Writes are transactions (``BEGIN IMMEDIATE`` … ``COMMIT``, ``synchronous=FULL``): a
 change that returned has reached the disk; one that raised has left the file as it was.
+Several processes may share one library: writers take turns first come, first served
+(:mod:`.writers`), and a bound recogniser takes in what other processes wrote — reading
+only the examples it does not hold — before each of its decisions and changes, so no
+write is refused for being late and no writer waits for more than the writers ahead of
+it. A writer that gets no turn within ``write_timeout`` seconds (another program holds
+the library) gets a :class:`LibraryError` and its recogniser is unchanged.
 The schema is documented in docs/recognition.md.
 """
 
 from __future__ import annotations
 
+import errno
 import json
+import math
 import os
 import sqlite3
 import threading
+import time
 import zlib
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -30,15 +39,34 @@ from typing import Any
 
 import numpy as np
 
+from . import writers
+from .errors import LibraryError, LibraryLockedError
 from .recognizer import Example, Recognizer, merge_settings
 
-__all__ = ["APPLICATION_ID", "SCHEMA_VERSION", "GestureLibrary", "LibraryError"]
+__all__ = [
+    "APPLICATION_ID",
+    "DEFAULT_WRITE_TIMEOUT",
+    "SCHEMA_VERSION",
+    "GestureLibrary",
+    "LibraryError",
+    "LibraryLockedError",
+    "LibraryWrite",
+]
 
 #: ``PRAGMA application_id`` of a gesturebot library: the bytes "GBOT".
 APPLICATION_ID = 0x47424F54
 #: Version of the schema this code reads and writes.
 SCHEMA_VERSION = 1
 _SQLITE_HEADER = b"SQLite format 3\x00"
+#: Seconds a write waits for its turn and SQLite's write lock before it gives up with a
+#: LibraryError ("locked by another process"). Between gesturebot processes a turn comes
+#: within the writes of those queued ahead (milliseconds each); this bound is for another
+#: program holding the file.
+DEFAULT_WRITE_TIMEOUT = 10.0
+#: errno values of a file system that has no open-file-description locks
+_NO_LOCKS = (errno.ENOLCK, errno.EINVAL, errno.EOPNOTSUPP, errno.ENOSYS)
+#: Examples whose frames one query fetches while taking in another process's changes.
+_FETCH_CHUNK = 500
 
 _SCHEMA = """
 CREATE TABLE meta (
@@ -65,12 +93,14 @@ CREATE INDEX examples_by_label ON examples(label, id);
 """
 
 
-class LibraryError(Exception):
-    """A gesture library cannot be opened, read or written; the message says why."""
-
-
 def _encode(sequence: np.ndarray) -> bytes:
     return np.ascontiguousarray(sequence, dtype="<f8").tobytes()
+
+
+def _decode(ex_id: int, frames: int, dims: int, data: bytes, crc: int, path: Path) -> np.ndarray:
+    if len(data) != frames * dims * 8 or zlib.crc32(data) != crc:
+        raise LibraryError(f"{path}: example {ex_id} is damaged (size or CRC); not loaded")
+    return np.frombuffer(data, dtype="<f8").reshape(frames, dims).astype(np.float64)
 
 
 class GestureLibrary:
@@ -81,22 +111,47 @@ class GestureLibrary:
     recogniser *bound* to a library, whose every change is committed before it returns.
     """
 
-    def __init__(self, connection: sqlite3.Connection, path: Path, readonly: bool) -> None:
+    def __init__(self, connection: sqlite3.Connection, path: Path, readonly: bool,
+                 write_timeout: float = DEFAULT_WRITE_TIMEOUT) -> None:  # fmt: skip
         # Use GestureLibrary.open(); this only wraps an already-checked connection.
         self._db: sqlite3.Connection | None = connection
         self.path = path
         self.readonly = readonly
+        #: Seconds a write may wait for its turn and the write lock (see :meth:`open`).
+        self.write_timeout = write_timeout
         self._write_lock = threading.RLock()
+        # the writers' queue: None until the first write, False where it cannot be used
+        self._queue: writers.WriterQueue | bool | None = None
+        # PRAGMA data_version at which the bound recogniser's memory matched the file
+        # (None: unknown); it changes whenever another connection commits
+        self._seen_version: int | None = None
+        self._tx_version: int | None = None
+        self._crcs: dict[int, int] = {}  # example id -> CRC-32 of the frames this side holds
+        #: Seconds the last write waited for its turn and SQLite's write lock.
+        self.last_wait = 0.0
+        #: The writers' queue ticket of the last write (None without the queue).
+        self.last_ticket: int | None = None
 
     # ------------------------------------------------------------------ opening
     @classmethod
-    def open(cls, path: str | os.PathLike[str], *, readonly: bool = False) -> GestureLibrary:
+    def open(cls, path: str | os.PathLike[str], *, readonly: bool = False,
+             write_timeout: float = DEFAULT_WRITE_TIMEOUT) -> GestureLibrary:  # fmt: skip
         """Open the library at ``path``, creating it (unless ``readonly``) if absent.
 
         Raises :class:`LibraryError` when the file is not a gesturebot library, is
         damaged, was written by a newer schema, or cannot be created. A refused file is
-        left untouched: nothing is written before these checks pass.
+        left untouched: nothing is written before these checks pass. ``write_timeout``:
+        seconds a write waits for its turn among the library's writers and for SQLite's
+        write lock before it raises :class:`LibraryError` (also the wait of a read while
+        another process commits).
         """
+        if (
+            isinstance(write_timeout, bool)
+            or not isinstance(write_timeout, int | float)
+            or not (math.isfinite(write_timeout) and write_timeout > 0)
+        ):
+            raise ValueError(f"write_timeout must be a positive number of seconds, got "
+                             f"{write_timeout!r}")  # fmt: skip
         path = Path(path)
         exists = path.exists()
         if exists and not path.is_file():
@@ -108,16 +163,16 @@ class GestureLibrary:
         try:
             if readonly:
                 uri = f"{path.resolve().as_uri()}?mode=ro"
-                db = sqlite3.connect(uri, uri=True, isolation_level=None, timeout=10.0,
-                                     check_same_thread=False)  # fmt: skip
+                db = sqlite3.connect(uri, uri=True, isolation_level=None,
+                                     timeout=write_timeout, check_same_thread=False)  # fmt: skip
             else:
                 # any thread may use the library (a robot's node ticks in ROS's threads);
                 # writes are serialised by self._write_lock
-                db = sqlite3.connect(path, isolation_level=None, timeout=10.0,
+                db = sqlite3.connect(path, isolation_level=None, timeout=write_timeout,
                                      check_same_thread=False)  # fmt: skip
         except sqlite3.Error as exc:
             raise LibraryError(f"cannot open {path}: {exc}") from None
-        library = cls(db, path, readonly)
+        library = cls(db, path, readonly, float(write_timeout))
         try:
             db.execute("PRAGMA foreign_keys = ON")
             is_library = library._inspect()
@@ -231,36 +286,111 @@ class GestureLibrary:
 
     @contextmanager
     def _transaction(self) -> Iterator[sqlite3.Connection]:
+        """One write transaction: this writer's turn (the writers' queue), then SQLite's
+        write lock (``BEGIN IMMEDIATE``), both within ``write_timeout``; committed when the
+        body returns, rolled back when it raises. Sets ``_tx_version`` to the file's
+        ``data_version`` at the start (what the body sees)."""
         with self._write_lock:
-            with self._transaction_unlocked() as db:
-                yield db
+            if self.readonly:
+                raise LibraryError(f"the library {self.path} was opened read-only")
+            db = self._conn
+            start = time.monotonic()
+            deadline = start + self.write_timeout
+            with self._turn(deadline):
+                self._begin_immediate(db, deadline)
+                self.last_wait = time.monotonic() - start
+                try:
+                    self._tx_version = self._data_version(db)
+                    yield db
+                    db.execute("COMMIT")
+                except sqlite3.Error as exc:
+                    if db.in_transaction:
+                        db.execute("ROLLBACK")
+                    raise LibraryError(
+                        f"cannot write {self.path}: {exc}; nothing was changed"
+                    ) from None
+                except BaseException:
+                    if db.in_transaction:
+                        db.execute("ROLLBACK")
+                    raise
 
     @contextmanager
-    def _transaction_unlocked(self) -> Iterator[sqlite3.Connection]:
-        if self.readonly:
-            raise LibraryError(f"the library {self.path} was opened read-only")
-        db = self._conn
+    def _turn(self, deadline: float) -> Iterator[None]:
+        """This writer's turn among the library's writers (see :mod:`.writers`)."""
+        if self._queue is None:
+            self._queue = self._open_queue()
+        if self._queue is False:  # no queue here: SQLite's busy wait alone (safe, not fair)
+            self.last_ticket = None
+            yield
+            return
+        queue = self._queue
+        entered = False
         try:
-            db.execute("BEGIN IMMEDIATE")
-        except sqlite3.Error as exc:
-            raise LibraryError(f"cannot write {self.path}: {exc}") from None
+            with queue.turn(deadline):
+                entered = True
+                self.last_ticket = queue.last_ticket
+                yield
+        except writers.QueueTimeoutError as exc:
+            raise self._locked(f"no turn came: {exc}") from None
+        except OSError as exc:
+            if entered or exc.errno not in _NO_LOCKS:
+                raise
+            queue.close()  # a file system without these locks: SQLite's busy wait alone
+            self._queue, self.last_ticket = False, None
+            yield
+
+    def _open_queue(self) -> writers.WriterQueue | bool:
+        if not writers.SUPPORTED:
+            return False
         try:
-            yield db
-            db.execute("COMMIT")
-        except sqlite3.Error as exc:
-            if db.in_transaction:
-                db.execute("ROLLBACK")
+            return writers.WriterQueue(self.path)
+        except OSError as exc:
+            where = writers.queue_path(self.path)
+            if exc.errno in (errno.EROFS, errno.EACCES, errno.EPERM):
+                raise LibraryError(
+                    f"cannot write {self.path}: its folder is read-only or not writable "
+                    f"({exc.strerror} for {where.name}); nothing was changed"
+                ) from None
+            raise LibraryError(
+                f"cannot write {self.path}: cannot open its writers' queue {where} "
+                f"({exc.strerror}); nothing was changed"
+            ) from None
+
+    def _begin_immediate(self, db: sqlite3.Connection, deadline: float) -> None:
+        """SQLite's write lock, waiting at most until ``deadline`` (SQLite's busy wait)."""
+        left_ms = max(1, int((deadline - time.monotonic()) * 1000))
+        try:
+            db.execute(f"PRAGMA busy_timeout = {left_ms}")
+            try:
+                db.execute("BEGIN IMMEDIATE")
+            finally:
+                db.execute(f"PRAGMA busy_timeout = {int(self.write_timeout * 1000)}")
+        except sqlite3.OperationalError as exc:
+            if "locked" in str(exc) or "busy" in str(exc):
+                raise self._locked(f"SQLite: {exc}") from None
             raise LibraryError(f"cannot write {self.path}: {exc}; nothing was changed") from None
-        except BaseException:
-            if db.in_transaction:
-                db.execute("ROLLBACK")
-            raise
+        except sqlite3.Error as exc:
+            raise LibraryError(f"cannot write {self.path}: {exc}; nothing was changed") from None
+
+    def _locked(self, detail: str) -> LibraryLockedError:
+        return LibraryLockedError(
+            f"cannot write {self.path}: the library is locked by another process (waited "
+            f"write_timeout = {self.write_timeout:g} s; {detail}); nothing was changed"
+        )
+
+    @staticmethod
+    def _data_version(db: sqlite3.Connection) -> int:
+        """SQLite's ``PRAGMA data_version``: changes when another connection commits."""
+        return int(db.execute("PRAGMA data_version").fetchone()[0])
 
     def close(self) -> None:
         """Close the file (idempotent)."""
         if self._db is not None:
             self._db.close()
             self._db = None
+        if isinstance(self._queue, writers.WriterQueue):
+            self._queue.close()
+        self._queue = None
 
     def __enter__(self) -> GestureLibrary:
         return self
@@ -358,14 +488,18 @@ class GestureLibrary:
             return  # a bound recogniser is already on disk
         with self._transaction() as db:
             self._write_snapshot(db, recognizer)
+        self._seen_version = None  # a recogniser bound to this library takes it in anew
+        self._crcs.clear()
 
     def _initialise(self, recognizer: Recognizer) -> bool:
-        """Save ``recognizer`` if the file holds none yet, in one transaction; True if saved."""
+        """Save ``recognizer`` if the file holds none yet, in one transaction; True if saved
+        (``recognizer`` then matches the file, for :meth:`write`)."""
         with self._transaction() as db:
             if db.execute("SELECT 1 FROM meta WHERE key = 'settings'").fetchone() is not None:
                 return False  # another process initialised it first
             self._write_snapshot(db, recognizer)
-            return True
+        self._seen_version = self._tx_version
+        return True
 
     def _write_snapshot(self, db: sqlite3.Connection, recognizer: Recognizer) -> None:
         db.execute("DELETE FROM examples")
@@ -390,6 +524,7 @@ class GestureLibrary:
             return self._load(overrides)
 
     def _load(self, overrides: dict[str, Any]) -> Recognizer:
+        version = self._data_version(self._conn)
         settings = merge_settings(self.settings(), overrides)
         try:
             recognizer = Recognizer(**settings)
@@ -414,14 +549,12 @@ class GestureLibrary:
             raise LibraryError(f"{self.path} cannot be read: {exc}") from None
         by_id: dict[int, Example] = {}
         pending: list[tuple[int, int]] = []
+        crcs: dict[int, int] = {}
         for ex_id, label, source, created, cost, frames, dims, data, crc, by in rows:
-            if len(data) != frames * dims * 8 or zlib.crc32(data) != crc:
-                raise LibraryError(
-                    f"{self.path}: example {ex_id} is damaged (size or CRC); not loaded"
-                )
-            seq = np.frombuffer(data, dtype="<f8").reshape(frames, dims).astype(np.float64)
+            seq = _decode(ex_id, frames, dims, data, crc, self.path)
             example = Example(ex_id, label, seq, source, created, cost)
             by_id[ex_id] = example
+            crcs[ex_id] = crc
             if by is None:
                 active.append(example)
             else:
@@ -432,9 +565,120 @@ class GestureLibrary:
             recognizer._restore(active, set_aside, next_id)
         except ValueError as exc:
             raise LibraryError(f"{self.path}: {exc}") from None
+        self._seen_version, self._crcs = version, crcs
         return recognizer
 
-    # ------------------------------------------------------------------ write-through
+    # ------------------------------------------------------------------ sharing
+    @contextmanager
+    def write(self, recognizer: Recognizer) -> Iterator[LibraryWrite]:
+        """A change of the recogniser bound to this library, as one transaction.
+
+        Waits for this writer's turn and SQLite's write lock (at most ``write_timeout``),
+        then brings ``recognizer`` up to date with what other processes committed since
+        it last matched the file (see :meth:`refresh`), and yields a :class:`LibraryWrite`
+        through which the change is written; committed when the block returns. The
+        caller changes its memory after the block, so a change that raised (a
+        :class:`LibraryError`, or the caller's own error) leaves the file and the
+        recogniser's own change undone — the recogniser keeps what it took in, which is
+        what the file holds.
+        """
+        with self._transaction() as db:
+            if self._tx_version != self._seen_version:
+                self._take_in(db, recognizer)
+            self._seen_version = self._tx_version  # our own commit does not change it
+            yield LibraryWrite(self, db)
+
+    def refresh(self, recognizer: Recognizer) -> bool:
+        """Bring the bound ``recognizer`` up to date with what other processes committed;
+        True if anything changed. Costs one ``PRAGMA data_version`` when nothing did;
+        otherwise it reads the examples' ids, labels and CRCs (not their frames) and the
+        frames of the examples ``recognizer`` does not hold. Raises :class:`LibraryError`
+        when the file cannot be read or another process replaced the library with one of
+        other settings (reopen it then)."""
+        with self._snapshot() as db:
+            try:
+                version = self._data_version(db)
+            except sqlite3.OperationalError as exc:
+                if "locked" in str(exc) or "busy" in str(exc):
+                    raise LibraryLockedError(
+                        f"{self.path} cannot be read: it is locked by another process ({exc})"
+                    ) from None
+                raise LibraryError(f"{self.path} cannot be read: {exc}") from None
+            except sqlite3.Error as exc:
+                raise LibraryError(f"{self.path} cannot be read: {exc}") from None
+            if version == self._seen_version:
+                return False
+            self._take_in(db, recognizer)
+            self._seen_version = version
+            return True
+
+    def _take_in(self, db: sqlite3.Connection, recognizer: Recognizer) -> None:
+        """Make ``recognizer``'s memory what the file holds, reusing the examples it holds
+        (same id, label, source and CRC) and fetching the frames of the others."""
+        try:
+            stored = self._meta("settings")
+            mine = json.loads(json.dumps(recognizer.settings()))
+            if stored != mine:
+                diff = sorted(k for k in set(stored) | set(mine) if stored.get(k) != mine.get(k))
+                raise LibraryError(
+                    f"{self.path} was replaced by another process with a library of other "
+                    f"settings ({', '.join(diff)} differ); reopen the library"
+                )
+            next_id = int(self._meta("next_id"))
+            order = [label for (label,) in db.execute(
+                "SELECT label FROM gestures ORDER BY position")]  # fmt: skip
+            rows = db.execute(
+                "SELECT id, label, source, created, accepted_cost, frames, dims, crc32, "
+                "set_aside_by FROM examples ORDER BY id"
+            ).fetchall()
+            held = recognizer._held()
+            reuse: dict[int, Example] = {}
+            fetch: list[int] = []
+            for ex_id, label, source, _, _, _, _, crc, _ in rows:
+                mine_ex = held.get(ex_id)
+                if (mine_ex is not None and mine_ex.label == label and mine_ex.source == source
+                        and self._crc_of(mine_ex) == crc):  # fmt: skip
+                    reuse[ex_id] = mine_ex
+                else:
+                    fetch.append(ex_id)
+            fetched: dict[int, np.ndarray] = {}
+            for k in range(0, len(fetch), _FETCH_CHUNK):
+                chunk = fetch[k : k + _FETCH_CHUNK]
+                marks = ",".join("?" * len(chunk))
+                for ex_id, frames, dims, data, crc in db.execute(
+                    f"SELECT id, frames, dims, data, crc32 FROM examples WHERE id IN ({marks})",
+                    chunk,
+                ):
+                    fetched[ex_id] = _decode(ex_id, frames, dims, data, crc, self.path)
+        except sqlite3.Error as exc:
+            raise LibraryError(f"{self.path} cannot be read: {exc}") from None
+        known = set(order)
+        active: list[Example] = []
+        set_aside: dict[int, Example] = {}
+        crcs: dict[int, int] = {}
+        for ex_id, label, source, created, cost, _, _, crc, by in rows:
+            if label not in known:
+                continue  # not reachable through the foreign key; ignored as load() does
+            example = reuse.get(ex_id) or Example(ex_id, label, fetched[ex_id], source,
+                                                  created, cost)  # fmt: skip
+            crcs[ex_id] = crc
+            if by is None:
+                active.append(example)
+            else:
+                set_aside[by] = example
+        try:
+            recognizer._adopt(order, active, set_aside, next_id)
+        except ValueError as exc:
+            raise LibraryError(f"{self.path}: {exc}; not taken in") from None
+        self._crcs = crcs
+
+    def _crc_of(self, example: Example) -> int:
+        crc = self._crcs.get(example.id)
+        if crc is None:
+            crc = self._crcs[example.id] = zlib.crc32(_encode(example.sequence))
+        return crc
+
+    # ------------------------------------------------------------------ rows
     @staticmethod
     def _put_meta(db: sqlite3.Connection, key: str, value: Any) -> None:
         db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, json.dumps(value)))
@@ -451,77 +695,98 @@ class GestureLibrary:
             ),
         )  # fmt: skip
 
-    def _expect_next_id(self, db: sqlite3.Connection, expected: int) -> None:
-        row = db.execute("SELECT value FROM meta WHERE key = 'next_id'").fetchone()
+
+class LibraryWrite:
+    """The rows of one change of a bound recogniser, written inside the transaction of
+    :meth:`GestureLibrary.write` (which has brought the recogniser up to date first).
+
+    Each method checks, in the transaction, that the file holds what the change assumes
+    (the example counter, the examples it sets aside or removes) and raises
+    :class:`LibraryError` otherwise: after the update that cannot happen, so such an error
+    means a writer that bypassed the library (and the transaction is rolled back).
+    """
+
+    def __init__(self, library: GestureLibrary, db: sqlite3.Connection) -> None:
+        self._library = library
+        self._db = db
+
+    def _expect_next_id(self, expected: int) -> None:
+        row = self._db.execute("SELECT value FROM meta WHERE key = 'next_id'").fetchone()
         if row is None or json.loads(row[0]) != expected:
             raise self._diverged("its example counter")
 
     def _diverged(self, what: str) -> LibraryError:
         return LibraryError(
-            f"{self.path} no longer matches this recogniser's memory ({what} differs; was "
-            "it changed by another process?); nothing was changed: reopen the library"
+            f"{self._library.path} does not hold what this recogniser's memory does ({what} "
+            "differs: changed outside gesturebot's transactions?); nothing was changed: "
+            "reopen the library"
         )
 
-    def _write_teach(self, example: Example, position: int, next_id: int) -> None:
-        with self._transaction() as db:
-            self._expect_next_id(db, example.id)
-            top = db.execute("SELECT coalesce(max(position) + 1, 0) FROM gestures").fetchone()[0]
-            db.execute("INSERT INTO gestures VALUES (?, ?)", (example.label, max(top, position)))
-            self._insert(db, example)
-            self._put_meta(db, "next_id", next_id)
+    def _insert(self, example: Example, set_aside_by: int | None = None) -> None:
+        GestureLibrary._insert(self._db, example, set_aside_by)
+        self._library._crcs[example.id] = zlib.crc32(_encode(example.sequence))
 
-    def _write_learned(self, example: Example, set_aside: int | None, next_id: int,
-                       expired: Sequence[int] = (), keep: bool = True) -> None:  # fmt: skip
+    def teach(self, example: Example, position: int, next_id: int) -> None:
+        """A new gesture, taught by ``example`` (its demonstration), at ``position``."""
+        db = self._db
+        self._expect_next_id(example.id)
+        top = db.execute("SELECT coalesce(max(position) + 1, 0) FROM gestures").fetchone()[0]
+        db.execute("INSERT INTO gestures VALUES (?, ?)", (example.label, max(top, position)))
+        self._insert(example)
+        GestureLibrary._put_meta(db, "next_id", next_id)
+
+    def learned(self, example: Example, set_aside: int | None, next_id: int,
+                expired: Sequence[int] = (), keep: bool = True) -> None:  # fmt: skip
         """Add a learned example, mark the one it replaced as set aside (``keep``; else
-        delete it), and delete the set-aside examples ``expired`` by the history cap: one
-        transaction."""
-        with self._transaction() as db:
-            self._expect_next_id(db, example.id)
-            for old in expired:
-                gone = db.execute(
-                    "DELETE FROM examples WHERE id = ? AND label = ? AND set_aside_by IS NOT NULL",
-                    (old, example.label),
-                ).rowcount
-                if gone != 1:
-                    raise self._diverged(f"set-aside example {old}")
-            if set_aside is not None and keep:
-                changed = db.execute(
-                    "UPDATE examples SET set_aside_by = ? WHERE id = ? AND label = ? "
-                    "AND source = 'learned' AND set_aside_by IS NULL",
-                    (example.id, set_aside, example.label),
-                ).rowcount
-                if changed != 1:
-                    raise self._diverged(f"example {set_aside}")
-            elif set_aside is not None:  # no history kept: the replaced example goes
-                changed = db.execute(
-                    "DELETE FROM examples WHERE id = ? AND label = ? "
-                    "AND source = 'learned' AND set_aside_by IS NULL",
-                    (set_aside, example.label),
-                ).rowcount
-                if changed != 1:
-                    raise self._diverged(f"example {set_aside}")
-            self._insert(db, example)
-            self._put_meta(db, "next_id", next_id)
-
-    def _write_forget(self, label: str) -> None:
-        with self._transaction() as db:
-            db.execute("DELETE FROM examples WHERE label = ?", (label,))
-            if db.execute("DELETE FROM gestures WHERE label = ?", (label,)).rowcount != 1:
-                raise self._diverged(f"gesture {label!r}")
-
-    def _write_undo(self, example_id: int, restored: int | None) -> None:
-        with self._transaction() as db:
-            deleted = db.execute(
-                "DELETE FROM examples WHERE id = ? AND source = 'learned' AND set_aside_by IS NULL",
-                (example_id,),
+        delete it), and delete the set-aside examples ``expired`` by the history cap."""
+        db = self._db
+        self._expect_next_id(example.id)
+        for old in expired:
+            gone = db.execute(
+                "DELETE FROM examples WHERE id = ? AND label = ? AND set_aside_by IS NOT NULL",
+                (old, example.label),
             ).rowcount
-            if deleted != 1:
-                raise self._diverged(f"example {example_id}")
-            rows = db.execute(
-                "SELECT id FROM examples WHERE set_aside_by = ?", (example_id,)
-            ).fetchall()
-            if [r[0] for r in rows] != ([] if restored is None else [restored]):
-                raise self._diverged(f"what example {example_id} had set aside")
-            db.execute(
-                "UPDATE examples SET set_aside_by = NULL WHERE set_aside_by = ?", (example_id,)
-            )
+            if gone != 1:
+                raise self._diverged(f"set-aside example {old}")
+        if set_aside is not None and keep:
+            changed = db.execute(
+                "UPDATE examples SET set_aside_by = ? WHERE id = ? AND label = ? "
+                "AND source = 'learned' AND set_aside_by IS NULL",
+                (example.id, set_aside, example.label),
+            ).rowcount
+            if changed != 1:
+                raise self._diverged(f"example {set_aside}")
+        elif set_aside is not None:  # no history kept: the replaced example goes
+            changed = db.execute(
+                "DELETE FROM examples WHERE id = ? AND label = ? "
+                "AND source = 'learned' AND set_aside_by IS NULL",
+                (set_aside, example.label),
+            ).rowcount
+            if changed != 1:
+                raise self._diverged(f"example {set_aside}")
+        self._insert(example)
+        GestureLibrary._put_meta(db, "next_id", next_id)
+
+    def forget(self, label: str) -> None:
+        """Remove gesture ``label`` and all its examples."""
+        db = self._db
+        db.execute("DELETE FROM examples WHERE label = ?", (label,))
+        if db.execute("DELETE FROM gestures WHERE label = ?", (label,)).rowcount != 1:
+            raise self._diverged(f"gesture {label!r}")
+
+    def undo(self, example_id: int, restored: int | None) -> None:
+        """Remove learned example ``example_id`` and bring back ``restored``, which it had
+        set aside (None: it had set none aside)."""
+        db = self._db
+        deleted = db.execute(
+            "DELETE FROM examples WHERE id = ? AND source = 'learned' AND set_aside_by IS NULL",
+            (example_id,),
+        ).rowcount
+        if deleted != 1:
+            raise self._diverged(f"example {example_id}")
+        rows = db.execute(
+            "SELECT id FROM examples WHERE set_aside_by = ?", (example_id,)
+        ).fetchall()
+        if [r[0] for r in rows] != ([] if restored is None else [restored]):
+            raise self._diverged(f"what example {example_id} had set aside")
+        db.execute("UPDATE examples SET set_aside_by = NULL WHERE set_aside_by = ?", (example_id,))

@@ -14,6 +14,7 @@ import math
 import os
 import time
 from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
@@ -23,12 +24,13 @@ import numpy as np
 from ._validate import as_band, as_sequence, finite_float, positive_int
 from .dtw import _dtw_kernel
 from .engine import SearchResult, TemplateStore
+from .errors import LibraryLockedError
 from .replacement import REPLACEMENT_POLICIES, choose_replaced
 from .rules import AcceptanceRule, make_rule
 from .thresholds import PAPER_OFFSET, PAPER_SLOPE
 
 if TYPE_CHECKING:
-    from .library import GestureLibrary
+    from .library import GestureLibrary, LibraryWrite
 
 __all__ = [
     "DEFAULT_BAND",
@@ -464,16 +466,16 @@ class Recognizer:
         the sequence is malformed (see :meth:`classify`). Nothing is stored on error.
         """
         label = _check_label(label)
-        seq = self._check_sequence(sequence, "the demonstration")
-        if label in self._memory:
-            raise ValueError(
-                f"gesture {label!r} is already known; forget({label!r}) first to teach it anew"
-            )
-        example = Example(self._next_id, label, seq, "demonstration", float(self._clock()))
-        if self._library is not None:
-            self._library._write_teach(
-                example, position=len(self._memory), next_id=self._next_id + 1
-            )
+        self._check_sequence(sequence, "the demonstration")  # before waiting for a turn
+        with self._writing() as tx:  # a bound recogniser is now up to date with the file
+            seq = self._check_sequence(sequence, "the demonstration")
+            if label in self._memory:
+                raise ValueError(
+                    f"gesture {label!r} is already known; forget({label!r}) first to teach it anew"
+                )
+            example = Example(self._next_id, label, seq, "demonstration", float(self._clock()))
+            if tx is not None:
+                tx.teach(example, position=len(self._memory), next_id=self._next_id + 1)
         self._memory[label] = [example]
         self._thresholds[example.id] = self.threshold_of(example)
         self._store_add(example)
@@ -485,9 +487,10 @@ class Recognizer:
 
         Raises ``KeyError`` naming the label when it is not known.
         """
-        gesture = self.gesture(label)
-        if self._library is not None:
-            self._library._write_forget(label)
+        with self._writing() as tx:  # a bound recogniser is now up to date with the file
+            gesture = self.gesture(label)
+            if tx is not None:
+                tx.forget(label)
         self._store = None
         self._version += 1
         for example in self._memory.pop(label):
@@ -502,13 +505,14 @@ class Recognizer:
         restored. Repeated calls walk further back. Returns None when no learned example
         is left; demonstrations are never removed by undo.
         """
-        learned = [e for exs in self._memory.values() for e in exs if e.source == "learned"]
-        if not learned:
-            return None
-        last = max(learned, key=lambda e: e.id)
-        restored = self._set_aside.get(last.id)
-        if self._library is not None:
-            self._library._write_undo(last.id, None if restored is None else restored.id)
+        with self._writing() as tx:
+            learned = [e for exs in self._memory.values() for e in exs if e.source == "learned"]
+            if not learned:
+                return None
+            last = max(learned, key=lambda e: e.id)
+            restored = self._set_aside.get(last.id)
+            if tx is not None:
+                tx.undo(last.id, None if restored is None else restored.id)
         examples = self._memory[last.label]
         examples.remove(last)
         self._store_remove(last)
@@ -528,8 +532,14 @@ class Recognizer:
         Raises ``ValueError`` naming the problem when the sequence is not 2-D, has a D
         other than the known gestures', has fewer than ``min_frames`` or more than
         ``max_frames`` frames, or holds NaN or inf. With no gesture known it returns a
-        rejection (``cost == inf``) rather than raising.
+        rejection (``cost == inf``) rather than raising. A bound recogniser first takes in
+        what other processes wrote to its library (:meth:`refresh`); if another program
+        holds the file locked beyond ``write_timeout``, it decides on the memory it holds.
         """
+        if self._library is not None:
+            # locked: decide on what is held (a change would wait for the lock and say so)
+            with suppress(LibraryLockedError):
+                self._library.refresh(self)
         seq = self._check_sequence(sequence, "the input")
         band = as_band(self._band)
         if not self._memory:
@@ -730,7 +740,8 @@ class Recognizer:
         with ``max_examples == 1`` nothing is learned. ``Recognition.learned`` says which
         example was added. Raises as :meth:`classify`; if the bound library cannot be
         written, raises :class:`~gesturebot.recognition.LibraryError` and memory is
-        unchanged.
+        unchanged. If another process forgot the recognised gesture between the decision
+        and the write, the decision stands and nothing is learned.
         """
         seq = self._check_sequence(sequence, "the input")
         result = self.classify(seq)
@@ -738,7 +749,7 @@ class Recognizer:
             return result
         if self._learn_below is not None and not result.cost < self._learn_below:
             return result  # acted on, not learned from (the guard)
-        ref = self._learn(result.label, seq, result.cost)
+        ref = self._learn(result.label, seq, result.cost, missing_ok=True)
         return result if ref is None else replace(result, learned=ref)
 
     def learn(self, label: str, sequence: np.typing.ArrayLike, cost: float = math.nan):
@@ -746,29 +757,36 @@ class Recognizer:
         :meth:`recognize` does after accepting it — for callers that make the decision
         themselves (e.g. a learned acceptance rule). Returns the example's reference, or
         None when nothing is kept (``max_examples == 1``). Unknown labels raise KeyError."""
-        if label not in self._memory:
+        if self._library is None and label not in self._memory:  # bound: after the update
             raise KeyError(f"unknown gesture {label!r}; known: {', '.join(self._memory)}")
         seq = self._check_sequence(sequence, "the input")
         return self._learn(label, seq, float(cost))
 
-    def _learn(self, label: str, seq: np.ndarray, cost: float):
-        examples = self._memory[label]
-        new = Example(self._next_id, label, seq, "learned", float(self._clock()), cost)
-        set_aside: Example | None = None
-        if len(examples) >= self._max_examples:
-            candidates = [e for e in examples if e.source == "learned"]
-            if not candidates:  # max_examples == 1: only the demonstration fits
-                return None
-            set_aside = choose_replaced(self._replacement, candidates, new, as_band(self._band))
-        expired = self._expired_history(label, set_aside is not None)
-        if self._library is not None:
-            self._library._write_learned(
-                new,
-                None if set_aside is None else set_aside.id,
-                next_id=self._next_id + 1,
-                expired=[self._set_aside[k].id for k in expired],
-                keep=self._max_history != 0,
-            )
+    def _learn(self, label: str, seq: np.ndarray, cost: float, missing_ok: bool = False):
+        with self._writing() as tx:  # a bound recogniser is now up to date with the file
+            if label not in self._memory:  # forgotten by another process meanwhile
+                if missing_ok:
+                    return None
+                raise KeyError(f"unknown gesture {label!r}; known: {', '.join(self._memory)}")
+            if tx is not None:
+                seq = self._check_sequence(seq, "the input")
+            examples = self._memory[label]
+            new = Example(self._next_id, label, seq, "learned", float(self._clock()), cost)
+            set_aside: Example | None = None
+            if len(examples) >= self._max_examples:
+                candidates = [e for e in examples if e.source == "learned"]
+                if not candidates:  # max_examples == 1: only the demonstration fits
+                    return None
+                set_aside = choose_replaced(self._replacement, candidates, new, as_band(self._band))
+            expired = self._expired_history(label, set_aside is not None)
+            if tx is not None:
+                tx.learned(
+                    new,
+                    None if set_aside is None else set_aside.id,
+                    next_id=self._next_id + 1,
+                    expired=[self._set_aside[k].id for k in expired],
+                    keep=self._max_history != 0,
+                )
         for k in expired:
             del self._set_aside[k]
         if set_aside is not None:
@@ -804,7 +822,12 @@ class Recognizer:
     # ------------------------------------------------------------------ persistence
     @classmethod
     def open(
-        cls, path: str | os.PathLike[str], *, readonly: bool = False, **settings: Any
+        cls,
+        path: str | os.PathLike[str],
+        *,
+        readonly: bool = False,
+        write_timeout: float | None = None,
+        **settings: Any,
     ) -> Recognizer:
         """A recogniser bound to the library at ``path``: every change is committed to it.
 
@@ -813,15 +836,24 @@ class Recognizer:
         stored one raises ``ValueError`` (copy the memory with
         :meth:`GestureLibrary.load` and :meth:`GestureLibrary.save` to change it).
         Use as a context manager, or call :meth:`close`.
-        """
-        from .library import GestureLibrary
 
-        library = GestureLibrary.open(path, readonly=readonly)
+        Several processes may bind recognisers to one library: each takes in the others'
+        changes before its decisions and changes (:meth:`refresh`), and their writes take
+        turns, first come, first served. ``write_timeout``: seconds a change waits for its
+        turn before it raises ``LibraryError`` and changes nothing (default
+        ``gesturebot.recognition.library.DEFAULT_WRITE_TIMEOUT``, 10 s).
+        """
+        from .library import DEFAULT_WRITE_TIMEOUT, GestureLibrary
+
+        timeout = DEFAULT_WRITE_TIMEOUT if write_timeout is None else write_timeout
+        library = GestureLibrary.open(path, readonly=readonly, write_timeout=timeout)
         try:
             fresh = cls(**settings)  # validates the settings before anything is written
             if readonly and library.is_empty():
                 raise ValueError(f"{library.path} holds no gesture library to open read-only")
-            if readonly or not library._initialise(fresh):
+            # an existing library is read without a write (its folder may be read-only);
+            # an empty one is created in one transaction (two processes racing: one wins)
+            if readonly or not library.is_empty() or not library._initialise(fresh):
                 recognizer = library.load(clock=fresh._clock)
                 if settings:
                     stored = recognizer.settings()
@@ -842,6 +874,18 @@ class Recognizer:
         recognizer._library = library
         return recognizer
 
+    def refresh(self) -> bool:
+        """Take in what other processes wrote to the bound library; True if anything
+        changed. :meth:`classify`, :meth:`recognize` and every change do it themselves;
+        call it to see others' changes in :attr:`gestures` or :meth:`examples` between
+        decisions. Cheap when nothing changed (one query); otherwise only the examples
+        this recogniser does not hold are read. Unbound: False. Raises
+        ``LibraryError`` if the file cannot be read or was replaced by a library of
+        other settings."""
+        if self._library is None:
+            return False
+        return self._library.refresh(self)
+
     def close(self) -> None:
         """Close the bound library, if any (the recogniser stays usable in memory)."""
         if self._library is not None:
@@ -855,6 +899,68 @@ class Recognizer:
         self.close()
 
     # ------------------------------------------------------------------ internals
+    @contextmanager
+    def _writing(self) -> Iterator[LibraryWrite | None]:
+        """The change of a bound recogniser as one library transaction (its turn, then the
+        others' changes taken in, then the rows through the yielded writer); None when
+        unbound. The caller changes memory after the block: a raise leaves it as it was."""
+        if self._library is None:
+            yield None
+            return
+        with self._library.write(self) as tx:
+            yield tx
+
+    def _held(self) -> dict[int, Example]:
+        """Every example in memory, active or set aside, by id (for the library)."""
+        held = {e.id: e for examples in self._memory.values() for e in examples}
+        held.update((e.id, e) for e in self._set_aside.values())
+        return held
+
+    def _adopt(
+        self,
+        order: list[str],
+        active: list[Example],
+        set_aside: dict[int, Example],
+        next_id: int,
+    ) -> None:
+        """Make memory ``active`` (examples of the gestures in teaching ``order``) and
+        ``set_aside`` (replacer id -> example), as another process left the library: the
+        examples kept (same objects) keep their place in the engine's store, the others
+        are added or removed one by one. Raises ``ValueError`` (memory unchanged) if the
+        state is not one a recogniser can hold."""
+        memory: dict[str, list[Example]] = {label: [] for label in order}
+        for example in sorted(active, key=lambda e: e.id):
+            memory[example.label].append(example)
+        for label, examples in memory.items():
+            if not examples or examples[0].source != "demonstration":
+                raise ValueError(f"gesture {label!r} has no demonstration first")
+            if len(examples) > self._max_examples:
+                raise ValueError(
+                    f"gesture {label!r} holds {len(examples)} examples, more than "
+                    f"max_examples={self._max_examples}"
+                )
+        dims = {e.sequence.shape[1] for e in active}
+        if len(dims) > 1:
+            raise ValueError(f"examples have different D: {sorted(dims)}")
+        old = {e.id: e for examples in self._memory.values() for e in examples}
+        new = {e.id: e for e in active}
+        removed = [e for k, e in old.items() if new.get(k) is not e]
+        added = [e for k, e in new.items() if old.get(k) is not e]
+        # the store's slots are gesture positions: kept only if the old order is a prefix
+        kept_order = list(self._memory) == order[: len(self._memory)]
+        if not kept_order:
+            self._store = None
+        for example in removed:
+            self._store_remove(example)
+            self._thresholds.pop(example.id, None)
+        self._memory = memory
+        for example in added:
+            self._thresholds[example.id] = self.threshold_of(example)
+            self._store_add(example)
+        self._set_aside = dict(set_aside)
+        self._next_id = next_id
+        self._version += 1
+
     def _examples_of(self, label: str) -> list[Example]:
         try:
             return self._memory[label]

@@ -1,0 +1,329 @@
+"""One gesture library shared by several recognisers (processes, or connections in one
+process): each takes in the others' changes, no write is refused for being late, writers
+take turns first come, first served, and a writer that cannot get a turn says so and
+changes nothing. (The multi-process contention tests are in test_reliability.py.)"""
+
+from __future__ import annotations
+
+import signal
+import sqlite3
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from gesturebot.recognition import (
+    GestureLibrary,
+    LibraryError,
+    LibraryLockedError,
+    Recognizer,
+    writers,
+)
+from gesturebot.synthetic import perform
+
+pytestmark = pytest.mark.skipif(not writers.SUPPORTED, reason="needs Linux's OFD locks")
+
+
+def _walk(seed: int, n: int = 30, d: int = 6) -> np.ndarray:
+    return np.cumsum(np.random.default_rng(seed).normal(0.0, 0.05, (n, d)), axis=0)
+
+
+def state(rec: Recognizer):
+    """What a recogniser holds: gestures in order with their examples (id, source, frames),
+    the set-aside history (replacer id -> id) and the next id."""
+    gestures = [
+        (g.label, [(e.id, e.source, e.sequence.tobytes()) for e in g.examples]) for g in rec
+    ]
+    return gestures, {k: e.id for k, e in rec._set_aside.items()}, rec._next_id
+
+
+def file_state(path):
+    with GestureLibrary.open(path, readonly=True) as lib:
+        assert lib.check() == []
+        return state(lib.load())
+
+
+def test_a_second_recogniser_takes_in_the_first_ones_changes_instead_of_being_refused(
+    tmp_path, rng, style
+):
+    path = tmp_path / "m.db"
+    first = Recognizer.open(path)
+    first.teach("a", perform("move_right", rng, style))
+    second = Recognizer.open(path)
+    assert first.recognize(perform("move_right", rng, style)).learned is not None
+    first.teach("b", perform("move_left", rng, style))
+    assert second.gestures == ("a",)  # nothing read until it decides, changes or refreshes
+    r = second.recognize(perform("move_left", rng, style))
+    assert r.label == "b" and r.learned is not None  # it saw "b", and its write went through
+    assert second.refresh() is False  # nothing new since its own write
+    assert first.refresh() is True
+    assert state(first) == state(second) == file_state(path)
+    assert [len(second.examples(g)) for g in ("a", "b")] == [2, 2]
+    first.close()
+    second.close()
+
+
+def test_a_write_after_another_recogniser_forgot_or_undid_is_made_on_what_the_file_holds(
+    tmp_path, rng, style
+):
+    path = tmp_path / "m.db"
+    with Recognizer.open(path) as one, Recognizer.open(path) as two:
+        one.teach("a", perform("move_right", rng, style))
+        one.teach("b", perform("move_left", rng, style))
+        for _ in range(3):
+            one.learn("a", perform("move_right", rng, style), cost=0.5)
+        two.refresh()
+        assert one.undo_last_learned() is not None
+        one.forget("b")
+        # two still holds "b" and the undone example; its write is made on the file's state
+        assert "b" in two.gestures and len(two.examples("a")) == 4
+        two.learn("a", perform("move_right", rng, style), cost=0.5)
+        assert two.gestures == ("a",) and len(two.examples("a")) == 4
+        with pytest.raises(KeyError, match="b"):
+            two.learn("b", perform("move_left", rng, style))  # forgotten by the other
+        assert one.refresh()
+        assert state(one) == state(two) == file_state(path)
+
+
+def test_a_gesture_forgotten_between_decision_and_learning_is_acted_on_not_learned(
+    tmp_path, rng, style
+):
+    path = tmp_path / "m.db"
+    with Recognizer.open(path) as one, Recognizer.open(path) as two:
+        one.teach("a", perform("move_right", rng, style))
+        two.refresh()
+        real_classify = two.classify
+
+        def classify_then_other_forgets(x):
+            result = real_classify(x)
+            one.forget("a")  # lands after the decision, before the learning write
+            return result
+
+        two.classify = classify_then_other_forgets
+        r = two.recognize(perform("move_right", rng, style))
+        assert r.accepted and r.label == "a" and r.learned is None
+        assert two.gestures == () and file_state(path)[0] == []
+
+
+def test_a_read_only_recogniser_sees_what_a_writer_teaches(tmp_path, rng, style):
+    path = tmp_path / "m.db"
+    with Recognizer.open(path) as teacher:
+        teacher.teach("a", perform("move_right", rng, style))
+        with Recognizer.open(path, readonly=True) as robot:
+            teacher.teach("b", perform("move_left", rng, style))
+            assert robot.classify(perform("move_left", rng, style)).label == "b"
+            assert robot.gestures == ("a", "b")
+
+
+def test_a_library_replaced_with_other_settings_is_refused_until_reopened(tmp_path, rng, style):
+    path = tmp_path / "m.db"
+    rec = Recognizer.open(path)
+    rec.teach("a", perform("move_right", rng, style))
+    before = state(rec)
+    other = Recognizer(band=3)
+    other.teach("z", perform("move_left", rng, style))
+    with GestureLibrary.open(path) as lib:
+        lib.save(other)
+    with pytest.raises(LibraryError, match=r"other settings.*band"):
+        rec.teach("b", perform("move_left", rng, style))
+    assert state(rec) == before
+    rec.close()
+    with Recognizer.open(path) as again:
+        assert again.gestures == ("z",) and again.band == 3
+
+
+def test_a_library_replaced_with_the_same_settings_is_taken_in_whole(tmp_path, rng, style):
+    path = tmp_path / "m.db"
+    with Recognizer.open(path) as rec:
+        rec.teach("a", perform("move_right", rng, style))
+        other = Recognizer()
+        other.teach("z", perform("move_left", rng, style))
+        other.learn("z", perform("move_left", rng, style), cost=0.5)
+        with GestureLibrary.open(path) as lib:
+            lib.save(other)
+        assert rec.refresh()
+        assert state(rec) == state(other) == file_state(path)
+
+
+# ---------------------------------------------------------------- locks and bounds
+def test_a_foreign_writer_holding_the_file_gives_a_clear_error_and_changes_nothing(
+    tmp_path, rng, style
+):
+    path = tmp_path / "m.db"
+    with Recognizer.open(path) as setup:
+        setup.teach("a", perform("move_right", rng, style))
+    rec = Recognizer.open(path, write_timeout=0.2)
+    before, file_before = state(rec), file_state(path)
+    blocker = sqlite3.connect(path, isolation_level=None)  # the sqlite3 shell, say
+    blocker.execute("BEGIN IMMEDIATE")
+    for change in (
+        lambda: rec.learn("a", perform("move_right", rng, style)),
+        lambda: rec.teach("b", perform("move_left", rng, style)),
+        lambda: rec.forget("a"),
+    ):
+        with pytest.raises(LibraryLockedError, match=r"locked by another process.*nothing was"):
+            change()
+        assert state(rec) == before
+    # decisions go on from what is held while the file is locked
+    assert rec.classify(perform("move_right", rng, style)).label == "a"
+    blocker.execute("ROLLBACK")
+    blocker.close()
+    assert file_state(path) == file_before
+    assert rec.learn("a", perform("move_right", rng, style)) is not None
+    rec.close()
+
+
+def test_a_queued_writer_that_keeps_its_turn_gives_a_clear_error_and_changes_nothing(
+    tmp_path, rng, style
+):
+    path = tmp_path / "m.db"
+    rec = Recognizer.open(path, write_timeout=0.2)
+    rec.teach("a", perform("move_right", rng, style))
+    before = state(rec)
+    holder = writers.WriterQueue(path)
+    with holder.turn(time.monotonic() + 5):
+        with pytest.raises(LibraryLockedError, match="no turn came"):
+            rec.learn("a", perform("move_right", rng, style))
+        assert state(rec) == before
+    holder.close()
+    assert rec.learn("a", perform("move_right", rng, style)) is not None
+    rec.close()
+
+
+def test_a_writer_killed_holding_its_turn_does_not_block_the_others(tmp_path, rng, style):
+    path = tmp_path / "m.db"
+    with Recognizer.open(path) as rec:
+        rec.teach("a", perform("move_right", rng, style))
+    child = subprocess.Popen(
+        [sys.executable, "-c",
+         "import sys, time; from pathlib import Path\n"
+         "from gesturebot.recognition.writers import WriterQueue\n"
+         "q = WriterQueue(Path(sys.argv[1]))\n"
+         "with q.turn(time.monotonic() + 5):\n"
+         "    print(q.last_ticket, flush=True); time.sleep(600)\n",
+         str(path)],
+        stdout=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        dead_ticket = int(child.stdout.readline())
+        child.send_signal(signal.SIGKILL)
+        child.wait()
+    finally:
+        child.kill()
+        child.stdout.close()
+    # the dead writer's ticket is being served and its lock is gone: it is skipped
+    with Recognizer.open(path, write_timeout=5) as rec:
+        assert rec.learn("a", perform("move_right", rng, style)) is not None
+        assert rec.library.last_ticket > dead_ticket
+
+
+def test_turns_are_served_in_the_order_they_were_asked_for(tmp_path):
+    path = tmp_path / "m.db"
+    path.touch()
+    first = writers.WriterQueue(path)
+    served: list[str] = []
+    queues = {name: writers.WriterQueue(path) for name in ("b", "c", "d")}
+
+    def wait_turn(name: str) -> None:
+        with queues[name].turn(time.monotonic() + 60):
+            served.append(name)
+
+    threads = []
+    with first.turn(time.monotonic() + 5):
+        for expected_ticket, name in enumerate(("d", "b", "c"), start=1):
+            t = threading.Thread(target=wait_turn, args=(name,))
+            t.start()
+            threads.append(t)
+            while queues[name].last_ticket != expected_ticket:  # its ticket is taken
+                time.sleep(0.001)
+    for t in threads:
+        t.join()
+    assert served == ["d", "b", "c"]
+    for q in (first, *queues.values()):
+        q.close()
+
+
+def test_a_folder_that_cannot_hold_the_queue_file_gives_a_clear_error(tmp_path, rng, style):
+    path = tmp_path / "m.db"
+    with Recognizer.open(path) as rec:
+        rec.teach("a", perform("move_right", rng, style))
+        before = state(rec)
+        rec.library._queue = None  # as on the first write
+        writers.queue_path(path).unlink()
+        writers.queue_path(path).mkdir()  # the name is taken by something not a file
+        with pytest.raises(LibraryError, match="cannot write"):
+            rec.learn("a", perform("move_right", rng, style))
+        assert state(rec) == before
+
+
+def test_write_timeout_must_be_a_positive_number(tmp_path):
+    for bad in (0, -1, float("nan"), float("inf"), True, "10"):
+        with pytest.raises(ValueError, match="write_timeout"):
+            GestureLibrary.open(tmp_path / "m.db", write_timeout=bad)
+
+
+# ---------------------------------------------------------------- any interleaving
+_OPS = st.lists(
+    st.tuples(
+        st.integers(0, 2),  # which recogniser
+        st.sampled_from(["teach", "learn", "learn", "learn", "forget", "undo", "recognize"]),
+        st.integers(0, 3),  # which gesture
+        st.integers(0, 10_000),  # data seed
+    ),
+    min_size=1,
+    max_size=25,
+)
+
+
+@settings(max_examples=40)
+@given(ops=_OPS)
+def test_any_interleaving_of_changes_leaves_every_recogniser_holding_the_file(
+    tmp_path_factory, ops
+):
+    """Three recognisers on one file, changes in any order from any of them: every change
+    either lands on what the file holds or fails as it would alone (a known label taught
+    again, an unknown one learned), and after a refresh all three hold exactly the file."""
+    path = tmp_path_factory.mktemp("shared") / "m.db"
+    recs = [Recognizer.open(path, max_examples=3, max_history=2) for _ in range(3)]
+    for rec in recs:
+        rec._pruning = True  # search the engine's store, which taking in keeps in step
+    try:
+        for who, op, g, seed in ops:
+            rec, label = recs[who], f"g{g}"
+            x = _walk(seed, n=20 + seed % 20)
+            try:
+                if op == "teach":
+                    rec.teach(label, x)
+                elif op == "learn":
+                    rec.learn(label, x, cost=0.5)
+                elif op == "forget":
+                    rec.forget(label)
+                elif op == "undo":
+                    rec.undo_last_learned()
+                else:
+                    rec.recognize(x)
+            except KeyError:
+                assert op in ("learn", "forget") and label not in rec.gestures
+            except ValueError as exc:
+                assert op == "teach" and "already known" in str(exc) and label in rec.gestures
+            truth = file_state(path)
+            assert state(rec) == truth  # the one that acted is up to date
+            with GestureLibrary.open(path, readonly=True) as lib:
+                loaded = lib.load()
+            loaded._pruning = True
+            probe = _walk(seed + 1, n=25)
+            want = loaded.classify(probe)
+            for other in recs:
+                other.refresh()
+                assert state(other) == truth
+                # decisions too: the engine's store was kept in step, not only the lists
+                got = other.classify(probe)
+                assert (got.label, got.accepted, dict(got.costs)) == (
+                    want.label, want.accepted, dict(want.costs))  # fmt: skip
+    finally:
+        for rec in recs:
+            rec.close()
