@@ -30,6 +30,9 @@ Subcommands:
     CPU use of the ROS node at 30 Hz (:mod:`gesturebot.hardware.bench`).
 ``gesturebot kill-test``
     The gesture library under repeated SIGKILL of its writer (:mod:`gesturebot.crash`).
+``gesturebot writers-test``
+    Several processes writing one library flat out: nothing lost, nobody starves, the
+    longest wait for a turn (:mod:`gesturebot.crash`).
 """
 
 from __future__ import annotations
@@ -293,6 +296,19 @@ def build_parser() -> argparse.ArgumentParser:
     kill.add_argument("--folder", help="keep the library and journal here (default: a temp dir)")
     kill.set_defaults(func=_kill_test)
 
+    share = sub.add_parser(
+        "writers-test",
+        help="several processes write one gesture library as fast as they can; check every "
+        "write is there, turns come first come first served, and print each writer's "
+        "longest wait",
+    )
+    share.add_argument(
+        "--writers", type=_int_list, default=[2, 4], help="writer processes, e.g. 2,4 (default)"
+    )
+    share.add_argument("--writes", type=int, default=500, help="writes per writer (500)")
+    share.add_argument("--folder", help="keep the library and journals here (default: a temp dir)")
+    share.set_defaults(func=_writers_test)
+
     drift = sub.add_parser(
         "drift",
         help="does online learning drift toward false positives with confusable gestures? "
@@ -389,6 +405,23 @@ def _kill_test(args: argparse.Namespace) -> int:
     if args.kills < 1:
         raise SystemExit("gesturebot kill-test: --kills must be ≥ 1")
     return main_kill_test(args)
+
+
+def _int_list(text: str) -> list[int]:
+    try:
+        return [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"not a comma-separated list of integers: {text!r}"
+        ) from None
+
+
+def _writers_test(args: argparse.Namespace) -> int:
+    from .crash import main_writers_test
+
+    if args.writes < 1 or not args.writers or min(args.writers) < 1:
+        raise SystemExit("gesturebot writers-test: --writes and every --writers must be ≥ 1")
+    return main_writers_test(args)
 
 
 def _live(args: argparse.Namespace) -> int:

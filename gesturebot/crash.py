@@ -18,6 +18,7 @@ off by the kill leaves the file as it was before it.
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import sqlite3
@@ -29,51 +30,63 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["run_kill_test", "writer"]
+__all__ = ["run_kill_test", "run_writers_test", "writer"]
 
 
-def writer(path: str, journal: str, seed: int, pause: float = 0.0) -> None:
-    """The writer: teach and learn forever (until killed), journalling each done write.
+def writer(path: str, journal: str, seed: int, pause: float = 0.0,
+           writes: int | None = None) -> dict | None:  # fmt: skip
+    """The writer: teach and learn (forever, until killed, or ``writes`` times), journalling
+    each done write.
 
-    A write refused because another process changed the library meanwhile
-    (``LibraryError``: the library's one-writer rule) is not journalled; the writer
-    reopens the library and goes on, as an application sharing a library must. ``pause``:
-    seconds between writes (0: as fast as it can).
+    A write that gets no turn within the library's ``write_timeout`` (``LibraryLockedError``)
+    is not journalled and is tried again: the recogniser is unchanged by it. ``pause``:
+    seconds between writes (0: as fast as it can). With ``writes``, returns the figures:
+    writes done, refusals, and the longest and median wait for a turn (seconds), and
+    prints them as one JSON line.
     """
-    from .recognition import Recognizer
-    from .recognition.library import LibraryError
+    from .recognition import LibraryLockedError, Recognizer
 
     rng = np.random.default_rng(seed)
     rec = Recognizer.open(path)
+    waits: list[float] = []
+    refused = 0
     with open(journal, "a") as log:
         labels = list(rec.gestures)
         print("ready", flush=True)
         count = 0
-        while True:
+        while writes is None or len(waits) < writes:
             try:
                 _one_write(rec, rng, labels, seed, count, log)
-            except LibraryError:
-                rec.close()
-                rec = Recognizer.open(path)
-                labels = list(rec.gestures)
+                waits.append(rec.library.last_wait)
+            except LibraryLockedError:
+                refused += 1
             count += 1
             if pause:
                 time.sleep(pause)
+    rec.close()
+    figures = {"writes": len(waits), "refused": refused, "longest_wait_s": max(waits, default=0.0),
+               "median_wait_s": float(np.median(waits)) if waits else 0.0}  # fmt: skip
+    print(json.dumps(figures), flush=True)
+    return figures
 
 
 def _one_write(rec, rng, labels: list, seed: int, count: int, log) -> None:
-    """Teach a new gesture (now and then) or learn an example; journal it once it returned."""
+    """Teach a new gesture (now and then) or learn an example into one of the library's
+    gestures (its own or another writer's); journal it once it returned, with the
+    writers'-queue ticket of its turn."""
     n = int(rng.integers(20, 60))
     seq = np.cumsum(rng.normal(0.0, 0.05, (n, 6)), axis=0)
+    rec.refresh()  # the gestures other writers taught are ours to learn into too
+    labels[:] = list(rec.gestures)
     if len(labels) < 4 or rng.random() < 0.03:
         label = f"g{seed}_{count}"
         op, ex_id = "teach", rec.teach(label, seq).id
-        labels.append(label)
     else:
         label = str(labels[int(rng.integers(len(labels)))])
         op, ex_id = "learn", rec.learn(label, seq).example_id
     crc = zlib.crc32(np.ascontiguousarray(seq, dtype="<f8").tobytes())
-    log.write(json.dumps({"op": op, "id": ex_id, "label": label, "crc": crc}) + "\n")
+    entry = {"op": op, "id": ex_id, "label": label, "crc": crc, "ticket": rec.library.last_ticket}
+    log.write(json.dumps(entry) + "\n")
     log.flush()
     os.fsync(log.fileno())
 
@@ -159,6 +172,102 @@ def run_kill_test(folder: str | Path, kills: int = 200, seed: int = 0,
             "seconds": time.perf_counter() - start}  # fmt: skip
 
 
+def run_writers_test(folder: str | Path, writers: int = 4, writes: int = 500,
+                     out=None) -> dict:  # fmt: skip
+    """Several processes write one library as fast as they can, ``writes`` each.
+
+    Each writer (:func:`writer`, seeds 1 … ``writers``) teaches and learns into a library
+    shared with the others and journals every write that returned, with its writers'-queue
+    ticket. Returns the figures: per writer, writes done, refusals (no turn within
+    ``write_timeout``) and the longest and median wait for a turn (seconds); the problems
+    found (a journalled write missing or altered, the integrity check); and whether the
+    writes were committed in the order their turns were asked for (example ids, which
+    rise with commits, against tickets). A hung writer is not waited for forever
+    (30 minutes: a guard against a deadlock, not a bound on speed).
+    """
+    from .recognition import Recognizer
+    from .recognition.library import GestureLibrary
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "shared.gbl"
+    journals = [folder / f"writer{k}.jsonl" for k in range(1, writers + 1)]
+    for p in (path, *journals):
+        if p.exists():
+            p.unlink()
+    # every journalled write must stay checkable, as in the kill test: no history cap
+    Recognizer.open(path, max_history=None).close()
+    say = (lambda text: print(text, file=out, flush=True)) if out is not None else (lambda t: None)
+    start = time.perf_counter()
+    procs = []
+    for k, journal in enumerate(journals, start=1):
+        journal.touch()
+        procs.append(subprocess.Popen(
+            [sys.executable, "-m", "gesturebot.crash", str(path), str(journal), str(k), "0",
+             str(writes)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))  # fmt: skip
+    figures, problems = [], []
+    for k, proc in enumerate(procs, start=1):
+        try:
+            stdout, stderr = proc.communicate(timeout=1800)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            stdout, stderr = proc.communicate()
+            problems.append(f"writer {k} hung")
+        lines = stdout.splitlines()
+        if proc.returncode != 0 or len(lines) < 2 or lines[0] != "ready":
+            problems.append(f"writer {k} failed ({proc.returncode}): {stderr.strip()[-500:]}")
+            figures.append({"writes": 0, "refused": 0, "longest_wait_s": math.nan,
+                            "median_wait_s": math.nan})  # fmt: skip
+            continue
+        figures.append(json.loads(lines[-1]))
+        say(f"  writer {k}: {figures[-1]['writes']} writes, longest wait "
+            f"{figures[-1]['longest_wait_s'] * 1000:.1f} ms")  # fmt: skip
+    entries = []
+    for k, journal in enumerate(journals, start=1):
+        found, done = _verify(path, journal)
+        problems += [f"writer {k}: {p}" for p in found]
+        if done != figures[k - 1]["writes"]:
+            problems.append(f"writer {k}: {done} writes journalled, {figures[k - 1]['writes']} "
+                            "reported")  # fmt: skip
+        entries += [json.loads(line) for line in journal.read_text().splitlines() if line]
+    if len({e["id"] for e in entries}) != len(entries):
+        problems.append("an example id was given to two writes")
+    tickets = [e["ticket"] for e in sorted(entries, key=lambda e: e["id"])]
+    in_order = None if None in tickets else tickets == sorted(tickets)
+    with GestureLibrary.open(path) as lib:
+        problems += lib.check()
+    return {"writers": figures, "writes": writes, "problems": problems, "in_order": in_order,
+            "seconds": time.perf_counter() - start}  # fmt: skip
+
+
+def main_writers_test(args) -> int:
+    """CLI glue: ``gesturebot writers-test``."""
+    import tempfile
+
+    status = 0
+    for n in args.writers:
+        with tempfile.TemporaryDirectory() as tmp:
+            print(f"gesturebot writers-test: {n} processes writing one library flat out, "
+                  f"{args.writes} writes each", flush=True)  # fmt: skip
+            folder = Path(args.folder) / f"{n}-writers" if args.folder else tmp
+            r = run_writers_test(folder, writers=n, writes=args.writes, out=sys.stdout)
+        waits = [f["longest_wait_s"] for f in r["writers"]]
+        medians = [f["median_wait_s"] for f in r["writers"]]
+        refused = sum(f["refused"] for f in r["writers"])
+        order = {True: "first come, first served", False: "OUT OF ORDER",
+                 None: "order not checked (no writers' queue here)"}[r["in_order"]]  # fmt: skip
+        print(f"{n} writers x {args.writes} writes: longest wait {max(waits) * 1000:.1f} ms "
+              f"(per writer {', '.join(f'{w * 1000:.1f}' for w in waits)}), median "
+              f"{np.median(medians) * 1000:.2f} ms; {refused} refused; turns {order}; "
+              f"{'all writes intact, integrity check clean' if not r['problems'] else 'PROBLEMS'}"
+              f" ({r['seconds']:.0f} s)")  # fmt: skip
+        for problem in r["problems"][:10]:
+            print(f"  problem: {problem}")
+        if r["problems"] or r["in_order"] is False:
+            status = 1
+    return status
+
+
 def main_kill_test(args) -> int:
     """CLI glue: ``gesturebot kill-test``."""
     import tempfile
@@ -173,7 +282,11 @@ def main_kill_test(args) -> int:
     return 0
 
 
-if __name__ == "__main__":  # the writer process
+if __name__ == "__main__":  # the writer process: PATH JOURNAL SEED [PAUSE [WRITES]]
     writer(
-        sys.argv[1], sys.argv[2], int(sys.argv[3]), float(sys.argv[4]) if len(sys.argv) > 4 else 0
+        sys.argv[1],
+        sys.argv[2],
+        int(sys.argv[3]),
+        float(sys.argv[4]) if len(sys.argv) > 4 else 0.0,
+        int(sys.argv[5]) if len(sys.argv) > 5 else None,
     )

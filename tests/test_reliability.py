@@ -14,8 +14,9 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
+import pytest
 
-from gesturebot.crash import _verify, run_kill_test
+from gesturebot.crash import _verify, run_kill_test, run_writers_test
 from gesturebot.recognition import Recognizer
 from gesturebot.recognition.library import GestureLibrary
 
@@ -144,39 +145,38 @@ def test_a_read_only_file_gives_a_clear_error_and_keeps_the_last_good_state(tmp_
         assert lib.check() == []
 
 
-def test_two_processes_writing_one_library_never_corrupt_it(tmp_path):
-    path, j1, j2 = tmp_path / "lib.gbl", tmp_path / "j1.jsonl", tmp_path / "j2.jsonl"
-    # every journalled write must stay checkable, as in the kill test: no history cap
-    # deleting set-aside examples (a fast writer learns > 100 into one gesture in 2 s)
-    _library_with_a(path, max_history=None)
-    procs = []
-    for journal, seed in ((j1, 1), (j2, 2)):
-        journal.touch()
-        # a pause between writes: both get turns (flat out, the optimistic check lets the
-        # faster one win every race, which is safe but starves the other)
-        procs.append(subprocess.Popen([sys.executable, "-m", "gesturebot.crash", str(path),
-                                       str(journal), str(seed), "0.01"], stdout=subprocess.PIPE,
-                                      stderr=subprocess.PIPE, text=True))  # fmt: skip
-    for p in procs:
-        assert "ready" in p.stdout.readline(), p.stderr.read()
-    # both write, one transaction at a time (BEGIN IMMEDIATE): let them run for 2 s, and on
-    # a slow machine until each has had a write through (a liveness wait, not a time bound)
-    time.sleep(2.0)
-    waited = 2.0
-    while waited < 120.0 and not all(j.read_text().strip() for j in (j1, j2)):
-        time.sleep(0.5)
-        waited += 0.5
-    for p in procs:
-        assert p.poll() is None, f"a writer died: {p.stderr.read()}"
-        p.kill()
-        p.wait()
-        p.stdout.close()
-        p.stderr.close()
-    for journal in (j1, j2):
-        problems, done = _verify(path, journal)
-        assert problems == [] and done > 0
-    with GestureLibrary.open(path) as lib:
-        assert lib.check() == []
+#: Writes each writer makes in the contention tests (a fixed count, never a fixed time).
+CONTENDED_WRITES = int(os.environ.get("GESTUREBOT_CONTENDED_WRITES", "150"))
+
+
+@pytest.mark.parametrize("writers", [2, 4])
+def test_processes_writing_one_library_flat_out_all_get_through_in_turn(
+    tmp_path, writers, record_property
+):
+    """Several processes write one library as fast as they can, a fixed number of writes
+    each (never a fixed time): every writer finishes (none starves), every write reported
+    done is in the file with its exact data, the file is sound, and the turns were served
+    first come, first served (the examples' ids, which rise with commits, rise with the
+    queue's tickets). Each writer's longest wait is printed and recorded, not bounded."""
+    r = run_writers_test(tmp_path, writers=writers, writes=CONTENDED_WRITES)
+    waits = [f["longest_wait_s"] for f in r["writers"]]
+    print(f"{writers} writers x {CONTENDED_WRITES} writes: longest wait per writer (ms): "
+          + ", ".join(f"{w * 1000:.1f}" for w in waits))  # fmt: skip
+    record_property("longest_waits_s", waits)
+    assert r["problems"] == []
+    assert [f["writes"] for f in r["writers"]] == [CONTENDED_WRITES] * writers
+    assert r["in_order"] is True, "turns were not served in the order they were asked for"
+    with GestureLibrary.open(tmp_path / "shared.gbl") as lib:
+        memory = lib.load()
+    journals = {k: [json.loads(line) for line in (tmp_path / f"writer{k}.jsonl").read_text()
+                    .splitlines()] for k in range(1, writers + 1)}  # fmt: skip
+    taught = {e["label"] for es in journals.values() for e in es if e["op"] == "teach"}
+    assert taught <= set(memory.gestures)
+    # they share one memory: writers learn into gestures that other writers taught
+    crossed = sum(1 for k, es in journals.items() for e in es
+                  if e["op"] == "learn" and e["label"] in taught
+                  and not e["label"].startswith(f"g{k}_"))  # fmt: skip
+    assert crossed > 0
 
 
 def test_reads_see_one_state_of_the_file_while_another_process_writes(tmp_path):
