@@ -11,6 +11,7 @@ import subprocess
 import sys
 import threading
 import time
+from unittest.mock import patch
 
 import numpy as np
 import pytest
@@ -24,6 +25,7 @@ from gesturebot.recognition import (
     Recognizer,
     writers,
 )
+from gesturebot.recognition import library as library_module
 from gesturebot.synthetic import perform
 
 pytestmark = pytest.mark.skipif(not writers.SUPPORTED, reason="needs Linux's OFD locks")
@@ -150,6 +152,65 @@ def test_a_library_replaced_with_the_same_settings_is_taken_in_whole(tmp_path, r
         assert state(rec) == state(other) == file_state(path)
 
 
+# ---------------------------------------------------------------- reading only what changed
+def _statements(rec: Recognizer) -> list[str]:
+    seen: list[str] = []
+    rec.library._db.set_trace_callback(seen.append)
+    return seen
+
+
+def test_taking_in_a_change_reads_only_the_examples_it_touched(tmp_path):
+    path = tmp_path / "m.db"
+    with Recognizer.open(path, max_history=None) as one, Recognizer.open(path) as two:
+        for g in range(4):
+            one.teach(f"g{g}", _walk(g))
+        for k in range(200):
+            one.learn(f"g{k % 4}", _walk(100 + k), cost=0.5)
+        two.refresh()
+        seen = _statements(two)
+        one.learn("g1", _walk(999), cost=0.5)  # sets one example aside, adds one
+        assert two.refresh()
+        reads = [q for q in seen if "FROM examples" in q]
+        assert reads and all("WHERE id IN (" in q for q in reads), reads
+        fetched = [q for q in reads if " data" in q]
+        assert len(fetched) == 1 and fetched[0].count(",") <= 4  # one new example's frames
+        assert state(two) == state(one) == file_state(path)
+
+
+def test_a_recogniser_behind_a_pruned_log_reads_the_whole_table(tmp_path):
+    path = tmp_path / "m.db"
+    with patch.object(library_module, "CHANGES_KEPT", 3):
+        with Recognizer.open(path) as one, Recognizer.open(path) as two:
+            one.teach("a", _walk(0))
+            two.refresh()
+            for k in range(6):
+                one.learn("a", _walk(1 + k), cost=0.5)
+            seen = _statements(two)
+            assert two.refresh()
+            assert any("FROM examples ORDER BY id" in q for q in seen)
+            assert state(two) == state(one) == file_state(path)
+
+
+def test_a_library_of_schema_1_is_read_and_upgraded_by_its_first_write(tmp_path, rng, style):
+    path = tmp_path / "old.db"
+    with Recognizer.open(path) as rec:
+        rec.teach("a", perform("move_right", rng, style))
+    db = sqlite3.connect(path, isolation_level=None)
+    db.execute("DROP TABLE changes")  # as gesturebot wrote it before the change log
+    db.execute("PRAGMA user_version = 1")
+    db.close()
+    with Recognizer.open(path, readonly=True) as reader, Recognizer.open(path) as writer:
+        assert reader.gestures == ("a",)
+        writer.teach("b", perform("move_left", rng, style))  # upgrades the file
+        assert reader.refresh() and reader.gestures == ("a", "b")
+        writer.learn("b", perform("move_left", rng, style), cost=0.5)
+        assert reader.refresh() and state(reader) == state(writer)
+    db = sqlite3.connect(path)
+    assert db.execute("PRAGMA user_version").fetchone()[0] == library_module.SCHEMA_VERSION
+    db.close()
+    assert file_state(path)[0][1][0] == "b"
+
+
 # ---------------------------------------------------------------- locks and bounds
 def test_a_foreign_writer_holding_the_file_gives_a_clear_error_and_changes_nothing(
     tmp_path, rng, style
@@ -270,8 +331,10 @@ def test_write_timeout_must_be_a_positive_number(tmp_path):
 _OPS = st.lists(
     st.tuples(
         st.integers(0, 2),  # which recogniser
-        st.sampled_from(["teach", "learn", "learn", "learn", "forget", "undo", "recognize"]),
-        st.integers(0, 3),  # which gesture
+        st.sampled_from(
+            ["teach", "learn", "learn", "learn", "forget", "undo", "undo", "recognize"]
+        ),  # which operation
+        st.integers(0, 2),  # which gesture
         st.integers(0, 10_000),  # data seed
     ),
     min_size=1,
@@ -279,16 +342,23 @@ _OPS = st.lists(
 )
 
 
-@settings(max_examples=40)
-@given(ops=_OPS)
+@settings(max_examples=60)
+@given(ops=_OPS, kept=st.sampled_from([library_module.CHANGES_KEPT, 2]))
 def test_any_interleaving_of_changes_leaves_every_recogniser_holding_the_file(
-    tmp_path_factory, ops
+    tmp_path_factory, ops, kept
 ):
     """Three recognisers on one file, changes in any order from any of them: every change
     either lands on what the file holds or fails as it would alone (a known label taught
-    again, an unknown one learned), and after a refresh all three hold exactly the file."""
+    again, an unknown one learned), and after a refresh all three hold exactly the file —
+    through the change log, or (``kept`` 2: the log pruned past them) the whole table."""
     path = tmp_path_factory.mktemp("shared") / "m.db"
-    recs = [Recognizer.open(path, max_examples=3, max_history=2) for _ in range(3)]
+    with patch.object(library_module, "CHANGES_KEPT", kept):
+        _interleave(path, ops)
+
+
+def _interleave(path, ops) -> None:
+    # a small cap and history: examples are set aside, restored and expired early
+    recs = [Recognizer.open(path, max_examples=2, max_history=2) for _ in range(3)]
     for rec in recs:
         rec._pruning = True  # search the engine's store, which taking in keeps in step
     try:

@@ -56,7 +56,9 @@ __all__ = [
 #: ``PRAGMA application_id`` of a gesturebot library: the bytes "GBOT".
 APPLICATION_ID = 0x47424F54
 #: Version of the schema this code reads and writes.
-SCHEMA_VERSION = 1
+#: 2 adds the change log (``changes``); a library of schema 1 is upgraded by its first
+#: write, and gesturebot before the log (schema 1) refuses a library of schema 2.
+SCHEMA_VERSION = 2
 _SQLITE_HEADER = b"SQLite format 3\x00"
 #: Seconds a write waits for its turn and SQLite's write lock before it gives up with a
 #: LibraryError ("locked by another process"). Between gesturebot processes a turn comes
@@ -67,6 +69,10 @@ DEFAULT_WRITE_TIMEOUT = 10.0
 _NO_LOCKS = (errno.ENOLCK, errno.EINVAL, errno.EOPNOTSUPP, errno.ENOSYS)
 #: Examples whose frames one query fetches while taking in another process's changes.
 _FETCH_CHUNK = 500
+#: Entries of the change log kept; a recogniser further behind reads the whole table.
+CHANGES_KEPT = 10_000
+# an example's row as the library takes it in (everything but its frames)
+_ROW = "id, label, source, created, accepted_cost, frames, dims, crc32, set_aside_by"
 
 _SCHEMA = """
 CREATE TABLE meta (
@@ -90,6 +96,14 @@ CREATE TABLE examples (
     set_aside_by  INTEGER               -- learned example that replaced it, NULL: in memory
 );
 CREATE INDEX examples_by_label ON examples(label, id);
+"""
+# schema 2: what each write touched, so that another process reads only those examples
+_CHANGES_TABLE = """
+CREATE TABLE IF NOT EXISTS changes (
+    seq     INTEGER PRIMARY KEY AUTOINCREMENT,  -- rises by one with every entry
+    example INTEGER,                    -- an example inserted, changed or deleted
+    whole   INTEGER NOT NULL DEFAULT 0  -- 1: the whole library was replaced (a snapshot)
+)
 """
 
 
@@ -125,6 +139,8 @@ class GestureLibrary:
         # PRAGMA data_version at which the bound recogniser's memory matched the file
         # (None: unknown); it changes whenever another connection commits
         self._seen_version: int | None = None
+        self._seen_seq: int | None = None  # the last change (log entry) taken in
+        self._schema = SCHEMA_VERSION  # of the open file (_inspect); 1 is upgraded on write
         self._tx_version: int | None = None
         self._crcs: dict[int, int] = {}  # example id -> CRC-32 of the frames this side holds
         #: Seconds the last write waited for its turn and SQLite's write lock.
@@ -244,6 +260,7 @@ class GestureLibrary:
             raise LibraryError(
                 f"{path} has no valid schema version ({version}); it was not modified"
             )
+        self._schema = version
         check = db.execute("PRAGMA quick_check").fetchall()
         if check != [("ok",)]:
             problems = "; ".join(row[0] for row in check[:3])
@@ -255,6 +272,7 @@ class GestureLibrary:
             for statement in _SCHEMA.split(";"):
                 if statement.strip():
                     db.execute(statement)
+            db.execute(_CHANGES_TABLE)
             db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
             db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
 
@@ -301,8 +319,11 @@ class GestureLibrary:
                 self.last_wait = time.monotonic() - start
                 try:
                     self._tx_version = self._data_version(db)
+                    if self._schema < SCHEMA_VERSION:
+                        self._upgrade(db)
                     yield db
                     db.execute("COMMIT")
+                    self._schema = SCHEMA_VERSION
                 except sqlite3.Error as exc:
                     if db.in_transaction:
                         db.execute("ROLLBACK")
@@ -313,6 +334,17 @@ class GestureLibrary:
                     if db.in_transaction:
                         db.execute("ROLLBACK")
                     raise
+
+    @staticmethod
+    def _upgrade(db: sqlite3.Connection) -> None:
+        """Schema 1 -> 2 (the change log), inside a write transaction; idempotent, so two
+        processes upgrading the same file is fine."""
+        if db.execute("PRAGMA user_version").fetchone()[0] >= SCHEMA_VERSION:
+            return  # another process upgraded it
+        if db.execute("SELECT count(*) FROM sqlite_master").fetchone()[0] == 0:
+            return  # a new file: its schema is about to be created
+        db.execute(_CHANGES_TABLE)
+        db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
 
     @contextmanager
     def _turn(self, deadline: float) -> Iterator[None]:
@@ -488,7 +520,7 @@ class GestureLibrary:
             return  # a bound recogniser is already on disk
         with self._transaction() as db:
             self._write_snapshot(db, recognizer)
-        self._seen_version = None  # a recogniser bound to this library takes it in anew
+        self._seen_version = self._seen_seq = None  # a bound recogniser takes it in anew
         self._crcs.clear()
 
     def _initialise(self, recognizer: Recognizer) -> bool:
@@ -498,10 +530,12 @@ class GestureLibrary:
             if db.execute("SELECT 1 FROM meta WHERE key = 'settings'").fetchone() is not None:
                 return False  # another process initialised it first
             self._write_snapshot(db, recognizer)
-        self._seen_version = self._tx_version
+            seq = self._last_change(db)
+        self._seen_version, self._seen_seq = self._tx_version, seq
         return True
 
     def _write_snapshot(self, db: sqlite3.Connection, recognizer: Recognizer) -> None:
+        db.execute("INSERT INTO changes (whole) VALUES (1)")
         db.execute("DELETE FROM examples")
         db.execute("DELETE FROM gestures")
         db.execute("DELETE FROM meta")
@@ -525,6 +559,7 @@ class GestureLibrary:
 
     def _load(self, overrides: dict[str, Any]) -> Recognizer:
         version = self._data_version(self._conn)
+        logged = self._last_change(self._conn)
         settings = merge_settings(self.settings(), overrides)
         try:
             recognizer = Recognizer(**settings)
@@ -565,7 +600,7 @@ class GestureLibrary:
             recognizer._restore(active, set_aside, next_id)
         except ValueError as exc:
             raise LibraryError(f"{self.path}: {exc}") from None
-        self._seen_version, self._crcs = version, crcs
+        self._seen_version, self._seen_seq, self._crcs = version, logged, crcs
         return recognizer
 
     # ------------------------------------------------------------------ sharing
@@ -587,6 +622,9 @@ class GestureLibrary:
                 self._take_in(db, recognizer)
             self._seen_version = self._tx_version  # our own commit does not change it
             yield LibraryWrite(self, db)
+            seq = self._last_change(db)
+            db.execute("DELETE FROM changes WHERE seq <= ?", (seq - CHANGES_KEPT,))
+            self._seen_seq = seq
 
     def refresh(self, recognizer: Recognizer) -> bool:
         """Bring the bound ``recognizer`` up to date with what other processes committed;
@@ -613,8 +651,11 @@ class GestureLibrary:
             return True
 
     def _take_in(self, db: sqlite3.Connection, recognizer: Recognizer) -> None:
-        """Make ``recognizer``'s memory what the file holds, reusing the examples it holds
-        (same id, label, source and CRC) and fetching the frames of the others."""
+        """Make ``recognizer``'s memory what the file holds. Reads the change log for the
+        examples written since this side last matched the file, and only their rows; the
+        whole table's rows (without frames) when the log cannot say (a library of schema 1,
+        a log pruned past that point, a library replaced whole). Reuses the examples it
+        holds (same id, label, source and CRC) and fetches the frames of the others."""
         try:
             stored = self._meta("settings")
             mine = json.loads(json.dumps(recognizer.settings()))
@@ -627,11 +668,22 @@ class GestureLibrary:
             next_id = int(self._meta("next_id"))
             order = [label for (label,) in db.execute(
                 "SELECT label FROM gestures ORDER BY position")]  # fmt: skip
-            rows = db.execute(
-                "SELECT id, label, source, created, accepted_cost, frames, dims, crc32, "
-                "set_aside_by FROM examples ORDER BY id"
-            ).fetchall()
+            touched, seq = self._changed_since(db, self._seen_seq)
             held = recognizer._held()
+            if touched is None:  # the whole table
+                rows = db.execute(f"SELECT {_ROW} FROM examples ORDER BY id").fetchall()
+                active: dict[int, Example] = {}
+                set_aside: dict[int, Example] = {}
+            else:
+                rows = self._rows(db, _ROW, sorted(touched))
+                active = {e.id: e for e in held.values()}
+                set_aside = {}
+                for by, example in recognizer._set_aside.items():
+                    del active[example.id]
+                    if example.id not in touched:
+                        set_aside[by] = example
+                for ex_id in touched:
+                    active.pop(ex_id, None)
             reuse: dict[int, Example] = {}
             fetch: list[int] = []
             for ex_id, label, source, _, _, _, _, crc, _ in rows:
@@ -641,36 +693,73 @@ class GestureLibrary:
                     reuse[ex_id] = mine_ex
                 else:
                     fetch.append(ex_id)
-            fetched: dict[int, np.ndarray] = {}
-            for k in range(0, len(fetch), _FETCH_CHUNK):
-                chunk = fetch[k : k + _FETCH_CHUNK]
-                marks = ",".join("?" * len(chunk))
-                for ex_id, frames, dims, data, crc in db.execute(
-                    f"SELECT id, frames, dims, data, crc32 FROM examples WHERE id IN ({marks})",
-                    chunk,
-                ):
-                    fetched[ex_id] = _decode(ex_id, frames, dims, data, crc, self.path)
+            fetched = {ex_id: _decode(ex_id, frames, dims, data, crc, self.path)
+                       for ex_id, frames, dims, data, crc
+                       in self._rows(db, "id, frames, dims, data, crc32", fetch)}  # fmt: skip
         except sqlite3.Error as exc:
             raise LibraryError(f"{self.path} cannot be read: {exc}") from None
         known = set(order)
-        active: list[Example] = []
-        set_aside: dict[int, Example] = {}
-        crcs: dict[int, int] = {}
-        for ex_id, label, source, created, cost, _, _, crc, by in rows:
-            if label not in known:
-                continue  # not reachable through the foreign key; ignored as load() does
+        for ex_id, label, source, created, cost, _, _, _, by in rows:
             example = reuse.get(ex_id) or Example(ex_id, label, fetched[ex_id], source,
                                                   created, cost)  # fmt: skip
-            crcs[ex_id] = crc
             if by is None:
-                active.append(example)
+                active[ex_id] = example
             else:
                 set_aside[by] = example
+        # examples of gestures no longer in the file (forgotten) are not kept; in the file
+        # they cannot exist (foreign key), and load() ignores them the same way
+        kept = [e for e in active.values() if e.label in known]
+        history = {by: e for by, e in set_aside.items() if e.label in known}
         try:
-            recognizer._adopt(order, active, set_aside, next_id)
+            recognizer._adopt(order, kept, history, next_id)
         except ValueError as exc:
             raise LibraryError(f"{self.path}: {exc}; not taken in") from None
-        self._crcs = crcs
+        if touched is None:
+            self._crcs = {}
+        else:  # examples deleted from the file are gone from memory too
+            for ex_id in touched:
+                self._crcs.pop(ex_id, None)
+        self._crcs.update((row[0], row[7]) for row in rows)
+        self._seen_seq = seq
+
+    @staticmethod
+    def _rows(db: sqlite3.Connection, columns: str, ids: Sequence[int]) -> list[tuple]:
+        """Rows of the examples ``ids`` (those still in the file), ``_FETCH_CHUNK`` a query."""
+        out: list[tuple] = []
+        for k in range(0, len(ids), _FETCH_CHUNK):
+            chunk = list(ids[k : k + _FETCH_CHUNK])
+            marks = ",".join("?" * len(chunk))
+            out += db.execute(
+                f"SELECT {columns} FROM examples WHERE id IN ({marks}) ORDER BY id", chunk
+            ).fetchall()
+        return out
+
+    @staticmethod
+    def _changed_since(db: sqlite3.Connection, seen: int | None) -> tuple[set[int] | None, int]:
+        """The example ids written since change ``seen`` (None: the log cannot say: read
+        the whole table), and the last change's number (0: none logged)."""
+        try:
+            first, last = db.execute("SELECT min(seq), max(seq) FROM changes").fetchone()
+        except sqlite3.OperationalError:  # schema 1: no log
+            return None, 0
+        last = last or 0
+        if seen is None or seen > last or (first is not None and first > seen + 1):
+            return None, last  # never in step, a log that went back, or pruned past `seen`
+        touched: set[int] = set()
+        for example, whole in db.execute(
+            "SELECT example, whole FROM changes WHERE seq > ?", (seen,)
+        ):
+            if whole:
+                return None, last
+            touched.add(example)
+        return touched, last
+
+    @staticmethod
+    def _last_change(db: sqlite3.Connection) -> int:
+        try:
+            return int(db.execute("SELECT coalesce(max(seq), 0) FROM changes").fetchone()[0])
+        except sqlite3.OperationalError:  # schema 1: no log
+            return 0
 
     def _crc_of(self, example: Example) -> int:
         crc = self._crcs.get(example.id)
@@ -726,6 +815,11 @@ class LibraryWrite:
         GestureLibrary._insert(self._db, example, set_aside_by)
         self._library._crcs[example.id] = zlib.crc32(_encode(example.sequence))
 
+    def _log(self, *examples: int | None) -> None:
+        """Note in the change log the examples this write inserts, changes or deletes."""
+        rows = [(k,) for k in examples if k is not None]
+        self._db.executemany("INSERT INTO changes (example) VALUES (?)", rows)
+
     def teach(self, example: Example, position: int, next_id: int) -> None:
         """A new gesture, taught by ``example`` (its demonstration), at ``position``."""
         db = self._db
@@ -734,6 +828,7 @@ class LibraryWrite:
         db.execute("INSERT INTO gestures VALUES (?, ?)", (example.label, max(top, position)))
         self._insert(example)
         GestureLibrary._put_meta(db, "next_id", next_id)
+        self._log(example.id)
 
     def learned(self, example: Example, set_aside: int | None, next_id: int,
                 expired: Sequence[int] = (), keep: bool = True) -> None:  # fmt: skip
@@ -766,10 +861,13 @@ class LibraryWrite:
                 raise self._diverged(f"example {set_aside}")
         self._insert(example)
         GestureLibrary._put_meta(db, "next_id", next_id)
+        self._log(example.id, set_aside, *expired)
 
     def forget(self, label: str) -> None:
         """Remove gesture ``label`` and all its examples."""
         db = self._db
+        gone = [k for (k,) in db.execute("SELECT id FROM examples WHERE label = ?", (label,))]
+        self._log(*gone)
         db.execute("DELETE FROM examples WHERE label = ?", (label,))
         if db.execute("DELETE FROM gestures WHERE label = ?", (label,)).rowcount != 1:
             raise self._diverged(f"gesture {label!r}")
@@ -790,3 +888,4 @@ class LibraryWrite:
         if [r[0] for r in rows] != ([] if restored is None else [restored]):
             raise self._diverged(f"what example {example_id} had set aside")
         db.execute("UPDATE examples SET set_aside_by = NULL WHERE set_aside_by = ?", (example_id,))
+        self._log(example_id, restored)
