@@ -306,6 +306,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--writers", type=_int_list, default=[2, 4], help="writer processes, e.g. 2,4 (default)"
     )
     share.add_argument("--writes", type=int, default=500, help="writes per writer (500)")
+    share.add_argument("--take-in", type=_int_list, default=[500, 2000],
+                       help="library sizes at which to time taking in another process's write "
+                            "(default 500,2000; '' for none)")  # fmt: skip
     share.add_argument("--folder", help="keep the library and journals here (default: a temp dir)")
     share.set_defaults(func=_writers_test)
 
@@ -419,8 +422,10 @@ def _int_list(text: str) -> list[int]:
 def _writers_test(args: argparse.Namespace) -> int:
     from .crash import main_writers_test
 
-    if args.writes < 1 or not args.writers or min(args.writers) < 1:
+    if args.writes < 1 or min(args.writers, default=1) < 1:
         raise SystemExit("gesturebot writers-test: --writes and every --writers must be ≥ 1")
+    if min(args.take_in, default=5) < 5:
+        raise SystemExit("gesturebot writers-test: every --take-in size must be ≥ 5")
     return main_writers_test(args)
 
 

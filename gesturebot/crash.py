@@ -240,6 +240,40 @@ def run_writers_test(folder: str | Path, writers: int = 4, writes: int = 500,
             "seconds": time.perf_counter() - start}  # fmt: skip
 
 
+def take_in_cost(folder: str | Path, examples: int, repeats: int = 20) -> tuple[float, float]:
+    """Milliseconds (median of ``repeats``) a recogniser bound to a library of ``examples``
+    examples (four gestures, every set-aside example kept) takes to take in one learned
+    example written by another connection: through the change log, and by reading every
+    row (what it does when the log cannot say)."""
+    from .recognition import Recognizer
+
+    path = Path(folder) / f"take_in_{examples}.gbl"
+    for p in (path, path.with_name(path.name + "-writers")):
+        if p.exists():
+            p.unlink()
+    rng = np.random.default_rng(0)
+
+    def walk() -> np.ndarray:
+        return np.cumsum(rng.normal(0.0, 0.05, (40, 6)), axis=0)
+
+    with Recognizer.open(path, max_history=None) as writer, Recognizer.open(path) as reader:
+        for k in range(4):
+            writer.teach(f"g{k}", walk())
+        for k in range(examples - 4):
+            writer.learn(f"g{k % 4}", walk())
+        reader.refresh()
+        times: dict[bool, list[float]] = {True: [], False: []}
+        for k in range(2 * repeats):
+            whole = k % 2 == 1
+            writer.learn(f"g{k % 4}", walk())
+            if whole:
+                reader.library._seen_seq = None  # as if the log could not say
+            start = time.perf_counter()
+            reader.refresh()
+            times[whole].append(time.perf_counter() - start)
+    return (float(np.median(times[False])) * 1000, float(np.median(times[True])) * 1000)
+
+
 def main_writers_test(args) -> int:
     """CLI glue: ``gesturebot writers-test``."""
     import tempfile
@@ -265,6 +299,11 @@ def main_writers_test(args) -> int:
             print(f"  problem: {problem}")
         if r["problems"] or r["in_order"] is False:
             status = 1
+    for n in args.take_in:
+        with tempfile.TemporaryDirectory() as tmp:
+            log, whole = take_in_cost(tmp, n)
+        print(f"taking in one write of another process, library of {n} examples: {log:.2f} ms "
+              f"through the change log, {whole:.2f} ms reading every row")  # fmt: skip
     return status
 
 

@@ -179,6 +179,27 @@ def test_processes_writing_one_library_flat_out_all_get_through_in_turn(
     assert crossed > 0
 
 
+def test_the_writers_test_command_reports_each_writer_and_fails_on_a_lost_write(
+    capsys, monkeypatch
+):
+    from gesturebot import crash
+    from gesturebot.cli import main
+
+    assert main(["writers-test", "--writers", "2", "--writes", "10", "--take-in", "8"]) == 0
+    out = capsys.readouterr().out
+    assert "2 writers x 10 writes: longest wait" in out and "turns first come, first served" in out
+    assert "library of 8 examples" in out and "through the change log" in out
+    real_verify = crash._verify
+
+    def losing_verify(path, journal):  # as if the library had lost a reported write
+        problems, done = real_verify(path, journal)
+        return [*problems, "example 7 (learn a) reported done but missing"], done
+
+    monkeypatch.setattr(crash, "_verify", losing_verify)
+    assert main(["writers-test", "--writers", "2", "--writes", "5", "--take-in", ""]) == 1
+    assert "PROBLEMS" in capsys.readouterr().out
+
+
 def test_reads_see_one_state_of_the_file_while_another_process_writes(tmp_path):
     """check() and load() read several tables; another process's commit in between must
     not make a sound library look broken (each runs in one read transaction)."""
