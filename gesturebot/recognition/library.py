@@ -100,7 +100,8 @@ CREATE INDEX examples_by_label ON examples(label, id);
 # schema 2: what each write touched, so that another process reads only those examples
 _CHANGES_TABLE = """
 CREATE TABLE IF NOT EXISTS changes (
-    seq     INTEGER PRIMARY KEY AUTOINCREMENT,  -- rises by one with every entry
+    seq     INTEGER PRIMARY KEY,  -- rises by one with every entry (max + 1: the newest
+                                  -- entry is never deleted, so no number comes back)
     example INTEGER,                    -- an example inserted, changed or deleted
     whole   INTEGER NOT NULL DEFAULT 0  -- 1: the whole library was replaced (a snapshot)
 )
@@ -622,8 +623,9 @@ class GestureLibrary:
                 self._take_in(db, recognizer)
             self._seen_version = self._tx_version  # our own commit does not change it
             yield LibraryWrite(self, db)
-            seq = self._last_change(db)
-            db.execute("DELETE FROM changes WHERE seq <= ?", (seq - CHANGES_KEPT,))
+            seq = self._last_change(db)  # the log exists: the transaction upgraded the file
+            if seq is not None and seq > CHANGES_KEPT:
+                db.execute("DELETE FROM changes WHERE seq <= ?", (seq - CHANGES_KEPT,))
             self._seen_seq = seq
 
     def refresh(self, recognizer: Recognizer) -> bool:
@@ -735,13 +737,16 @@ class GestureLibrary:
         return out
 
     @staticmethod
-    def _changed_since(db: sqlite3.Connection, seen: int | None) -> tuple[set[int] | None, int]:
+    def _changed_since(
+        db: sqlite3.Connection, seen: int | None
+    ) -> tuple[set[int] | None, int | None]:
         """The example ids written since change ``seen`` (None: the log cannot say: read
-        the whole table), and the last change's number (0: none logged)."""
+        the whole table), and the last change's number (0: none logged; None: schema 1,
+        no log, so the next time too the whole table is read)."""
         try:
             first, last = db.execute("SELECT min(seq), max(seq) FROM changes").fetchone()
         except sqlite3.OperationalError:  # schema 1: no log
-            return None, 0
+            return None, None
         last = last or 0
         if seen is None or seen > last or (first is not None and first > seen + 1):
             return None, last  # never in step, a log that went back, or pruned past `seen`
@@ -755,11 +760,13 @@ class GestureLibrary:
         return touched, last
 
     @staticmethod
-    def _last_change(db: sqlite3.Connection) -> int:
+    def _last_change(db: sqlite3.Connection) -> int | None:
+        """The last change's number (0: none logged yet); None for a library of schema 1,
+        which keeps no log (so whoever read it must later read the whole table once)."""
         try:
             return int(db.execute("SELECT coalesce(max(seq), 0) FROM changes").fetchone()[0])
         except sqlite3.OperationalError:  # schema 1: no log
-            return 0
+            return None
 
     def _crc_of(self, example: Example) -> int:
         crc = self._crcs.get(example.id)
