@@ -1,5 +1,5 @@
 """The gesture library is never lost: SIGKILL at random moments, a full disk, a read-only
-file, two writers at once. (``gesturebot kill-test --kills 200`` is the full kill count;
+file, several writers at once. (``gesturebot kill-test --kills 200`` is the full kill count;
 the suite runs GESTUREBOT_KILLS, default 30.)"""
 
 from __future__ import annotations

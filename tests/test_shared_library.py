@@ -5,6 +5,8 @@ changes nothing. (The multi-process contention tests are in test_reliability.py.
 
 from __future__ import annotations
 
+import contextlib
+import os
 import signal
 import sqlite3
 import subprocess
@@ -319,6 +321,176 @@ def test_a_folder_that_cannot_hold_the_queue_file_gives_a_clear_error(tmp_path, 
         with pytest.raises(LibraryError, match="cannot write"):
             rec.learn("a", perform("move_right", rng, style))
         assert state(rec) == before
+
+
+def test_a_commit_refused_by_a_reader_hides_no_later_write_of_another(tmp_path, rng, style):
+    path = tmp_path / "m.db"
+    with Recognizer.open(path) as setup:
+        setup.teach("a", perform("move_right", rng, style))
+    rec = Recognizer.open(path, write_timeout=0.3)
+    before = state(rec)
+    reader = sqlite3.connect(path, isolation_level=None)  # holds a read lock: no COMMIT
+    reader.execute("BEGIN")
+    reader.execute("SELECT count(*) FROM examples").fetchone()
+    with pytest.raises(LibraryLockedError, match="locked by another process"):
+        rec.learn("a", perform("move_right", rng, style))  # its COMMIT waits, then gives up
+    assert state(rec) == before
+    reader.execute("COMMIT")
+    reader.close()
+    with Recognizer.open(path) as other:  # writes the log entries the failed write had used
+        other.learn("a", perform("move_right", rng, style), cost=0.5)
+        other.teach("b", perform("move_left", rng, style))
+    assert rec.refresh()
+    assert state(rec) == file_state(path) and rec.gestures == ("a", "b")
+    rec.close()
+
+
+def test_a_change_made_outside_the_log_is_still_taken_in(tmp_path, rng, style):
+    path = tmp_path / "m.db"
+    with Recognizer.open(path) as rec:
+        rec.teach("a", perform("move_right", rng, style))
+        learned = rec.learn("a", perform("move_right", rng, style), cost=0.5)
+        rec.learn("a", perform("move_right", rng, style), cost=0.5)
+        shell = sqlite3.connect(path, isolation_level=None)  # the sqlite3 shell, say
+        shell.execute("DELETE FROM examples WHERE id = ?", (learned.example_id,))
+        shell.close()
+        assert rec.refresh()
+        assert state(rec) == file_state(path) and len(rec.examples("a")) == 2
+
+
+def test_memory_that_failed_to_take_a_committed_change_is_read_back(tmp_path, rng, style):
+    path = tmp_path / "m.db"
+    with Recognizer.open(path) as rec:
+        rec.teach("a", perform("move_right", rng, style))
+        real_add = rec._store_add
+
+        def failing_add(example):
+            raise MemoryError("no room")
+
+        rec._store_add = failing_add
+        with pytest.raises(MemoryError):
+            rec.learn("a", perform("move_right", rng, style), cost=0.5)  # on disk, not in memory
+        rec._store_add = real_add
+        assert rec.refresh()
+        assert state(rec) == file_state(path) and len(rec.examples("a")) == 2
+        assert rec.classify(perform("move_right", rng, style)).label == "a"
+
+
+def test_an_interrupt_while_a_turn_is_handed_on_gives_the_turn_up(tmp_path, rng, style):
+    path = tmp_path / "m.db"
+    with Recognizer.open(path) as rec:
+        rec.teach("a", perform("move_right", rng, style))
+        queue = rec.library._queue
+        real = queue._counters
+        calls = []
+
+        def interrupted_on_release(deadline):
+            calls.append(deadline)
+            if len(calls) == 3:  # take a ticket, see it served, hand it on: interrupted
+                raise KeyboardInterrupt
+            return real(deadline)
+
+        queue._counters = interrupted_on_release
+        with pytest.raises(KeyboardInterrupt):
+            rec.learn("a", perform("move_right", rng, style), cost=0.5)  # committed
+        queue._counters = real
+        other = writers.WriterQueue(path)
+        with other.turn(time.monotonic() + 2):  # the interrupted ticket was given up
+            pass
+        other.close()
+        assert rec.refresh()  # the committed example is read back into memory
+        assert state(rec) == file_state(path) and len(rec.examples("a")) == 2
+
+
+_FORKED_HOLDER = """
+import os, sys, time
+from pathlib import Path
+from gesturebot.recognition.writers import WriterQueue
+q = WriterQueue(Path(sys.argv[1]))
+with q.turn(time.monotonic() + 5):
+    if os.fork() == 0:  # a child that lives on after the parent dies
+        print("child", q._fd is None, flush=True)
+        time.sleep(60)
+        os._exit(0)
+    time.sleep(0.2)
+    print("holding", flush=True)
+    time.sleep(60)
+"""
+
+
+def test_a_writer_killed_holding_its_turn_is_skipped_though_its_forked_child_lives(
+    tmp_path, rng, style
+):
+    path = tmp_path / "m.db"
+    with Recognizer.open(path) as rec:
+        rec.teach("a", perform("move_right", rng, style))
+    proc = subprocess.Popen([sys.executable, "-c", _FORKED_HOLDER, str(path)],
+                            stdout=subprocess.PIPE, text=True)  # fmt: skip
+    child_pid = None
+    try:
+        lines = {proc.stdout.readline().split()[0] for _ in range(2)}
+        assert lines == {"child", "holding"}
+        child_pid = int(subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True,
+                                       text=True).stdout.split()[0])  # fmt: skip
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        with Recognizer.open(path, write_timeout=5) as rec:  # the child still runs
+            assert rec.learn("a", perform("move_right", rng, style)) is not None
+    finally:
+        proc.kill()
+        proc.wait()
+        proc.stdout.close()
+        if child_pid is not None:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(child_pid, signal.SIGKILL)
+
+
+_TRY_WRITE = """
+import sqlite3, sys
+db = sqlite3.connect(sys.argv[1], isolation_level=None, timeout=0)
+try:
+    db.execute("BEGIN IMMEDIATE")
+    print("got the write lock")
+except sqlite3.OperationalError as exc:
+    print("refused:", exc)
+"""
+
+
+def test_opening_the_library_again_in_a_process_keeps_its_write_lock(tmp_path, rng, style):
+    """Reading a file's header through a descriptor of its own and closing it would drop
+    every POSIX lock the process holds on it, SQLite's among them: another process could
+    then write in the middle of this one's transaction."""
+    path = tmp_path / "m.db"
+    with Recognizer.open(path) as rec:
+        rec.teach("a", perform("move_right", rng, style))
+        with rec.library._transaction():  # this process holds the write lock
+            with GestureLibrary.open(path, readonly=True) as again:
+                assert again.load().gestures == ("a",)
+            out = subprocess.run([sys.executable, "-c", _TRY_WRITE, str(path)],
+                                 capture_output=True, text=True).stdout  # fmt: skip
+        assert out.startswith("refused:") and "locked" in out, out
+
+
+def test_a_library_created_by_another_process_meanwhile_is_not_created_again(tmp_path):
+    path = tmp_path / "m.db"
+    with GestureLibrary.open(path) as lib:
+        lib._create_schema()  # as when another process created it after our look
+        assert lib.check() == [] and lib.is_empty()
+
+
+def test_a_recogniser_behind_another_that_changed_the_features_width_catches_up_first(
+    tmp_path,
+):
+    path = tmp_path / "m.db"
+    with Recognizer.open(path) as one, Recognizer.open(path) as two:
+        one.teach("six", _walk(0, d=6))
+        two.refresh()
+        one.forget("six")
+        one.teach("four", _walk(1, d=4))
+        two.teach("four_too", _walk(2, d=4))  # D 4 is right once it has caught up
+        assert two.gestures == ("four", "four_too")
+        with pytest.raises(ValueError, match=r"6|4"):
+            two.learn("four", _walk(3, d=6))
 
 
 def test_write_timeout_must_be_a_positive_number(tmp_path):

@@ -33,7 +33,7 @@ import threading
 import time
 import zlib
 from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any
 
@@ -108,6 +108,50 @@ CREATE TABLE IF NOT EXISTS changes (
 """
 
 
+# (device, inode) of the library files this process has open, with how many times: a file
+# open here is not read for its header again, because closing a descriptor of a file drops
+# every POSIX lock the process holds on it — SQLite's too, in the middle of a transaction
+_OPEN_HERE: dict[tuple[int, int], int] = {}
+_OPEN_HERE_LOCK = threading.Lock()
+
+
+def _file_key(path: Path) -> tuple[int, int] | None:
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return st.st_dev, st.st_ino
+
+
+def _opened_here(path: Path) -> bool:
+    key = _file_key(path)
+    with _OPEN_HERE_LOCK:
+        return key is not None and key in _OPEN_HERE
+
+
+def _register(path: Path) -> tuple[int, int] | None:
+    key = _file_key(path)
+    if key is not None:
+        with _OPEN_HERE_LOCK:
+            _OPEN_HERE[key] = _OPEN_HERE.get(key, 0) + 1
+    return key
+
+
+def _unregister(key: tuple[int, int] | None) -> None:
+    if key is None:
+        return
+    with _OPEN_HERE_LOCK:
+        left = _OPEN_HERE.get(key, 0) - 1
+        if left > 0:
+            _OPEN_HERE[key] = left
+        else:
+            _OPEN_HERE.pop(key, None)
+
+
+def _is_busy(exc: sqlite3.OperationalError) -> bool:
+    return "locked" in str(exc) or "busy" in str(exc)
+
+
 def _encode(sequence: np.ndarray) -> bytes:
     return np.ascontiguousarray(sequence, dtype="<f8").tobytes()
 
@@ -143,6 +187,8 @@ class GestureLibrary:
         self._seen_seq: int | None = None  # the last change (log entry) taken in
         self._schema = SCHEMA_VERSION  # of the open file (_inspect); 1 is upgraded on write
         self._tx_version: int | None = None
+        self._committed = False  # whether the last write transaction committed
+        self._key: tuple[int, int] | None = None  # the file's (device, inode), see _register
         self._crcs: dict[int, int] = {}  # example id -> CRC-32 of the frames this side holds
         #: Seconds the last write waited for its turn and SQLite's write lock.
         self.last_wait = 0.0
@@ -175,7 +221,7 @@ class GestureLibrary:
             raise LibraryError(f"{path} is not a file")
         if not exists and readonly:
             raise LibraryError(f"{path} does not exist")
-        if exists and path.stat().st_size > 0:
+        if exists and path.stat().st_size > 0 and not _opened_here(path):
             cls._check_header(path)
         try:
             if readonly:
@@ -205,6 +251,7 @@ class GestureLibrary:
         except BaseException:
             db.close()
             raise
+        library._key = _register(path)
         return library
 
     @staticmethod
@@ -270,6 +317,15 @@ class GestureLibrary:
 
     def _create_schema(self) -> None:
         with self._transaction() as db:
+            if db.execute("SELECT count(*) FROM sqlite_master").fetchone()[0]:
+                # another process created it between our look and our write lock
+                if db.execute("PRAGMA application_id").fetchone()[0] != APPLICATION_ID:
+                    raise LibraryError(
+                        f"{self.path} became an SQLite database that is not a gesturebot "
+                        "library while it was being created; it was not modified"
+                    )
+                self._schema = db.execute("PRAGMA user_version").fetchone()[0]
+                return
             for statement in _SCHEMA.split(";"):
                 if statement.strip():
                     db.execute(statement)
@@ -309,6 +365,7 @@ class GestureLibrary:
         write lock (``BEGIN IMMEDIATE``), both within ``write_timeout``; committed when the
         body returns, rolled back when it raises. Sets ``_tx_version`` to the file's
         ``data_version`` at the start (what the body sees)."""
+        self._committed = False
         with self._write_lock:
             if self.readonly:
                 raise LibraryError(f"the library {self.path} was opened read-only")
@@ -316,18 +373,23 @@ class GestureLibrary:
             start = time.monotonic()
             deadline = start + self.write_timeout
             with self._turn(deadline):
-                self._begin_immediate(db, deadline)
-                self.last_wait = time.monotonic() - start
                 try:
+                    # SQLite's busy wait (for the lock, and at COMMIT for readers to finish)
+                    # gets what is left of write_timeout, not write_timeout again
+                    self._begin_immediate(db, deadline)
+                    self.last_wait = time.monotonic() - start
                     self._tx_version = self._data_version(db)
                     if self._schema < SCHEMA_VERSION:
                         self._upgrade(db)
                     yield db
                     db.execute("COMMIT")
+                    self._committed = True
                     self._schema = SCHEMA_VERSION
                 except sqlite3.Error as exc:
                     if db.in_transaction:
                         db.execute("ROLLBACK")
+                    if isinstance(exc, sqlite3.OperationalError) and _is_busy(exc):
+                        raise self._locked(f"SQLite: {exc}") from None
                     raise LibraryError(
                         f"cannot write {self.path}: {exc}; nothing was changed"
                     ) from None
@@ -335,6 +397,9 @@ class GestureLibrary:
                     if db.in_transaction:
                         db.execute("ROLLBACK")
                     raise
+                finally:
+                    with suppress(sqlite3.Error):
+                        db.execute(f"PRAGMA busy_timeout = {int(self.write_timeout * 1000)}")
 
     @staticmethod
     def _upgrade(db: sqlite3.Connection) -> None:
@@ -390,26 +455,22 @@ class GestureLibrary:
             ) from None
 
     def _begin_immediate(self, db: sqlite3.Connection, deadline: float) -> None:
-        """SQLite's write lock, waiting at most until ``deadline`` (SQLite's busy wait)."""
+        """SQLite's write lock, waiting at most until ``deadline`` (SQLite's busy wait,
+        which stays set to what is left until the transaction ends)."""
         left_ms = max(1, int((deadline - time.monotonic()) * 1000))
-        try:
-            db.execute(f"PRAGMA busy_timeout = {left_ms}")
-            try:
-                db.execute("BEGIN IMMEDIATE")
-            finally:
-                db.execute(f"PRAGMA busy_timeout = {int(self.write_timeout * 1000)}")
-        except sqlite3.OperationalError as exc:
-            if "locked" in str(exc) or "busy" in str(exc):
-                raise self._locked(f"SQLite: {exc}") from None
-            raise LibraryError(f"cannot write {self.path}: {exc}; nothing was changed") from None
-        except sqlite3.Error as exc:
-            raise LibraryError(f"cannot write {self.path}: {exc}; nothing was changed") from None
+        db.execute(f"PRAGMA busy_timeout = {left_ms}")
+        db.execute("BEGIN IMMEDIATE")
 
     def _locked(self, detail: str) -> LibraryLockedError:
         return LibraryLockedError(
             f"cannot write {self.path}: the library is locked by another process (waited "
             f"write_timeout = {self.write_timeout:g} s; {detail}); nothing was changed"
         )
+
+    def _unsync(self) -> None:
+        """Forget where the bound recogniser stands: its next refresh or write reads the
+        whole table (after a change committed but not taken into memory)."""
+        self._seen_version = self._seen_seq = None
 
     @staticmethod
     def _data_version(db: sqlite3.Connection) -> int:
@@ -421,6 +482,8 @@ class GestureLibrary:
         if self._db is not None:
             self._db.close()
             self._db = None
+            _unregister(self._key)
+            self._key = None
         if isinstance(self._queue, writers.WriterQueue):
             self._queue.close()
         self._queue = None
@@ -618,15 +681,21 @@ class GestureLibrary:
         recogniser's own change undone — the recogniser keeps what it took in, which is
         what the file holds.
         """
-        with self._transaction() as db:
-            if self._tx_version != self._seen_version:
-                self._take_in(db, recognizer)
-            self._seen_version = self._tx_version  # our own commit does not change it
-            yield LibraryWrite(self, db)
-            seq = self._last_change(db)  # the log exists: the transaction upgraded the file
-            if seq is not None and seq > CHANGES_KEPT:
-                db.execute("DELETE FROM changes WHERE seq <= ?", (seq - CHANGES_KEPT,))
-            self._seen_seq = seq
+        seq: int | None = None
+        try:
+            with self._transaction() as db:
+                if self._tx_version != self._seen_version:
+                    self._take_in(db, recognizer)
+                self._seen_version = self._tx_version  # our own commit does not change it
+                yield LibraryWrite(self, db)
+                seq = self._last_change(db)  # the log exists: the transaction upgraded it
+                if seq is not None and seq > CHANGES_KEPT:
+                    db.execute("DELETE FROM changes WHERE seq <= ?", (seq - CHANGES_KEPT,))
+        except BaseException:
+            if self._committed:  # committed, then interrupted (releasing the turn, say):
+                self._unsync()  # the caller will not change its memory; read it all back
+            raise
+        self._seen_seq = seq  # only now: a commit that failed logged nothing
 
     def refresh(self, recognizer: Recognizer) -> bool:
         """Bring the bound ``recognizer`` up to date with what other processes committed;
@@ -639,7 +708,7 @@ class GestureLibrary:
             try:
                 version = self._data_version(db)
             except sqlite3.OperationalError as exc:
-                if "locked" in str(exc) or "busy" in str(exc):
+                if _is_busy(exc):
                     raise LibraryLockedError(
                         f"{self.path} cannot be read: it is locked by another process ({exc})"
                     ) from None
@@ -757,6 +826,8 @@ class GestureLibrary:
             if whole:
                 return None, last
             touched.add(example)
+        if not touched:  # the file changed (data_version) but not through the log: a writer
+            return None, last  # that does not keep it (the sqlite3 shell, say): read it all
         return touched, last
 
     @staticmethod

@@ -466,7 +466,7 @@ class Recognizer:
         the sequence is malformed (see :meth:`classify`). Nothing is stored on error.
         """
         label = _check_label(label)
-        self._check_sequence(sequence, "the demonstration")  # before waiting for a turn
+        self._check_sequence(sequence, "the demonstration", early=True)  # before a turn
         with self._writing() as tx:  # a bound recogniser is now up to date with the file
             seq = self._check_sequence(sequence, "the demonstration")
             if label in self._memory:
@@ -476,10 +476,11 @@ class Recognizer:
             example = Example(self._next_id, label, seq, "demonstration", float(self._clock()))
             if tx is not None:
                 tx.teach(example, position=len(self._memory), next_id=self._next_id + 1)
-        self._memory[label] = [example]
-        self._thresholds[example.id] = self.threshold_of(example)
-        self._store_add(example)
-        self._next_id += 1
+        with self._applying():
+            self._memory[label] = [example]
+            self._thresholds[example.id] = self.threshold_of(example)
+            self._store_add(example)
+            self._next_id += 1
         return example
 
     def forget(self, label: str) -> Gesture:
@@ -491,11 +492,12 @@ class Recognizer:
             gesture = self.gesture(label)
             if tx is not None:
                 tx.forget(label)
-        self._store = None
-        self._version += 1
-        for example in self._memory.pop(label):
-            self._thresholds.pop(example.id, None)
-        self._set_aside = {k: v for k, v in self._set_aside.items() if v.label != label}
+        with self._applying():
+            self._store = None
+            self._version += 1
+            for example in self._memory.pop(label):
+                self._thresholds.pop(example.id, None)
+            self._set_aside = {k: v for k, v in self._set_aside.items() if v.label != label}
         return gesture
 
     def undo_last_learned(self) -> Example | None:
@@ -513,16 +515,17 @@ class Recognizer:
             restored = self._set_aside.get(last.id)
             if tx is not None:
                 tx.undo(last.id, None if restored is None else restored.id)
-        examples = self._memory[last.label]
-        examples.remove(last)
-        self._store_remove(last)
-        self._thresholds.pop(last.id, None)
-        self._set_aside.pop(last.id, None)
-        if restored is not None:
-            examples.append(restored)
-            examples.sort(key=lambda e: e.id)
-            self._thresholds[restored.id] = self.threshold_of(restored)
-            self._store_add(restored)
+        with self._applying():
+            examples = self._memory[last.label]
+            examples.remove(last)
+            self._store_remove(last)
+            self._thresholds.pop(last.id, None)
+            self._set_aside.pop(last.id, None)
+            if restored is not None:
+                examples.append(restored)
+                examples.sort(key=lambda e: e.id)
+                self._thresholds[restored.id] = self.threshold_of(restored)
+                self._store_add(restored)
         return last
 
     # ------------------------------------------------------------------ decisions
@@ -743,7 +746,7 @@ class Recognizer:
         unchanged. If another process forgot the recognised gesture between the decision
         and the write, the decision stands and nothing is learned.
         """
-        seq = self._check_sequence(sequence, "the input")
+        seq = self._check_sequence(sequence, "the input", early=True)
         result = self.classify(seq)
         if not (learn and result.accepted and result.label is not None):
             return result
@@ -759,7 +762,7 @@ class Recognizer:
         None when nothing is kept (``max_examples == 1``). Unknown labels raise KeyError."""
         if self._library is None and label not in self._memory:  # bound: after the update
             raise KeyError(f"unknown gesture {label!r}; known: {', '.join(self._memory)}")
-        seq = self._check_sequence(sequence, "the input")
+        seq = self._check_sequence(sequence, "the input", early=True)
         return self._learn(label, seq, float(cost))
 
     def _learn(self, label: str, seq: np.ndarray, cost: float, missing_ok: bool = False):
@@ -787,18 +790,19 @@ class Recognizer:
                     expired=[self._set_aside[k].id for k in expired],
                     keep=self._max_history != 0,
                 )
-        for k in expired:
-            del self._set_aside[k]
-        if set_aside is not None:
-            examples.remove(set_aside)
-            self._store_remove(set_aside)
-            self._thresholds.pop(set_aside.id, None)
-            if self._max_history != 0:
-                self._set_aside[new.id] = set_aside
-        examples.append(new)
-        self._thresholds[new.id] = self.threshold_of(new)
-        self._store_add(new)
-        self._next_id += 1
+        with self._applying():
+            for k in expired:
+                del self._set_aside[k]
+            if set_aside is not None:
+                examples.remove(set_aside)
+                self._store_remove(set_aside)
+                self._thresholds.pop(set_aside.id, None)
+                if self._max_history != 0:
+                    self._set_aside[new.id] = set_aside
+            examples.append(new)
+            self._thresholds[new.id] = self.threshold_of(new)
+            self._store_add(new)
+            self._next_id += 1
         return ExampleRef(label, new.id, examples.index(new))
 
     def _expired_history(self, label: str, adding: bool) -> list[int]:
@@ -910,6 +914,21 @@ class Recognizer:
         with self._library.write(self) as tx:
             yield tx
 
+    @contextmanager
+    def _applying(self) -> Iterator[None]:
+        """The memory side of a change the bound library has committed. Should it fail
+        midway (it has no reason to: MemoryError, say), memory is emptied and the library
+        told, so that the next refresh or change reads the whole file back."""
+        try:
+            yield
+        except BaseException:
+            if self._library is not None:
+                self._memory, self._set_aside, self._thresholds = {}, {}, {}
+                self._store = None
+                self._version += 1
+                self._library._unsync()
+            raise
+
     def _held(self) -> dict[int, Example]:
         """Every example in memory, active or set aside, by id (for the library)."""
         held = {e.id: e for examples in self._memory.values() for e in examples}
@@ -968,13 +987,16 @@ class Recognizer:
             known = ", ".join(repr(k) for k in self._memory) or "none"
             raise KeyError(f"unknown gesture {label!r} (known: {known})") from None
 
-    def _check_sequence(self, sequence: object, name: str) -> np.ndarray:
+    def _check_sequence(self, sequence: object, name: str, *, early: bool = False) -> np.ndarray:
+        """``sequence`` as a checked (N, D) array. ``early``: a check before a bound
+        recogniser has taken in the file, so D is not held against the gestures it holds
+        (another process may have changed them); the check after it does."""
         return as_sequence(
             sequence,
             name,
             min_frames=self._min_frames,
             max_frames=self._max_frames,
-            dims=self.dims,
+            dims=None if early and self._library is not None else self.dims,
             max_abs=MAX_ABS_VALUE,
         )
 

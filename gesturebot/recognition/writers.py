@@ -37,6 +37,7 @@ import fcntl
 import os
 import struct
 import time
+import weakref
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -75,19 +76,36 @@ class WriterQueue:
 
     def __init__(self, library: Path) -> None:
         self.path = queue_path(library)
-        created = not self.path.exists()
-        self._fd: int | None = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
-        if created:  # as the library's own (another owner's file keeps what it has)
-            with contextlib.suppress(OSError):
-                os.fchmod(self._fd, library.stat().st_mode & 0o666)
+        self._library = library
+        self._fd: int | None = None
+        self._forked = False
+        self._open()
         #: The ticket of the last turn taken (for tests and diagnostics).
         self.last_ticket: int | None = None
+        _OPEN.add(self)
+
+    def _open(self) -> None:
+        created = not self.path.exists()
+        self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        self._forked = False
+        if created:  # as the library's own (another owner's file keeps what it has)
+            with contextlib.suppress(OSError):
+                os.fchmod(self._fd, self._library.stat().st_mode & 0o666)
 
     def close(self) -> None:
         """Close the queue file (the kernel drops any lock this object held)."""
         if self._fd is not None:
             os.close(self._fd)
             self._fd = None
+        self._forked = False
+
+    def _close_in_child(self) -> None:
+        # a forked child shares the parent's open file, and so its locks: were it to keep
+        # them, a parent killed while holding a turn would block every writer for as long
+        # as the child lives. The child lets go of the file and opens its own when it writes
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd, self._forked = None, True
 
     # ------------------------------------------------------------------ locks
     def _lock(self, kind: int, start: int, length: int, *, wait: bool = False) -> bool:
@@ -111,14 +129,16 @@ class WriterQueue:
     @contextmanager
     def _counters(self, deadline: float) -> Iterator[list[int]]:
         """The two counters under their lock (held for microseconds: no fairness needed);
-        what the body leaves in the list is written back."""
-        pause = POLL_FIRST / 4
-        while not self._lock(fcntl.F_WRLCK, 0, _COUNTERS.size):
-            if time.monotonic() > deadline:
-                raise QueueTimeoutError("the writers' queue stayed locked")
-            time.sleep(pause)
-            pause = min(2 * pause, POLL_LAST)
+        what the body leaves in the list is written back. The lock is dropped whatever
+        happens, an interrupt while waiting for it included (dropping a lock not held is
+        a no-op)."""
         try:
+            pause = POLL_FIRST / 4
+            while not self._lock(fcntl.F_WRLCK, 0, _COUNTERS.size):
+                if time.monotonic() > deadline:
+                    raise QueueTimeoutError("the writers' queue stayed locked")
+                time.sleep(pause)
+                pause = min(2 * pause, POLL_LAST)
             raw = os.pread(self._fd, _COUNTERS.size, 0)
             values = list(_COUNTERS.unpack(raw)) if len(raw) == _COUNTERS.size else [0, 0]
             if values[1] > values[0]:  # damaged: nobody can be served past the last ticket
@@ -137,15 +157,23 @@ class WriterQueue:
         :class:`QueueTimeoutError` if the turn has not come by ``deadline`` (a
         ``time.monotonic()`` value); the ticket is then given up and later skipped."""
         if self._fd is None:
-            raise ValueError(f"the writers' queue {self.path} is closed")
+            if not self._forked:
+                raise ValueError(f"the writers' queue {self.path} is closed")
+            self._open()  # closed in a forked child: this process's own file now
         start = time.monotonic()
-        with self._counters(deadline) as c:
-            ticket = c[0]
-            # a ticket whose byte is still locked is held by a live writer: only possible
-            # if the counters were reset under it (the file replaced); take the next free
-            while not self._lock(fcntl.F_WRLCK, _BASE + ticket, 1):
-                ticket += 1
-            c[0] = ticket + 1
+        ticket = None
+        try:
+            with self._counters(deadline) as c:
+                ticket = c[0]
+                # a ticket whose byte is still locked is held by a live writer: only
+                # possible if the counters were reset under it; take the next free one
+                while not self._lock(fcntl.F_WRLCK, _BASE + ticket, 1):
+                    ticket += 1
+                c[0] = ticket + 1
+        except BaseException:  # an interrupt while taking it: the ticket is not kept
+            if ticket is not None:
+                self._lock(fcntl.F_UNLCK, _BASE + ticket, 1)
+            raise
         self.last_ticket = ticket
         served = False
         try:
@@ -173,4 +201,19 @@ class WriterQueue:
                         c[1] = ticket + 1
                     self._lock(fcntl.F_UNLCK, _BASE + ticket, 1)
             except QueueTimeoutError:
+                pass
+            finally:  # whatever happened (an interrupt too), the ticket is given up
                 self._lock(fcntl.F_UNLCK, _BASE + ticket, 1)
+
+
+#: Queues open in this process (closed in a forked child, see _close_in_child).
+_OPEN: weakref.WeakSet[WriterQueue] = weakref.WeakSet()
+
+
+def _after_fork_in_child() -> None:
+    for queue in list(_OPEN):
+        queue._close_in_child()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_after_fork_in_child)
