@@ -493,6 +493,16 @@ def test_a_recogniser_behind_another_that_changed_the_features_width_catches_up_
             two.learn("four", _walk(3, d=6))
 
 
+def test_options_not_stored_with_the_memory_hold_for_an_existing_library(tmp_path):
+    path = tmp_path / "m.db"
+    with Recognizer.open(path) as rec:
+        rec.teach("a", _walk(0))
+    with Recognizer.open(path, pruning=True, exact_costs=True, clock=lambda: 5.0) as rec:
+        assert (rec._pruning, rec._exact_costs) == (True, True)
+        assert rec.learn("a", _walk(1)) is not None
+        assert rec.examples("a")[-1].created == 5.0
+
+
 def test_write_timeout_must_be_a_positive_number(tmp_path):
     for bad in (0, -1, float("nan"), float("inf"), True, "10"):
         with pytest.raises(ValueError, match="write_timeout"):
@@ -530,9 +540,8 @@ def test_any_interleaving_of_changes_leaves_every_recogniser_holding_the_file(
 
 def _interleave(path, ops) -> None:
     # a small cap and history: examples are set aside, restored and expired early
-    recs = [Recognizer.open(path, max_examples=2, max_history=2) for _ in range(3)]
-    for rec in recs:
-        rec._pruning = True  # search the engine's store, which taking in keeps in step
+    # pruning: search the engine's store, which taking in keeps in step
+    recs = [Recognizer.open(path, max_examples=2, max_history=2, pruning=True) for _ in range(3)]
     try:
         for who, op, g, seed in ops:
             rec, label = recs[who], f"g{g}"
@@ -555,8 +564,7 @@ def _interleave(path, ops) -> None:
             truth = file_state(path)
             assert state(rec) == truth  # the one that acted is up to date
             with GestureLibrary.open(path, readonly=True) as lib:
-                loaded = lib.load()
-            loaded._pruning = True
+                loaded = lib.load(pruning=True)
             probe = _walk(seed + 1, n=25)
             want = loaded.classify(probe)
             for other in recs:

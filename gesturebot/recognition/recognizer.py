@@ -858,7 +858,11 @@ class Recognizer:
             # an existing library is read without a write (its folder may be read-only);
             # an empty one is created in one transaction (two processes racing: one wins)
             if readonly or not library.is_empty() or not library._initialise(fresh):
-                recognizer = library.load(clock=fresh._clock)
+                # options that are not stored with the memory (how this process searches
+                # and tells the time) are this process's to choose: pass them on
+                recognizer = library.load(
+                    clock=fresh._clock, exact_costs=fresh._exact_costs, pruning=fresh._pruning
+                )
                 if settings:
                     stored = recognizer.settings()
                     wanted = cls(**merge_settings(stored, settings)).settings()
