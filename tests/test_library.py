@@ -492,3 +492,31 @@ def test_history_cap_is_validated_and_kept_with_the_library(tmp_path):
     rec = Recognizer.open(path)
     assert rec.settings()["max_history"] == 3
     rec.close()
+
+
+_WITHOUT_FCNTL = r"""
+import builtins, pathlib, sys
+import numpy as np
+real = builtins.__import__
+def no_fcntl(name, *args, **kwargs):  # as on Windows
+    if name == "fcntl":
+        raise ImportError("no fcntl here")
+    return real(name, *args, **kwargs)
+builtins.__import__ = no_fcntl
+from gesturebot.recognition import Recognizer, writers
+assert not writers.SUPPORTED
+with Recognizer.open(pathlib.Path(sys.argv[1])) as rec:
+    rec.teach("a", np.cumsum(np.full((20, 6), 0.01), axis=0))
+    rec.learn("a", np.cumsum(np.full((25, 6), 0.02), axis=0))
+    print(rec.library.last_ticket, len(rec.examples("a")))
+"""
+
+
+def test_without_fcntl_the_library_works_without_the_writers_queue(tmp_path):
+    """Where fcntl is missing (Windows) the recogniser still imports and writes: writers
+    wait on SQLite's busy wait alone (docs/recognition.md)."""
+    r = subprocess.run([sys.executable, "-c", _WITHOUT_FCNTL, str(tmp_path / "m.db")],
+                       capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["None", "2"]
+    assert not (tmp_path / "m.db-writers").exists()

@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import contextlib
 import errno
-import fcntl
 import os
 import struct
 import time
@@ -44,8 +43,13 @@ from pathlib import Path
 
 __all__ = ["SUPPORTED", "QueueTimeoutError", "WriterQueue", "queue_path"]
 
+try:
+    import fcntl
+except ImportError:  # Windows: no queue (the library falls back on SQLite's busy wait)
+    fcntl = None  # type: ignore[assignment]
+
 #: True where the queue works (Linux open-file-description locks).
-SUPPORTED = hasattr(fcntl, "F_OFD_SETLK")
+SUPPORTED = fcntl is not None and hasattr(fcntl, "F_OFD_SETLK")
 
 _COUNTERS = struct.Struct("<QQ")  # next ticket, ticket being served
 _FLOCK = struct.Struct("hhqqi4x")  # struct flock: type, whence, start, len, pid
