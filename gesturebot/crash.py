@@ -1,4 +1,5 @@
-"""``gesturebot kill-test``: the gesture library survives being killed at any moment.
+"""``gesturebot kill-test`` and ``gesturebot writers-test``: the gesture library survives
+being killed at any moment, and several processes writing it at once.
 
 A writer process teaches and learns gestures into a library as fast as it can, and after
 each write that *returned* it appends the example's id, label and data CRC to a journal
@@ -122,6 +123,23 @@ def _verify(path: Path, journal: Path) -> tuple[list[str], int]:
     return problems, done
 
 
+def _new_library(path: Path, *others: Path) -> None:
+    """An empty library at ``path`` (what was there and ``others`` removed) that keeps
+    every set-aside example (``max_history=None``), so every journalled write stays
+    checkable."""
+    from .recognition import Recognizer
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    for p in (path, *others):
+        p.unlink(missing_ok=True)
+    Recognizer.open(path, max_history=None).close()
+
+
+def _sayer(out):
+    """print to ``out`` (flushed), or nothing when ``out`` is None."""
+    return (lambda text: print(text, file=out, flush=True)) if out is not None else (lambda t: None)
+
+
 def run_kill_test(folder: str | Path, kills: int = 200, seed: int = 0,
                   max_delay: float = 0.25, out=None) -> dict:  # fmt: skip
     """Kill a writer ``kills`` times (see the module docstring); returns the figures.
@@ -131,18 +149,11 @@ def run_kill_test(folder: str | Path, kills: int = 200, seed: int = 0,
     misses a reported write.
     """
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
     path, journal = folder / "killed.gbl", folder / "journal.jsonl"
-    for p in (path, journal):
-        if p.exists():
-            p.unlink()
+    _new_library(path, journal)
     journal.touch()
-    from .recognition import Recognizer
-
-    # every write must stay checkable: no history cap deleting set-aside examples
-    Recognizer.open(path, max_history=None).close()
     rng = np.random.default_rng(seed)
-    say = (lambda text: print(text, file=out, flush=True)) if out is not None else (lambda t: None)
+    say = _sayer(out)
     start = time.perf_counter()
     done = 0
     for k in range(kills):
@@ -185,19 +196,13 @@ def run_writers_test(folder: str | Path, writers: int = 4, writes: int = 500,
     rise with commits, against tickets). A hung writer is not waited for forever
     (30 minutes: a guard against a deadlock, not a bound on speed).
     """
-    from .recognition import Recognizer
     from .recognition.library import GestureLibrary
 
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
     path = folder / "shared.gbl"
     journals = [folder / f"writer{k}.jsonl" for k in range(1, writers + 1)]
-    for p in (path, *journals):
-        if p.exists():
-            p.unlink()
-    # every journalled write must stay checkable, as in the kill test: no history cap
-    Recognizer.open(path, max_history=None).close()
-    say = (lambda text: print(text, file=out, flush=True)) if out is not None else (lambda t: None)
+    _new_library(path, *journals)
+    say = _sayer(out)
     start = time.perf_counter()
     procs = []
     for k, journal in enumerate(journals, start=1):

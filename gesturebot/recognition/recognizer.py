@@ -1005,20 +1005,7 @@ class Recognizer:
         )
 
     def _restore(self, active: list[Example], set_aside: dict[int, Example], next_id: int) -> None:
-        """Install loaded state (used by :class:`GestureLibrary`): examples in order."""
-        memory: dict[str, list[Example]] = {}
-        for example in active:
-            memory.setdefault(example.label, []).append(example)
-        for label, examples in memory.items():
-            if len(examples) > self._max_examples:
-                raise ValueError(
-                    f"gesture {label!r} holds {len(examples)} examples, more than "
-                    f"max_examples={self._max_examples}"
-                )
-        self._memory = memory
-        self._store = None
-        self._version += 1
-        for example in active:
-            self._thresholds[example.id] = self.threshold_of(example)
-        self._set_aside = dict(set_aside)
-        self._next_id = next_id
+        """Install loaded state (used by :class:`GestureLibrary`): examples in teaching
+        order; the same as taking in a library's state (:meth:`_adopt`)."""
+        order = list(dict.fromkeys(example.label for example in active))
+        self._adopt(order, active, set_aside, next_id)
