@@ -9,16 +9,17 @@ Subcommands:
     Compile the numba kernels into their cache, so later processes start at once.
 ``gesturebot bench``
     The DTW engine against dtaidistance, dtw-python and the plain kernel, on the same
-    inputs (see :mod:`gesturebot.bench`).
+    inputs (see :mod:`gesturebot.experiments.bench`).
 ``gesturebot bench-world``
-    Simulated seconds per wall second of the PyBullet world (:mod:`gesturebot.sim.bench`).
+    Simulated seconds per wall second of the PyBullet world
+    (:mod:`gesturebot.experiments.bench_world`).
 ``gesturebot picture``
     A PNG of the simulated scene and of the robot's depth image with the tracked
     skeletons (:mod:`gesturebot.sim.picture`).
 ``gesturebot users-table``
-    The paper's Table II measured on simulated users (:mod:`gesturebot.sim.table`).
+    The paper's Table II measured on simulated users (:mod:`gesturebot.experiments.users_table`).
 ``gesturebot run SCENARIO``
-    A scenario end to end, with its report (:mod:`gesturebot.sim.report`): the main job.
+    A scenario end to end, with its report (:mod:`gesturebot.experiments.report`): the main job.
 ``gesturebot live --ros``
     The robot's node under ROS 1: openni_tracker's ``/tf`` in, ``Twist`` out
     (:mod:`gesturebot.hardware.ros1`; docs/hardware.md).
@@ -27,12 +28,12 @@ Subcommands:
 ``gesturebot record-take OUT``
     A simulated user teaching and commanding a gesture, as a skeleton recording or a bag.
 ``gesturebot bench-ros``
-    CPU use of the ROS node at 30 Hz (:mod:`gesturebot.hardware.bench`).
+    CPU use of the ROS node at 30 Hz (:mod:`gesturebot.experiments.bench_ros`).
 ``gesturebot kill-test``
-    The gesture library under repeated SIGKILL of its writer (:mod:`gesturebot.crash`).
+    The gesture library under repeated SIGKILL of its writer (:mod:`gesturebot.experiments.crash`).
 ``gesturebot writers-test``
     Several processes writing one library flat out: nothing lost, nobody starves, the
-    longest wait for a turn (:mod:`gesturebot.crash`).
+    longest wait for a turn (:mod:`gesturebot.experiments.crash`).
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ from . import __version__
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from .demo import run_demo
+    from .experiments.demo import run_demo
 
     band = None if args.band < 0 else args.band
     result = run_demo(users=args.users, seed=args.seed, band=band, verbose=not args.quiet)
@@ -72,7 +73,7 @@ def _warmup(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from .bench import main_bench
+    from .experiments.bench import main_bench
 
     if args.queries < 1 or args.band < 0 or args.users < 1:
         raise SystemExit("gesturebot bench: --queries and --users must be ≥ 1, --band ≥ 0")
@@ -241,6 +242,11 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument("--no-watch-user", action="store_true",
                       help="let behaviours finish without seeing the user "
                       "(open floor only)")  # fmt: skip
+    live.add_argument("--watch-turning", action="store_true",
+                      help="watch behaviours that turn away from the user too (the paper's "
+                      "four: they are then stopped when the user leaves the view)")  # fmt: skip
+    live.add_argument("--no-recentre", action="store_true",
+                      help="do not turn back to face the user after a behaviour")  # fmt: skip
     live.add_argument("--max-speed", type=float, help="m/s (default 0.7)")
     live.add_argument("--max-turn-rate", type=float, help="rad/s (default pi)")
     live.add_argument("--behaviours", help="behaviours offered, comma-separated (default all)")
@@ -369,8 +375,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from .scenario import ScenarioError
-    from .sim.sweep import main_sweep
+    from .experiments.scenario import ScenarioError
+    from .experiments.sweep import main_sweep
 
     args.rule = args.rule or ["paper"]
     try:
@@ -382,7 +388,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _soak(args: argparse.Namespace) -> int:
-    from .sim.soak import main_soak
+    from .experiments.soak import main_soak
     from .sim.users import PRESETS
 
     if args.preset not in PRESETS:
@@ -395,7 +401,7 @@ def _soak(args: argparse.Namespace) -> int:
 
 
 def _drift(args: argparse.Namespace) -> int:
-    from .sim.drift import main_drift
+    from .experiments.drift import main_drift
 
     if args.users < 1 or args.executions < 2:
         raise SystemExit("gesturebot drift: --users must be ≥ 1, --executions ≥ 2")
@@ -403,7 +409,7 @@ def _drift(args: argparse.Namespace) -> int:
 
 
 def _kill_test(args: argparse.Namespace) -> int:
-    from .crash import main_kill_test
+    from .experiments.crash import main_kill_test
 
     if args.kills < 1:
         raise SystemExit("gesturebot kill-test: --kills must be ≥ 1")
@@ -420,7 +426,7 @@ def _int_list(text: str) -> list[int]:
 
 
 def _writers_test(args: argparse.Namespace) -> int:
-    from .crash import main_writers_test
+    from .experiments.crash import main_writers_test
 
     if args.writes < 1 or min(args.writers, default=1) < 1:
         raise SystemExit("gesturebot writers-test: --writes and every --writers must be ≥ 1")
@@ -468,7 +474,7 @@ def _record_take(args: argparse.Namespace) -> int:
 
 
 def _bench_ros(args: argparse.Namespace) -> int:
-    from .hardware.bench import main_bench_ros
+    from .experiments.bench_ros import main_bench_ros
 
     return main_bench_ros(args)
 
@@ -490,7 +496,7 @@ def _bench_env(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .sim.report import main_run
+    from .experiments.report import main_run
 
     if args.seed is not None and args.seed < 0:
         raise SystemExit("gesturebot run: --seed must be ≥ 0")
@@ -502,7 +508,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _users_table(args: argparse.Namespace) -> int:
-    from .sim.table import main_users_table
+    from .experiments.users_table import main_users_table
     from .sim.users import PRESETS
 
     if args.preset not in PRESETS:
@@ -514,7 +520,7 @@ def _users_table(args: argparse.Namespace) -> int:
 
 
 def _bench_world(args: argparse.Namespace) -> int:
-    from .sim.bench import main_world_bench
+    from .experiments.bench_world import main_world_bench
 
     if not (args.seconds > 0) or args.repeats < 1 or args.seed < 0:
         raise SystemExit("gesturebot bench-world: --seconds must be > 0, --repeats ≥ 1, "

@@ -11,7 +11,7 @@ import json
 import subprocess
 import sys
 
-from gesturebot.bench import run_bench
+from gesturebot.experiments.bench import run_bench
 
 
 def test_a_small_bench_reports_every_method_and_they_agree_on_the_nearest():

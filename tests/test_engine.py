@@ -12,8 +12,9 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from gesturebot.recognition import Recognizer, band_limits
-from gesturebot.recognition.dtw import _dtw_kernel
-from gesturebot.recognition.engine import EXACT, TemplateStore, _col_limits
+from gesturebot.recognition.dtw import dtw_kernel
+from gesturebot.recognition.engine import EXACT, TemplateStore
+from gesturebot.recognition.kernels import band_columns
 from gesturebot.synthetic import perform, population_memories
 
 
@@ -104,7 +105,7 @@ def test_parallel_and_serial_searches_agree():
             for s in range(int(use.max()) + 1):
                 assert a.best(use, s) == b.best(use, s)
             exact = a.states == EXACT
-            full = np.array([_dtw_kernel(x, q, 10) for q in seqs]) / thresholds
+            full = np.array([dtw_kernel(x, q, 10) for q in seqs]) / thresholds
             assert np.array_equal(a.costs[exact], full[exact])
             assert (a.costs[~exact] <= full[~exact]).all()
 
@@ -119,7 +120,7 @@ def test_band_columns_are_exactly_the_band_rows_transposed():
                 }
                 cells_by_cols = set()
                 for j in range(m):
-                    lo, hi = _col_limits(j, n, m, band)
+                    lo, hi = band_columns(j, n, m, band)
                     cells_by_cols |= {(i, j) for i in range(lo, hi + 1)}
                 assert cells_by_rows == cells_by_cols, (n, m, band)
 
@@ -321,7 +322,7 @@ def test_a_cost_that_underflows_to_zero_still_goes_to_the_right_template():
     seqs = [far, near, far, far, x]
     thresholds = np.array([1.0, 1e300, 1.0, 1.0, 1.0])
     store = TemplateStore(seqs, thresholds, np.zeros(5, dtype=np.int64), band=1)
-    reference = np.array([_dtw_kernel(x, s, 1) for s in seqs]) / thresholds
+    reference = np.array([dtw_kernel(x, s, 1) for s in seqs]) / thresholds
     assert reference[1] == reference[4] == 0.0
     for parallel in (False, True):
         k, j = store.search(x, 1, per_slot=False, parallel=parallel).best(np.zeros(5, int), 0)

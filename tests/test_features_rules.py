@@ -303,7 +303,7 @@ def test_the_calibrated_rule_rejects_what_the_paper_would_guess_or_stretch_to():
 
 
 def test_scenarios_refuse_bad_rule_parameters(tmp_path):
-    from gesturebot.scenario import ScenarioError, load_scenario
+    from gesturebot.experiments.scenario import ScenarioError, load_scenario
 
     path = tmp_path / "s.yaml"
     path.write_text("recognizer:\n  rule: margin\n  rule_params: {ratio: 2.0}\n")

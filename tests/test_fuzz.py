@@ -1,11 +1,11 @@
-"""Bad input never stops the robot's loop: random frame streams through LiveLoop.
+"""Bad input never stops the robot's loop: random frame streams through InteractionLoop.
 
 Hypothesis builds streams from a recorded take and damages them — frozen frames,
 teleporting joints, missing users, out-of-order and repeated stamps, huge and tiny values,
 several users — and drives them through the controller, the pose detectors, the features
-and the recogniser (all inside :class:`~gesturebot.hardware.loop.LiveLoop`). Properties:
+and the recogniser (all inside :class:`~gesturebot.interaction.loop.InteractionLoop`). Properties:
 
-* ``LiveLoop.step`` never raises, and no damage reaches its last-resort guard (no
+* ``InteractionLoop.step`` never raises, and no damage reaches its last-resort guard (no
   ``error`` event: the parts that read frames refuse bad ones themselves);
 * every event is of a known kind, and every refusal (``refused``, ``timeout``,
   ``user_lost``, ``error``, ``behaviour_cancelled``) carries a reason;
@@ -26,15 +26,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gesturebot.hardware.loop import CommandedBase, LiveLoop
+from gesturebot.interaction import CommandedBase, InteractionLoop
+from gesturebot.interaction.controller import EVENT_KINDS
 from gesturebot.recognition import Recognizer
 from gesturebot.sensing.openni import OpenNIAssembler
 from gesturebot.sensing.skeleton import JOINTS, SkeletonFrame
 
 GESTURE = "turn_back_and_forth"
-KINDS = {"teaching_started", "command_started", "recording_started", "recorded", "refused",
-         "labelled", "recognised", "rejected", "behaviour_started", "behaviour_finished",
-         "behaviour_cancelled", "user_lost", "timeout", "error"}  # fmt: skip
+KINDS = set(EVENT_KINDS)
 NEEDS_REASON = {"refused", "timeout", "user_lost", "error", "behaviour_cancelled"}
 
 
@@ -105,7 +104,7 @@ def _drive(frames, ask=lambda options: GESTURE, rate: float = 30.0):
     rec = Recognizer()
     clock = [0.0]
     base = CommandedBase(lambda v, w: None, lambda: clock[0])
-    loop = LiveLoop(rec, base, ask=ask)
+    loop = InteractionLoop(rec, base, ask=ask)
     events = []
     t = min(f.stamp for f in frames) if frames else 0.0
     end = max(f.stamp for f in frames) + 2.0 if frames else 1.0
@@ -125,7 +124,7 @@ def _drive(frames, ask=lambda options: GESTURE, rate: float = 30.0):
             1 for e in new if e.kind == "recognised" and e.learned
         )
         assert grown <= allowed, f"{grown} examples learned from {[e.kind for e in new]}"
-        if loop.behaviour is not None:
+        if loop.busy:  # a behaviour, or the turn back to the user after it
             last_behaviour = t
         # the base stops within a second of its behaviour's end, and never moves without one
         assert not (base.moving and t - last_behaviour > 1.0), "the base was left moving"

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from gesturebot.hardware.loop import CommandedBase, LiveLoop, LoopConfig
+from gesturebot.interaction import CommandedBase, InteractionLoop, LoopConfig
 from gesturebot.interaction.base import DriveLimits
 from gesturebot.recognition import Recognizer
 from gesturebot.sensing.openni import OpenNIAssembler, mirror_name, parse_child
@@ -211,7 +211,7 @@ def test_the_loop_is_taught_then_recognises_and_runs_the_behaviour(take, tmp_pat
     base = CommandedBase(lambda v, w: sent.append((clock.t, v, w)), clock)
     with Recognizer.open(tmp_path / "lib.gbl") as rec:
         asked = []
-        loop = LiveLoop(rec, base, ask=lambda options: asked.append(options) or GESTURE)
+        loop = InteractionLoop(rec, base, ask=lambda options: asked.append(options) or GESTURE)
         events = _play(loop, clock, take)
         kinds = [e.kind for _, e in events]
         assert asked and GESTURE in asked[0]
@@ -225,16 +225,18 @@ def test_the_loop_is_taught_then_recognises_and_runs_the_behaviour(take, tmp_pat
 
 
 def test_the_watchdog_cancels_a_behaviour_whose_user_is_lost(take):
+    """With ``watch_turning`` (the paper's behaviours turn away from the user, so they are
+    watched only when asked), a lost user stops the behaviour within the watchdog time."""
     clock = Clock()
     base = CommandedBase(lambda v, w: None, clock)
-    loop = LiveLoop(Recognizer(), base, ask=lambda options: GESTURE,
-                    config=LoopConfig(watchdog=0.5))  # fmt: skip
+    loop = InteractionLoop(Recognizer(), base, ask=lambda options: GESTURE,
+                    config=LoopConfig(watchdog=0.5, watch_turning=True))  # fmt: skip
     events = _play(loop, clock, take)  # find when the behaviour starts
     started = next(t for t, e in events if e.kind == "behaviour_started")
     clock2 = Clock()
     base2 = CommandedBase(lambda v, w: None, clock2)
-    loop2 = LiveLoop(Recognizer(), base2, ask=lambda options: GESTURE,
-                     config=LoopConfig(watchdog=0.5))  # fmt: skip
+    loop2 = InteractionLoop(Recognizer(), base2, ask=lambda options: GESTURE,
+                     config=LoopConfig(watchdog=0.5, watch_turning=True))  # fmt: skip
     lost_at = started + 1.0
     events = _play(loop2, clock2, take, stop_frames_at=lost_at)
     cancelled = [(t, e) for t, e in events if e.kind == "behaviour_cancelled"]
@@ -249,15 +251,76 @@ def test_the_watchdog_cancels_a_behaviour_whose_user_is_lost(take):
 def test_the_watchdog_can_be_told_to_let_behaviours_finish_unseen(take):
     clock = Clock()
     base = CommandedBase(lambda v, w: None, clock)
-    loop = LiveLoop(Recognizer(), base, ask=lambda options: GESTURE,
+    loop = InteractionLoop(Recognizer(), base, ask=lambda options: GESTURE,
                     config=LoopConfig(watch_user=False))  # fmt: skip
     first = _play(loop, clock, take)
     started = next(t for t, e in first if e.kind == "behaviour_started")
     clock2 = Clock()
-    loop2 = LiveLoop(Recognizer(), CommandedBase(lambda v, w: None, clock2),
+    loop2 = InteractionLoop(Recognizer(), CommandedBase(lambda v, w: None, clock2),
                      ask=lambda options: GESTURE, config=LoopConfig(watch_user=False))  # fmt: skip
-    events = _play(loop2, clock2, take, stop_frames_at=started + 0.5)
-    assert "behaviour_finished" in [e.kind for _, e in events]
+    # the re-centring after the behaviour waits for the user, sees nobody, and gives up
+    wait = LoopConfig().recentre_wait
+    events = _play(loop2, clock2, take, until=take[-1].stamp + wait + 2.0,
+                   stop_frames_at=started + 0.5)  # fmt: skip
+    kinds = [e.kind for _, e in events]
+    assert kinds[-2:] == ["recentred", "behaviour_finished"]
+    assert "nobody seen" in events[-2][1].reason
+    assert not loop2.busy and loop2.recentred == 0
+
+
+def _beside(frames, since, dy):
+    """The frames with everyone moved ``dy`` m to the robot's left from time ``since``."""
+    out = []
+    for f in frames:
+        if f.stamp >= since:
+            f = SkeletonFrame(f.stamp, f.user_id, f.positions + np.array([0.0, dy, 0.0]),
+                              f.confidence)  # fmt: skip
+        out.append(f)
+    return out
+
+
+def _run_to_rest(take, config):
+    clock = Clock()
+    base = CommandedBase(lambda v, w: None, clock)
+    loop = InteractionLoop(Recognizer(), base, ask=lambda options: GESTURE, config=config)
+    events = _play(loop, clock, take)
+    return loop, base, events
+
+
+def test_after_a_behaviour_the_loop_turns_to_face_its_user_then_reports_it_done(take):
+    """Re-centring: the user stepped 0.8 m aside while the robot behaved; once the
+    behaviour is over the loop turns toward them (only then is the behaviour reported
+    finished); without re-centring the robot stays as the behaviour left it."""
+    first = _play(InteractionLoop(Recognizer(), CommandedBase(lambda v, w: None, Clock()),
+                                  ask=lambda options: GESTURE), Clock(), take)  # fmt: skip
+    started = next(t for t, e in first if e.kind == "behaviour_started")
+    moved = _beside(take, started + 1.0, 0.8)
+    on, base_on, events = _run_to_rest(moved, LoopConfig())
+    off, base_off, events_off = _run_to_rest(moved, LoopConfig(recentre=False))
+    kinds = [e.kind for _, e in events]
+    assert kinds.count("recentred") == 1 and "recentred" not in [e.kind for _, e in events_off]
+    k = kinds.index("recentred")
+    assert kinds[k + 1] == "behaviour_finished"
+    recentred = events[k][1]
+    torso = moved[-1].positions[JOINT_INDEX["torso"]]
+    assert recentred.angle == pytest.approx(math.atan2(torso[1], torso[0]), abs=0.02)
+    assert on.recentred == 1 and off.recentred == 0
+    turned = base_on.odometry().theta - base_off.odometry().theta
+    assert turned == pytest.approx(recentred.angle, abs=0.03)  # the turn is the difference
+    # nothing was recorded while the robot turned: the controller was still behaving
+    t_done = events[k + 1][0]
+    assert not [e for t, e in events if started < t < t_done and e.kind == "command_started"]
+
+
+def test_a_dry_run_reports_recognised_commands_done_and_never_moves_the_base(take):
+    clock, sent = Clock(), []
+    base = CommandedBase(lambda v, w: sent.append((v, w)), clock)
+    loop = InteractionLoop(Recognizer(), base, ask=lambda options: GESTURE,
+                           config=LoopConfig(behaviours=False))  # fmt: skip
+    kinds = [e.kind for _, e in _play(loop, clock, take)]
+    k = kinds.index("behaviour_started")
+    assert kinds[k + 1] == "behaviour_finished" and "recentred" not in kinds
+    assert not any(v or w for v, w in sent) and not base.moving
 
 
 def test_a_behaviour_without_odometry_is_cancelled_not_run(take):
@@ -267,7 +330,7 @@ def test_a_behaviour_without_odometry_is_cancelled_not_run(take):
                          odometry_source=lambda: None if not fresh["ok"] else
                          CommandedBase(lambda v, w: None, clock).odometry())  # fmt: skip
     fresh["ok"] = False
-    loop = LiveLoop(Recognizer(), base, ask=lambda options: GESTURE)
+    loop = InteractionLoop(Recognizer(), base, ask=lambda options: GESTURE)
     events = _play(loop, clock, take)
     cancelled = [e for _, e in events if e.kind == "behaviour_cancelled"]
     assert cancelled and cancelled[0].reason == "no odometry from the base"
@@ -281,7 +344,7 @@ def test_faults_become_events_and_the_loop_goes_on(take):
 
     clock = Clock()
     base = CommandedBase(lambda v, w: None, clock)
-    loop = LiveLoop(Broken(), base, ask=lambda options: GESTURE)
+    loop = InteractionLoop(Broken(), base, ask=lambda options: GESTURE)
     events = _play(loop, clock, take)
     errors = [e for _, e in events if e.kind == "error"]
     assert len(errors) == 1 and "OSError: disk full" in errors[0].reason
@@ -297,7 +360,7 @@ def test_faults_become_events_and_the_loop_goes_on(take):
                         lambda: behaviours.Behaviour("bad_behaviour", [Bad()]))  # fmt: skip
     try:
         clock2 = Clock()
-        loop2 = LiveLoop(Recognizer(), CommandedBase(lambda v, w: None, clock2),
+        loop2 = InteractionLoop(Recognizer(), CommandedBase(lambda v, w: None, clock2),
                          ask=lambda options: "bad_behaviour")  # fmt: skip
         events = _play(loop2, clock2, take)
         cancelled = [e for _, e in events if e.kind == "behaviour_cancelled"]
@@ -309,7 +372,7 @@ def test_faults_become_events_and_the_loop_goes_on(take):
 def test_shutdown_during_a_behaviour_halts_the_base(take):
     clock, sent = Clock(), []
     base = CommandedBase(lambda v, w: sent.append((v, w)), clock)
-    loop = LiveLoop(Recognizer(), base, ask=lambda options: GESTURE)
+    loop = InteractionLoop(Recognizer(), base, ask=lambda options: GESTURE)
     events = []
     for f in take:
         clock.t = f.stamp
@@ -365,7 +428,7 @@ def test_replay_from_a_library_reads_it_and_never_writes_it(take, tmp_path):
     lib = tmp_path / "lib.gbl"
     with Recognizer.open(lib) as rec:
         clock = Clock()
-        loop = LiveLoop(rec, CommandedBase(lambda v, w: None, clock),
+        loop = InteractionLoop(rec, CommandedBase(lambda v, w: None, clock),
                         ask=lambda options: GESTURE)  # fmt: skip
         _play(loop, clock, take)
     before = lib.read_bytes()
@@ -408,11 +471,11 @@ def test_without_ros_the_node_explains_what_to_install(monkeypatch, capsys):
     assert "./run ros-setup" in capsys.readouterr().err
 
 
-def test_hardware_loop_needs_numpy_only():
+def test_the_robots_loop_needs_numpy_only():
     import subprocess
     import sys
 
-    code = ("import sys, gesturebot.hardware.loop, gesturebot.sensing.openni; "
+    code = ("import sys, gesturebot.interaction.loop, gesturebot.sensing.openni; "
             "bad = [m for m in ('rospy', 'pybullet', 'numba', 'rosbags') "
             "if m in sys.modules]; print(bad); sys.exit(bool(bad))")  # fmt: skip
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
@@ -423,9 +486,9 @@ def test_hardware_loop_needs_numpy_only():
 
 
 def _tf_bytes(transforms):
-    from gesturebot.sensing.rosbag import _typestore
+    from gesturebot.sensing.rosbag import typestore
 
-    store = _typestore("ros1")
+    store = typestore("ros1")
     T = store.types
     msg = T["tf2_msgs/msg/TFMessage"](transforms=[
         T["geometry_msgs/msg/TransformStamped"](
@@ -496,7 +559,7 @@ def test_record_take_writes_a_recording_and_a_bag_that_replay(tmp_path, capsys):
 def test_a_tracker_whose_clock_is_skewed_against_the_robots_works_the_same(take, skew):
     """The frames carry the tracker's stamps; the loop runs on the robot's clock."""
     clock = Clock()
-    loop = LiveLoop(Recognizer(), CommandedBase(lambda v, w: None, clock),
+    loop = InteractionLoop(Recognizer(), CommandedBase(lambda v, w: None, clock),
                     ask=lambda options: GESTURE)  # fmt: skip
     shifted = [SkeletonFrame(f.stamp + skew, f.user_id, f.positions, f.confidence) for f in take]
     events, i, t = [], 0, take[0].stamp
@@ -516,12 +579,12 @@ def test_a_tracker_whose_clock_is_skewed_against_the_robots_works_the_same(take,
 
 def test_a_longer_watchdog_is_honoured(take):
     clock = Clock()
-    config = LoopConfig(watchdog=2.0)
-    loop = LiveLoop(Recognizer(), CommandedBase(lambda v, w: None, clock),
+    config = LoopConfig(watchdog=2.0, watch_turning=True)
+    loop = InteractionLoop(Recognizer(), CommandedBase(lambda v, w: None, clock),
                     ask=lambda options: GESTURE, config=config)  # fmt: skip
     started = next(t for t, e in _play(loop, clock, take) if e.kind == "behaviour_started")
     clock2 = Clock()
-    loop2 = LiveLoop(Recognizer(), CommandedBase(lambda v, w: None, clock2),
+    loop2 = InteractionLoop(Recognizer(), CommandedBase(lambda v, w: None, clock2),
                      ask=lambda options: GESTURE, config=config)  # fmt: skip
     events = _play(loop2, clock2, take, stop_frames_at=started + 1.0)
     ((t, e),) = [(t, e) for t, e in events if e.kind == "behaviour_cancelled"]
@@ -534,7 +597,7 @@ def test_a_failing_event_listener_does_not_stop_the_loop(take):
     def listener(e):
         raise OSError("disk full")
 
-    loop = LiveLoop(Recognizer(), CommandedBase(lambda v, w: None, clock),
+    loop = InteractionLoop(Recognizer(), CommandedBase(lambda v, w: None, clock),
                     ask=lambda options: GESTURE, on_event=listener)  # fmt: skip
     kinds = [e.kind for _, e in _play(loop, clock, take)]
     assert "behaviour_finished" in kinds
@@ -546,9 +609,9 @@ def test_recorded_answers_keep_their_order_when_a_question_was_declined(tmp_path
     from rosbags.rosbag1 import Writer
 
     from gesturebot.hardware.replay import recorded_answers
-    from gesturebot.sensing.rosbag import _typestore
+    from gesturebot.sensing.rosbag import typestore
 
-    store = _typestore("ros1")
+    store = typestore("ros1")
     String = store.types["std_msgs/msg/String"]
     events = [{"kind": "labelled", "label": "wave"},
               {"kind": "refused", "reason": "no behaviour chosen"},
@@ -582,7 +645,7 @@ def _behave_with(take, behaviour, place):
     add a second person wherever ``place(odometry)`` says (None: nobody)."""
     clock = Clock()
     base = CommandedBase(lambda v, w: None, clock)
-    loop = LiveLoop(Recognizer(), base, ask=lambda options: behaviour)
+    loop = InteractionLoop(Recognizer(), base, ask=lambda options: behaviour)
     events, i, t = [], 0, take[0].stamp
     while t <= take[-1].stamp:
         clock.t = t
@@ -619,3 +682,53 @@ def test_people_out_of_the_way_do_not_stop_a_behaviour(take):
     events, _ = _behave_with(take, "move_right", lambda odom: (1.5, 1.2))
     kinds = [e.kind for e in events]
     assert "behaviour_finished" in kinds and "behaviour_cancelled" not in kinds
+
+
+def test_by_default_only_behaviours_that_keep_their_user_in_view_are_watched(take):
+    """The paper's behaviours turn the camera away from the user, so the default watchdog
+    lets them run unseen; a behaviour that keeps its user in view (``turns_away`` False,
+    the default for registered ones) is stopped when they are lost."""
+    from gesturebot.interaction import behaviours
+
+    started = next(t for t, e in _play(
+        InteractionLoop(Recognizer(), CommandedBase(lambda v, w: None, Clock()),
+                        ask=lambda options: GESTURE), Clock(), take)
+        if e.kind == "behaviour_started")  # fmt: skip
+    behaviours.register("back_off", lambda: behaviours.Behaviour(
+        "back_off", [behaviours.Drive(-1.0, max_speed=0.2)]))  # fmt: skip
+    try:
+        outcome = {}
+        for answer in (GESTURE, "back_off"):
+            clock = Clock()
+            base = CommandedBase(lambda v, w: None, clock)
+            loop = InteractionLoop(Recognizer(), base, ask=lambda options, a=answer: a,
+                                   behaviours=[GESTURE, "back_off"])  # fmt: skip
+            events = _play(loop, clock, take, until=take[-1].stamp + 10.0,
+                           stop_frames_at=started + 0.3)  # fmt: skip
+            ends = [e for _, e in events if e.kind.startswith("behaviour_") and e.label == answer]
+            outcome[answer] = [(e.kind, e.reason) for e in ends]
+            assert not base.moving
+    finally:
+        del behaviours.BEHAVIOURS["back_off"]
+    assert [k for k, _ in outcome[GESTURE]] == ["behaviour_started", "behaviour_finished"]
+    assert [k for k, _ in outcome["back_off"]] == ["behaviour_started", "behaviour_cancelled"]
+    assert "no skeleton" in outcome["back_off"][1][1]
+
+
+def test_an_operator_can_start_a_behaviour_and_it_runs_under_the_same_guards():
+    clock = Clock()
+    base = CommandedBase(lambda v, w: None, clock)
+    loop = InteractionLoop(Recognizer(), base, ask=lambda options: None,
+                           config=LoopConfig(recentre=False))  # fmt: skip
+    loop.begin(0.0, "turn_back_and_forth")
+    with pytest.raises(RuntimeError, match="running"):
+        loop.begin(0.0, "move_left")
+    with pytest.raises(KeyError, match="unknown behaviour"):
+        InteractionLoop(Recognizer(), base, ask=lambda options: None).begin(0.0, "fly")
+    t = 0.0
+    while loop.busy and t < 30.0:
+        t += 1 / 30
+        clock.t = t
+        loop.step(t, [_skeleton(stamp=t)])  # someone in view, far off the path
+    assert not loop.busy and not base.moving
+    assert abs(base.odometry().theta) < math.radians(3)  # +45°, −90°, +45°: back where it was

@@ -10,17 +10,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gesturebot.experiments.report import report_dict
+from gesturebot.experiments.scenario import ScenarioError, load_scenario
+from gesturebot.experiments.study import run_study
 from gesturebot.interaction import DriveLimits
 from gesturebot.interaction.behaviours import BEHAVIOURS, Behaviour, Turn, make, register
 from gesturebot.interaction.controller import ControllerConfig, InteractionController, _Track
 from gesturebot.interaction.poses import detect_pose
 from gesturebot.recognition import Recognizer
-from gesturebot.scenario import ScenarioError, load_scenario
 from gesturebot.sensing import SkeletonFrame
 from gesturebot.sim import TrackerConfig, World
 from gesturebot.sim.gestures import POSES
-from gesturebot.sim.report import report_dict
-from gesturebot.sim.study import run_study
 from gesturebot.sim.users import SimUser
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -409,7 +409,7 @@ def test_a_demonstration_the_robot_did_not_take_is_made_again(tmp_path, monkeypa
     """The simulated person does not answer the robot's question the first time (the
     demonstration is refused): with ``teach_attempts`` 2 they demonstrate again and the
     gesture is taught; with 1 it stays untaught and its command is a false negative."""
-    from gesturebot.sim import study
+    from gesturebot.experiments import study
 
     act = study._Session.act
     asked = []
@@ -464,7 +464,7 @@ def test_a_simulated_user_answers_with_the_behaviour_of_the_gesture():
 
 
 def test_the_scenario_guide_lists_every_key():
-    from gesturebot.scenario import SCHEMA
+    from gesturebot.experiments.scenario import SCHEMA
 
     text = (ROOT / "docs" / "scenarios.md").read_text()
     for section, keys in SCHEMA.items():
@@ -508,17 +508,17 @@ def test_a_one_frame_recording_is_refused_not_raised(skeletons):
 
 @pytest.mark.parametrize("in_the_way", [True, False])
 def test_a_simulated_behaviour_stops_for_a_person_in_its_path(in_the_way):
-    """The study's behaviours run under the robot's path guard (``path_blocked``): a
-    forward drive stops short of a person standing 1.7 m ahead; with the person beside the
-    path it drives its full metre.
+    """The study's behaviours run in the robot's loop, under its path guard
+    (``path_blocked``): a forward drive stops short of a person standing 1.7 m ahead; with
+    the person beside the path it drives its full metre.
 
     The person is injected into the tracker's output (a frame whose torso stays put in the
     world as the robot drives): the simulated tracker, like a Kinect, cannot see a whole
     adult closer than about 1.5 m, and reports the last skeleton of someone who left the
     view, so a real humanoid that close would not be seen (docs/reliability.md).
     """
+    from gesturebot.experiments.study import _Session
     from gesturebot.interaction.behaviours import BEHAVIOURS, Drive
-    from gesturebot.sim.study import _Session
 
     sc = load_scenario(ROOT / "scenarios" / "paper_study.yaml")
     register("test_forward", lambda: Behaviour("test_forward", [Drive(1.0)]))
@@ -535,7 +535,10 @@ def test_a_simulated_behaviour_stops_for_a_person_in_its_path(in_the_way):
                 return [*real_poll(), SkeletonFrame(session.world.time, 99, pos, frame.confidence)]
 
             session.tracker.poll = poll
-            session._behave("test_forward")
+            session.loop.begin(session.world.time, "test_forward")
+            while session.loop.busy and session.world.time < 60.0:
+                session._step(0.1)
+            assert not session.loop.busy
             x = session.robot.odometry().x
             if in_the_way:
                 assert session.path_stops == 1
@@ -563,7 +566,7 @@ def test_scenario_keys_can_be_overridden_one_by_one_and_are_validated(tmp_path):
 
 
 def test_a_swaying_robot_turns_its_heading_within_the_scenario_s_bounds():
-    from gesturebot.sim.study import _Session
+    from gesturebot.experiments.study import _Session
 
     sc = load_scenario(ROOT / "scenarios" / "moving_robot.yaml")
     session = _Session(sc, SimUser(), 0, None)
@@ -580,8 +583,8 @@ def test_a_swaying_robot_turns_its_heading_within_the_scenario_s_bounds():
 
 
 def test_the_robot_s_loop_records_the_features_its_library_was_built_with():
-    from gesturebot.hardware.loop import CommandedBase, LiveLoop
+    from gesturebot.interaction import CommandedBase, InteractionLoop
 
     rec = Recognizer(features="body_velocity")
-    loop = LiveLoop(rec, CommandedBase(lambda v, w: None, lambda: 0.0), ask=lambda o: None)
+    loop = InteractionLoop(rec, CommandedBase(lambda v, w: None, lambda: 0.0), ask=lambda o: None)
     assert loop.controller.config.features == "body_velocity"

@@ -97,12 +97,13 @@ CACHE_PROBE = """
 import json, numpy as np
 from gesturebot.recognition import Recognizer, dtw_distance
 from gesturebot.recognition import engine
-from gesturebot.recognition.dtw import _dtw_kernel
+from gesturebot.recognition.dtw import dtw_kernel
+from gesturebot.recognition.kernels import search_one
 dtw_distance(np.zeros((5, 3)), np.ones((7, 3)), 2)
 rec = Recognizer(pruning=True)
 rec.teach("a", np.cumsum(np.ones((20, 6)), axis=0) * 0.01)
 rec.classify(np.cumsum(np.ones((25, 6)), axis=0) * 0.01)
-kernels = [_dtw_kernel, engine._search_one]
+kernels = [dtw_kernel, search_one]
 print(json.dumps({"hits": sum(sum(k.stats.cache_hits.values()) for k in kernels),
                   "misses": sum(sum(k.stats.cache_misses.values()) for k in kernels)}))
 """
@@ -203,6 +204,7 @@ def test_sensing_and_interaction_need_only_numpy(package):
                     "poses",
                     "controller",
                     "behaviours",
+                    "loop",
                     "sensing",
                 }
                 continue

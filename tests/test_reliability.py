@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gesturebot.crash import _verify, run_kill_test, run_writers_test
+from gesturebot.experiments.crash import _verify, run_kill_test, run_writers_test
 from gesturebot.recognition import Recognizer
 from gesturebot.recognition.library import GestureLibrary
 
@@ -182,8 +182,8 @@ def test_processes_writing_one_library_flat_out_all_get_through_in_turn(
 def test_the_writers_test_command_reports_each_writer_and_fails_on_a_lost_write(
     capsys, monkeypatch
 ):
-    from gesturebot import crash
     from gesturebot.cli import main
+    from gesturebot.experiments import crash
 
     assert main(["writers-test", "--writers", "2", "--writes", "10", "--take-in", "8"]) == 0
     out = capsys.readouterr().out
@@ -206,7 +206,7 @@ def test_reads_see_one_state_of_the_file_while_another_process_writes(tmp_path):
     path, journal = tmp_path / "lib.gbl", tmp_path / "j.jsonl"
     _library_with_a(path)
     journal.touch()
-    cmd = [sys.executable, "-m", "gesturebot.crash", str(path), str(journal), "3"]
+    cmd = [sys.executable, "-m", "gesturebot.experiments.crash", str(path), str(journal), "3"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert "ready" in proc.stdout.readline(), proc.stderr.read()
@@ -228,7 +228,7 @@ def test_reads_see_one_state_of_the_file_while_another_process_writes(tmp_path):
 
 def test_the_drift_experiment_runs_both_ways_on_the_same_takes():
     """Small: 2 users. The guard learns fewer look-alikes; the rates are well-formed."""
-    from gesturebot.sim.drift import LOOKALIKES, run_drift
+    from gesturebot.experiments.drift import LOOKALIKES, run_drift
 
     assert set(LOOKALIKES) == {"small_circle", "high_move_right", "swipe_left"}
     r = run_drift(users=2, executions=5, guards=(None, 0.6), seed=0)

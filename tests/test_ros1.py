@@ -311,14 +311,14 @@ def test_the_node_is_taught_through_the_t_pose_then_runs_the_behaviour_it_recogn
 
 def test_a_lost_user_stops_the_base_within_the_watchdog_time(ros, teach_take, command_take,
                                                              tmp_path):  # fmt: skip
-    from gesturebot.hardware.loop import CommandedBase, LiveLoop
+    from gesturebot.interaction import CommandedBase, InteractionLoop
     from gesturebot.recognition import Recognizer
 
     library = tmp_path / "robot.gbl"
     # teach the library offline, with the same loop, from the teaching half of a take
     with Recognizer.open(library) as rec:
         clock = [0.0]
-        loop = LiveLoop(rec, CommandedBase(lambda v, w: None, lambda: clock[0]),
+        loop = InteractionLoop(rec, CommandedBase(lambda v, w: None, lambda: clock[0]),
                         ask=lambda options: GESTURE)  # fmt: skip
         for f in teach_take:
             clock[0] = f.stamp
@@ -327,7 +327,11 @@ def test_a_lost_user_stops_the_base_within_the_watchdog_time(ros, teach_take, co
         assert rec.gestures == (GESTURE,)
     watchdog = 0.5
     stop = threading.Event()
-    with _robot(ros, library, "--watchdog", str(watchdog)) as (node, base, people):
+    with _robot(ros, library, "--watchdog", str(watchdog), "--watch-turning") as (
+        node,
+        base,
+        people,
+    ):
         player, done = _play(command_take, stop=stop)
         deadline = time.monotonic() + command_take[-1].stamp + 10
         while time.monotonic() < deadline and not any(abs(t[2]) > 0.3 for t in base.twists):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gesturebot.cli import main
-from gesturebot.sim.bench import run_case
+from gesturebot.experiments.bench_world import run_case
 from gesturebot.sim.picture import colorize_depth, write_png
 
 

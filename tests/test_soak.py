@@ -1,4 +1,4 @@
-"""The soak run: a stretch of simulated use through LiveLoop, with the library on disk.
+"""The soak run: a stretch of simulated use through InteractionLoop, with the library on disk.
 
 The full run (24 simulated hours, ``gesturebot soak``) is a command whose figures are in
 docs/reliability.md; here a half hour checks what it promises: no unexpected event, a
@@ -12,7 +12,7 @@ import sqlite3
 import numpy as np
 import pytest
 
-from gesturebot.sim.soak import SoakConfig, build_pool, run_soak, variant
+from gesturebot.experiments.soak import SoakConfig, build_pool, run_soak, variant
 
 CFG = SoakConfig(hours=0.5, users=2, takes=1, gap=8.0, max_history=1, seed=3)
 

@@ -12,8 +12,8 @@ import os
 
 import pytest
 
-from gesturebot.scenario import load_scenario
-from gesturebot.sim.sweep import format_table, parse_rule, record_takes, run_sweep
+from gesturebot.experiments.scenario import load_scenario
+from gesturebot.experiments.sweep import format_table, parse_rule, record_takes, run_sweep
 
 SCENARIO = """
 name: tiny

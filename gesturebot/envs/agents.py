@@ -86,7 +86,9 @@ def evaluate(env_id: str, make_agent, seeds=SEEDS, **kwargs) -> list[float]:
 
 
 def main_env_agents(args) -> int:
-    import gesturebot  # noqa: F401 - registers the envs
+    from . import register_envs
+
+    register_envs()
 
     from .recognition_env import paper_rule
 
@@ -142,7 +144,9 @@ def _steps_per_second(env_id: str, steps: int, vector: int = 0, **kwargs) -> flo
 
 
 def main_bench_env(args) -> int:
-    import gesturebot  # noqa: F401
+    from . import register_envs
+
+    register_envs()
 
     n = args.steps
     print(f"env steps per second ({n} steps per run, resets excluded at the start)", flush=True)

@@ -3,9 +3,14 @@
 Each episode: a user is drawn from a population (seeded by ``reset(seed=...)``), stands in
 front of the robot and, during ``reset``, teaches it the configured gestures through the
 real tracker, controller and recogniser (about 40 simulated seconds, the base still).
-Then every :meth:`step` is one 10 Hz tick of the whole loop: the user keeps commanding
-(attention pose, gesture, idle — waiting whenever the tracker has lost them), the
-controller segments and the recogniser decides, and the agent's action drives the base.
+Then every :meth:`step` is 0.1 s of the robot's own loop
+(:class:`~gesturebot.interaction.loop.InteractionLoop`, three ticks at the tracker's 30 Hz):
+the user keeps commanding (attention pose, gesture, idle — waiting whenever the tracker has
+lost them), the controller segments, the recogniser decides, the loop notices lost users
+from frames stopping, and the agent's action drives the base. The loop runs the commanded
+behaviour — under its watchdog and path guard, with the re-centring turn after it — on a
+shadow of the base that moves nothing: what it commands is the reference the agent is
+rewarded for following.
 
 Actions (``action_type``): ``"continuous"`` (default) — (v / 0.7 m/s, ω / π rad/s) in
 [−1, 1]², the Kobuki's limits normalised; ``"discrete"`` — 0 stay (stop), k ≥ 1 start
@@ -15,9 +20,10 @@ then runs to its end, or until 0 or another behaviour is chosen).
 Reward per step (each term in ``info["reward_terms"]``, weights in the config):
 
 * ``follow`` — while a recognised command is active: −|a − a_ref|² (normalised), where
-  a_ref is what the commanded behaviour would command now, run closed-loop on the
-  robot's own odometry (so the reference adapts to where the robot really is); the command
-  ends when that reference behaviour would have finished (``+complete`` once);
+  a_ref is what the loop commands now for the behaviour (and the turn back to the user
+  after it), run closed-loop on the robot's own odometry (so the reference adapts to where
+  the robot really is); the command ends when the loop reports the behaviour finished
+  (``+complete`` once) or cancelled (a watchdog: the user left the view; no bonus);
 * ``tracked`` — +1 while the tracker has the user;
 * ``wrong_motion`` — −(|v|/v_max + |ω|/ω_max) while no command is active.
 
@@ -36,7 +42,7 @@ import numpy as np
 
 from ..interaction.base import BaseDriver, DriveLimits, Odometry
 from ..interaction.behaviours import BEHAVIOURS, make
-from ..interaction.controller import InteractionController
+from ..interaction.loop import InteractionLoop
 from .observations import OBSERVATIONS
 
 __all__ = ["BEHAVIOUR_NAMES", "GestureBotEnv", "default_config"]
@@ -161,19 +167,17 @@ class GestureBotEnv(gym.Env):
         w = self.config["weights"]
         terms = {"follow": 0.0, "complete": 0.0, "tracked": 0.0, "wrong_motion": 0.0}
         lim = self.robot.limits
-        # the world advances one tick; the user acts; the controller decides
+        # the world advances one step; the user acts; the loop decides and runs the reference
+        active = self._commanded is not None
+        self._ended = None
         self._advance(STEP_S)
-        if self._reference is not None:
-            going = self._reference.step(self._shadow)
-            ref = self._shadow.last if going else (0.0, 0.0)
+        if active or self._commanded is not None:
+            ref = self._shadow.last if self.loop.busy else (0.0, 0.0)
             terms["follow"] = -w["follow"] * (
                 ((v - ref[0]) / lim.max_speed) ** 2 + ((omega - ref[1]) / lim.max_turn_rate) ** 2
             )
-            if not going:
+            if self._ended == "behaviour_finished":
                 terms["complete"] = w["complete"]
-                self._reference = None
-                self.controller.behaviour_finished(self._world.time, self._commanded)
-                self._commanded = None
         else:
             terms["wrong_motion"] = -w["wrong_motion"] * (
                 abs(v) / lim.max_speed + abs(omega) / lim.max_turn_rate
@@ -184,7 +188,7 @@ class GestureBotEnv(gym.Env):
         reward = float(sum(terms.values()))
         terminated = (
             self._commands_done >= self.config["commands"]
-            and self._reference is None
+            and not self.loop.busy
             and self.human.script is None
             and self.controller.state == "waiting"
         )  # the last command has been performed, decided and carried out
@@ -272,12 +276,14 @@ class GestureBotEnv(gym.Env):
         self.tracker = self._world.add_tracker(self.robot, tracker_cfg, render=render)
         self.recognizer = Recognizer(exact_costs=True, clock=lambda: self._world.time)
         self._answer: str | None = None
-        self.controller = InteractionController(
-            self.recognizer, list(cfg["gestures"]), ask=lambda options: self._answer
-        )
         self._shadow = _Shadow(self.robot)
-        self._reference = None
-        self._commanded: str | None = None
+        self.loop = InteractionLoop(
+            self.recognizer, self._shadow, ask=lambda options: self._answer,
+            behaviours=list(cfg["gestures"]),
+        )  # fmt: skip
+        self.controller = self.loop.controller
+        self._commanded: str | None = None  # the command whose reference is active
+        self._ended: str | None = None  # how it ended in this step
         self._last_frame = None
         self._last_decision: str | None = None  # "reject", a gesture, or None
         self._decided_at: float | None = None  # when (s)
@@ -306,19 +312,18 @@ class GestureBotEnv(gym.Env):
         self._intended = gesture if not training else None
 
     def _advance(self, seconds: float) -> None:
-        """Run the world for ``seconds``, feeding the controller and keeping the user's
-        commands coming."""
+        """Run the world for ``seconds``, stepping the robot's loop with the tracker's
+        frames at each 30 Hz tick, and keep the user's commands coming."""
         end = self._world.time + max(0.0, seconds)
         while self._world.time < end - 1e-9:
             self._world.run(1.0 / 30.0)
             if self._world.time >= self._script_end and self.human.script is not None:
                 self.human.script = None
-            for f in self.tracker.poll():
+            frames = self.tracker.poll()
+            for f in frames:
                 if self.tracker.owner(f.user_id) is self.human:
                     self._last_frame = f
-                for e in self.controller.feed(f):
-                    self._on_event(e)
-            for e in self.controller.tick(self._world.time):
+            for e in self.loop.step(self._world.time, frames):
                 self._on_event(e)
         self._maybe_command()
 
@@ -329,7 +334,9 @@ class GestureBotEnv(gym.Env):
             self._last_decision, self._decided_at = "reject", e.time
         if e.kind == "behaviour_started":
             self._commanded = e.label
-            self._reference = make(e.label)
+        elif e.kind in ("behaviour_finished", "behaviour_cancelled"):
+            self._commanded = None
+            self._ended = e.kind
 
     def _maybe_command(self) -> None:
         """The simulated user starts the next command when idle, tracked and not waiting
@@ -337,8 +344,7 @@ class GestureBotEnv(gym.Env):
         if (
             self._answer is not None
             or self.human.script is not None
-            or self._reference is not None
-            or self.controller.state != "waiting"
+            or not self.loop.idle
             or self._commands_done >= self.config["commands"]
         ):
             return

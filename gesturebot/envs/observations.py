@@ -67,7 +67,7 @@ class VectorObservation:
         if tracked and f is not None:
             o[7:10] = f.positions[J["torso"]]
             o[10:16] = f.hands_minus_torso()
-        o[16] = float(env._reference is not None)
+        o[16] = float(env._commanded is not None)  # a behaviour (or the turn after it) runs
         if env._decided_at is not None:  # kept by the env: no scan of the history per step
             o[17] = min(1.0, (env._world.time - env._decided_at) / 10.0)
             o[18] = float(env._last_decision == "reject")

@@ -2,8 +2,8 @@
 
 Reads openni_tracker's ``/tf`` from a ROS 1 ``.bag`` (or a ROS 2 bag directory) with the
 pure-Python ``rosbags`` library, and runs the frames through
-:class:`~gesturebot.hardware.loop.LiveLoop` — the controller, recogniser and behaviours of
-the robot — on a dead-reckoned :class:`~gesturebot.hardware.loop.CommandedBase`, on the
+:class:`~gesturebot.interaction.loop.InteractionLoop` — the controller, recogniser and behaviours of
+the robot — on a dead-reckoned :class:`~gesturebot.interaction.loop.CommandedBase`, on the
 bag's clock and faster than real time. Behaviours of taught gestures are answered, in
 order, from ``--answer`` options, else from the answers the node recorded in the bag
 (its events topic: ``labelled``, or refused as declined or already taught), else at the
@@ -20,9 +20,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TextIO
 
+from ..interaction import CommandedBase, InteractionLoop, LoopConfig
 from ..interaction.controller import Event, ask_console
 from ..sensing.rosbag import read_tf_bag
-from .loop import CommandedBase, LiveLoop, LoopConfig
+from ..sensing.source import ReplaySource
 
 __all__ = ["recorded_answers", "replay_bag"]
 
@@ -35,11 +36,11 @@ def recorded_answers(path: str | Path, topic: str | None = None) -> list[str | N
     ``/gesturebot/events`` under any node name or namespace)."""
     from rosbags.highlevel import AnyReader
 
-    from ..sensing.rosbag import _typestore
+    from ..sensing.rosbag import typestore
 
     path = Path(path)
     out: list[str | None] = []
-    store = _typestore("ros1" if path.is_file() else "mcap")
+    store = typestore("ros1" if path.is_file() else "mcap")
     with AnyReader([path], default_typestore=store) as reader:
         conns = [c for c in reader.connections
                  if (c.topic == topic if topic else c.topic.endswith("events"))
@@ -92,26 +93,23 @@ def replay_bag(path: str | Path, library: str | Path | None = None,
     clock = [frames[0].stamp]
     driver = CommandedBase(lambda v, w: None, lambda: clock[0])
     driver.sent = []
-    loop = LiveLoop(recognizer, driver, answer, config=config)
+    loop = InteractionLoop(recognizer, driver, answer, config=config)
+    source = ReplaySource(frames, lambda: clock[0])  # the bag's frames as their stamps come
     say = (lambda text: print(text, file=out, flush=True)) if out is not None else (lambda t: None)
     events: list[Event] = []
     t0, end = frames[0].stamp, frames[-1].stamp
-    i, k = 0, 0
+    k = 0
     while True:
         now = t0 + k / rate
         clock[0] = now
-        batch = []
-        while i < len(frames) and frames[i].stamp <= now + 1e-9:
-            batch.append(frames[i])
-            i += 1
-        for e in loop.step(now, batch):
+        for e in loop.step(now, source.poll()):
             events.append(e)
             fields = (("label", e.label), ("cost", e.cost), ("reason", e.reason))
             detail = " ".join(f"{key}={val:.3f}" if isinstance(val, float) else f"{key}={val}"
                               for key, val in fields if val is not None)  # fmt: skip
             say(f"  {now - t0:8.2f} s  {e.kind:<20} {detail}")
         k += 1
-        if now > end and loop.behaviour is None and loop.controller.state == "waiting":
+        if now > end and loop.idle:
             break
         if now > end + 60.0:  # a behaviour cannot outlast the watchdog: never reached
             break

@@ -2,8 +2,8 @@
 
 Thin on purpose: it turns ROS messages into :class:`~gesturebot.sensing.SkeletonFrame`
 values (through :class:`~gesturebot.sensing.openni.OpenNIAssembler`) and the base's
-commands into ``Twist`` messages (through :class:`~gesturebot.hardware.loop.CommandedBase`);
-everything between is :class:`~gesturebot.hardware.loop.LiveLoop` — the controller,
+commands into ``Twist`` messages (through :class:`~gesturebot.interaction.loop.CommandedBase`);
+everything between is :class:`~gesturebot.interaction.loop.InteractionLoop` — the controller,
 recogniser and behaviours that run in simulation.
 
 Topics (names relative to the node, ``gesturebot`` by default):
@@ -24,7 +24,7 @@ navi``                                              ``/cmd_vel`` for most bases)
 ======================  =========================  ====================================
 
 Safety: the base is halted when a behaviour's user is lost or no skeleton arrives for
-``watchdog`` s (:class:`~gesturebot.hardware.loop.LoopConfig`), when the node's loop stalls
+``watchdog`` s (:class:`~gesturebot.interaction.loop.LoopConfig`), when the node's loop stalls
 for ``stall_timeout`` s (a timer thread sends a zero ``Twist``), when odometry stops, and on
 shutdown (``rospy.on_shutdown``). Needs Debian's (or ROS's) rospy, tf2_ros, geometry_msgs,
 std_msgs, tf2_msgs and nav_msgs; see docs/hardware.md for making the ``.venv`` see them.
@@ -45,10 +45,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..interaction import CommandedBase, InteractionLoop, LoopConfig
 from ..interaction.base import DriveLimits, Odometry
 from ..interaction.controller import Event, ask_console
 from ..sensing.openni import OpenNIAssembler, TfError, parse_tf_message
-from .loop import CommandedBase, LiveLoop, LoopConfig
 
 __all__ = ["ROS_MODULES", "NodeConfig", "RosNode", "missing_ros", "publish_take"]
 
@@ -175,7 +175,7 @@ class RosNode:
         self.driver = CommandedBase(self._send, rospy.get_time, c.limits,
                                     self._odometry if c.odom_topic else None)  # fmt: skip
         ask = ask_console if c.ask == "console" else self._ask_topic
-        self.loop = LiveLoop(self.recognizer, self.driver, self._asking(ask), c.behaviours,
+        self.loop = InteractionLoop(self.recognizer, self.driver, self._asking(ask), c.behaviours,
                              c.loop, on_event=self._publish_event)  # fmt: skip
         self._subs = [
             # raw bytes, parsed by parse_tf_message: 450 messages/s per tracked user
@@ -290,7 +290,7 @@ class RosNode:
         try:
             busy = self._ticking and not self._in_ask and not self._stalled
             late = self.rospy.get_time() - self._tick_started > self.config.stall_timeout
-            if busy and late and (self.driver.moving or self.loop.behaviour is not None):
+            if busy and late and (self.driver.moving or self.loop.busy):
                 self._stalled = True
                 self.stalls += 1
                 self._zero()
@@ -517,7 +517,11 @@ def main_live(args) -> int:
 
     loop = LoopConfig(watchdog=float(param("watchdog", args.watchdog, 0.5)),
                       watch_user=not bool(param("no_watch_user", args.no_watch_user or None,
-                                                False)))  # fmt: skip
+                                                False)),
+                      watch_turning=bool(param("watch_turning", args.watch_turning or None,
+                                               False)),
+                      recentre=not bool(param("no_recentre", args.no_recentre or None,
+                                              False)))  # fmt: skip
     config = NodeConfig(
         library=Path(param("library", args.library, "gestures.gbl")).expanduser(),
         camera_frame=param("camera_frame", args.camera_frame, "openni_depth_frame"),

@@ -10,9 +10,17 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 
-__all__ = ["BaseDriver", "DriveLimits", "Odometry", "VelocityLimiter", "wheel_speeds"]
+__all__ = [
+    "BaseDriver",
+    "CommandedBase",
+    "DriveLimits",
+    "Odometry",
+    "VelocityLimiter",
+    "wheel_speeds",
+]
 
 
 @dataclass(frozen=True, slots=True)
@@ -107,3 +115,126 @@ class BaseDriver(ABC):
     @abstractmethod
     def odometry(self) -> Odometry:
         """The latest odometry estimate."""
+
+
+class CommandedBase(BaseDriver):
+    """A base driven by velocity messages (a ROS ``Twist`` topic, or nothing at all).
+
+    Parameters
+    ----------
+    send : callable (v, omega) -> None
+        Sends one velocity (m/s, rad/s); called by :meth:`update` at the caller's rate
+        while the base moves, then for ``linger`` s of zeros so the base hears the stop,
+        then no more (other inputs of a velocity multiplexer are not blocked).
+    clock : callable () -> float
+        Seconds.
+    limits : DriveLimits
+        Commands are clamped to the speeds and ramped at the accelerations.
+    odometry_source : callable () -> Odometry | None, optional
+        The base's own odometry (None: none fresh). Without a source, odometry is
+        dead-reckoned from the velocities sent (open loop: for replays and tests).
+    command_timeout : float
+        Seconds: a command not renewed for this long decays to a stop (a stalled caller
+        never leaves the base running).
+    linger : float
+        Seconds of zeros sent after the base has stopped.
+    max_step : float
+        Seconds: the longest interval one :meth:`update` ramps over. After a late update
+        the velocity changes by at most ``max_step`` × the acceleration limit — slower
+        than allowed, never faster.
+    """
+
+    def __init__(self, send: Callable[[float, float], None], clock: Callable[[], float],
+                 limits: DriveLimits | None = None,
+                 odometry_source: Callable[[], Odometry | None] | None = None,
+                 command_timeout: float = 0.5, linger: float = 0.3,
+                 max_step: float = 0.1) -> None:  # fmt: skip
+        self.limits = limits or DriveLimits()
+        self._send = send
+        self._clock = clock
+        self._source = odometry_source
+        self._limiter = VelocityLimiter(self.limits)
+        self.command_timeout = float(command_timeout)
+        self.linger = float(linger)
+        self.max_step = float(max_step)
+        self._target = (0.0, 0.0)
+        self._commanded_at = -math.inf
+        self._last_update: float | None = None
+        self._zeros_until = -math.inf
+        self._pose = (0.0, 0.0, 0.0)
+        self._sent = (0.0, 0.0)  # the velocity in force since the last update
+        self.timeouts = 0  # commands that decayed because nobody renewed them
+        self.sent: list[tuple[float, float, float]] | None = None  # (t, v, ω) if recording
+
+    # -- BaseDriver ------------------------------------------------------------------------
+    def command(self, v: float, omega: float) -> None:
+        self._target = self._limiter.target(v, omega)
+        self._commanded_at = self._clock()
+
+    def halt(self) -> None:
+        """Stop now: zero is sent at once, without the deceleration ramp (a safety stop;
+        the base's own controller brakes)."""
+        now = self._clock()
+        self._integrate(now)
+        self._target = (0.0, 0.0)
+        self._limiter.v = self._limiter.omega = 0.0
+        self._sent = (0.0, 0.0)
+        self._emit(now, 0.0, 0.0)
+        self._zeros_until = now + self.linger
+
+    def odometry(self) -> Odometry:
+        if self._source is not None:
+            odom = self._source()
+            if odom is None:
+                raise RuntimeError("no odometry from the base")
+            return odom
+        x, y, th = self._pose
+        return Odometry(self._clock(), x, y, th, self._limiter.v, self._limiter.omega)
+
+    def has_odometry(self) -> bool:
+        """Whether :meth:`odometry` can answer now."""
+        return self._source is None or self._source() is not None
+
+    # -- the caller's tick -----------------------------------------------------------------
+    @property
+    def moving(self) -> bool:
+        """Whether a velocity other than zero is commanded or still being ramped down."""
+        return self._target != (0.0, 0.0) or self._limiter.v != 0.0 or self._limiter.omega != 0.0
+
+    def update(self, now: float | None = None) -> None:
+        """Advance the ramp to ``now`` and send the velocity (call at 10–50 Hz)."""
+        now = self._clock() if now is None else now
+        dt = min(self._integrate(now), self.max_step)  # the ramp: max_step at most at once
+        if self._target != (0.0, 0.0) and now - self._commanded_at > self.command_timeout:
+            self._target = (0.0, 0.0)
+            self.timeouts += 1
+        was_moving = self._limiter.v != 0.0 or self._limiter.omega != 0.0
+        v, w = self._limiter.step(*self._target, dt)
+        if abs(v) < 1e-9 and abs(w) < 1e-9 and self._target == (0.0, 0.0):
+            v = w = self._limiter.v = self._limiter.omega = 0.0
+        self._sent = (v, w)
+        if v != 0.0 or w != 0.0:
+            self._emit(now, v, w)
+            self._zeros_until = now + self.linger
+        elif was_moving or now <= self._zeros_until:
+            if was_moving:
+                self._zeros_until = now + self.linger
+            self._emit(now, 0.0, 0.0)
+
+    def _integrate(self, now: float) -> float:
+        """Dead reckoning up to ``now``: the velocity sent last held since the last update
+        (midpoint heading, over the real elapsed time). Returns that time."""
+        elapsed = 0.0 if self._last_update is None else max(now - self._last_update, 0.0)
+        self._last_update = now
+        v, w = self._sent
+        x, y, th = self._pose
+        mid = th + 0.5 * w * elapsed
+        end = th + w * elapsed
+        self._pose = (x + v * elapsed * math.cos(mid), y + v * elapsed * math.sin(mid),
+                      math.atan2(math.sin(end), math.cos(end)))  # fmt: skip
+        return elapsed
+
+    def _emit(self, now: float, v: float, w: float) -> None:
+        if self.sent is not None:
+            self.sent.append((now, v, w))
+        self._send(v, w)

@@ -11,6 +11,10 @@ until the heading has changed by an angle). The paper's four:
 * ``turn_back_and_forth``: turn left 45°, right 90°, left 45°;
 * ``rotate_in_circle``: a full circle of 0.4 m radius (0.2 m/s, 0.5 rad/s).
 
+All four turn the camera away from the user (a Kinect sees 57°), so they are marked
+``turns_away``: the loop's user watchdog lets them run unseen unless
+``LoopConfig.watch_turning`` is set (see docs/interaction.md, "the one loop").
+
 :func:`register` adds a behaviour under a new name. numpy only.
 """
 
@@ -97,10 +101,14 @@ class Behaviour:
     """A named sequence of primitives, run on a :class:`~gesturebot.interaction.BaseDriver`
     by calling :meth:`step` at the control rate until it returns False."""
 
-    def __init__(self, name: str, moves: list, timeout: float = 40.0) -> None:
+    def __init__(self, name: str, moves: list, timeout: float = 40.0,
+                 turns_away: bool = False) -> None:  # fmt: skip
         self.name = name
         self.moves = list(moves)
         self.timeout = timeout
+        #: the behaviour turns the camera away from its user by design (the paper's four
+        #: do): the loop's user watchdog lets it run unseen unless told to watch it too
+        self.turns_away = bool(turns_away)
         self._i = 0
         self._started: float | None = None
         self.timed_out = False
@@ -129,13 +137,14 @@ class Behaviour:
 
 BEHAVIOURS: dict[str, Callable[[], Behaviour]] = {
     "move_right": lambda: Behaviour("move_right", [Turn(-math.pi / 2), Drive(0.5),
-                                                   Turn(math.pi / 2)]),
+                                                   Turn(math.pi / 2)], turns_away=True),
     "move_left": lambda: Behaviour("move_left", [Turn(math.pi / 2), Drive(0.5),
-                                                 Turn(-math.pi / 2)]),
+                                                 Turn(-math.pi / 2)], turns_away=True),
     "turn_back_and_forth": lambda: Behaviour("turn_back_and_forth",
                                              [Turn(math.pi / 4), Turn(-math.pi / 2),
-                                              Turn(math.pi / 4)]),
-    "rotate_in_circle": lambda: Behaviour("rotate_in_circle", [Arc(0.2, 0.5, 2 * math.pi)]),
+                                              Turn(math.pi / 4)], turns_away=True),
+    "rotate_in_circle": lambda: Behaviour("rotate_in_circle", [Arc(0.2, 0.5, 2 * math.pi)],
+                                          turns_away=True),
 }  # fmt: skip
 
 

@@ -64,7 +64,8 @@ class Event:
     """One step of the interaction. ``kind`` is one of: teaching_started,
     command_started, recording_started, recorded, refused, labelled, recognised,
     rejected, behaviour_started, behaviour_finished, behaviour_cancelled, user_lost,
-    timeout, error."""
+    timeout, error, and ``recentred`` (from :class:`~gesturebot.interaction.loop.InteractionLoop`:
+    the turn back to the user after a behaviour; ``angle`` in radians, CCW +)."""
 
     kind: str
     time: float
@@ -76,6 +77,7 @@ class Event:
     duration: float | None = None
     reason: str | None = None
     learned: bool | None = None
+    angle: float | None = None
 
     def to_json(self) -> str:
         d = {k: v for k, v in asdict(self).items() if v is not None}
@@ -85,6 +87,13 @@ class Event:
             d["costs"] = {k: (v if math.isfinite(v) else None) for k, v in d["costs"].items()}
         return json.dumps(d, sort_keys=True)
 
+
+#: Every kind of :class:`Event`, in the order an interaction produces them.
+EVENT_KINDS = (
+    "teaching_started", "command_started", "recording_started", "recorded", "refused",
+    "labelled", "recognised", "rejected", "behaviour_started", "recentred",
+    "behaviour_finished", "behaviour_cancelled", "user_lost", "timeout", "error",
+)  # fmt: skip
 
 WAITING, ARMED, READY, RECORDING, BEHAVING = "waiting", "armed", "ready", "recording", "behaving"
 _RANK = {ARMED: 1, READY: 2, RECORDING: 3}
@@ -292,6 +301,11 @@ class InteractionController:
         user = self._behaving
         self._reset_all()
         return self._emit([Event("behaviour_cancelled", now, user, label=label, reason=reason)])
+
+    def note(self, event: Event) -> list[Event]:
+        """Log an event that happened outside the controller (the loop's ``recentred``)
+        and return it; the controller's state does not change."""
+        return self._emit([event])
 
     def error(self, now: float, reason: str) -> list[Event]:
         """Something failed outside the controller (the caller caught it): logged as an

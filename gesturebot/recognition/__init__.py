@@ -15,6 +15,25 @@ AcceptanceRule, Decision, PaperRule, make_rule, register_rule, available_rules
     Pluggable acceptance rules; ``"paper"`` is the default.
 GestureLibrary, LibraryError, LibraryLockedError
     The recogniser's memory in SQLite, shared safely by several processes.
+
+Modules, in the order they build on each other
+----------------------------------------------
+_validate    input checks; ``as_band`` is the one place where the API's "no band"
+             (None) becomes the kernels' -1
+dtw          the paper's DTW: the reference kernel ``dtw_kernel`` and ``band_rows``
+thresholds   eqs. 3–5
+values       Example, ExampleRef, Gesture, Recognition (frozen values)
+kernels      the batch engine's numba kernels (bounds, banded DTW, search)
+engine       the batch engine's Python side: TemplateStore, SearchResult, warm_up
+templates    the recogniser's template index (TemplateIndex) and the plain search
+calibration  the library's own negatives, for calibrated rules
+rules        acceptance rules
+replacement  which learned example makes room when a gesture is full
+binding      what a recogniser needs of the library it is bound to (protocols)
+recognizer   the Recognizer
+errors       LibraryError, LibraryLockedError
+writers      the writers' queue beside a library file
+library      the GestureLibrary (SQLite), built on the recogniser's public methods
 """
 
 from .dtw import band_limits, dtw_distance, dtw_path
@@ -33,10 +52,6 @@ from .recognizer import (
     DEFAULT_MIN_FRAMES,
     MAX_ABS_VALUE,
     RECOMMENDED,
-    Example,
-    ExampleRef,
-    Gesture,
-    Recognition,
     Recognizer,
 )
 from .replacement import REPLACEMENT_POLICIES
@@ -51,6 +66,7 @@ from .rules import (
     register_rule,
 )
 from .thresholds import PAPER_OFFSET, PAPER_SLOPE, movement, normalised_cost, threshold
+from .values import Example, ExampleRef, Gesture, Recognition
 
 __all__ = [
     "APPLICATION_ID",

@@ -81,10 +81,20 @@ def as_sequence(
 BAND_CLAMP = 1 << 40
 
 
+#: The kernels' "no band": what :func:`as_band` makes of the API's ``None``.
+NO_BAND = -1
+
+
 def as_band(band: object) -> int:
-    """Return the band half-width R as an int (clamped to ``BAND_CLAMP``), or -1 for None."""
+    """Return the band half-width R as the kernels take it: an int number of frames ≥ 0
+    (clamped to ``BAND_CLAMP``), or :data:`NO_BAND` (-1) for None.
+
+    The API says "no band" with ``None``, the numba kernels with -1; this is the one
+    place in the recognition core where the first becomes the second. ``ValueError`` for
+    anything but None or a non-negative whole number.
+    """
     if band is None:
-        return -1
+        return NO_BAND
     if isinstance(band, bool) or not isinstance(band, numbers.Integral):
         raise ValueError(
             f"band must be a non-negative whole number of frames or None, got {band!r}"

@@ -28,12 +28,18 @@ import numpy as np
 
 from ._validate import as_band, as_sequence
 
-__all__ = ["band_limits", "dtw_distance", "dtw_path"]
+__all__ = ["band_limits", "band_rows", "dtw_distance", "dtw_kernel", "dtw_path"]
 
 
 @nb.njit(cache=True, nogil=True)
-def _row_limits(i: int, n: int, m: int, band: int) -> tuple[int, int]:
-    """First and last allowed template index of input row ``i`` (lo > hi: row is empty).
+def band_rows(i: int, n: int, m: int, band: int) -> tuple[int, int]:
+    """First and last allowed template frame of input frame ``i`` (lo > hi: row is empty).
+
+    ``i`` indexes the input (0 ≤ i < ``n`` frames), the result the template (``m``
+    frames), both in frames, 0-based and inclusive. ``band`` is the half-width R in frames
+    as the kernels take it: ≥ 0, or -1 for no band (then the whole row, ``(0, m - 1)``);
+    :func:`._validate.as_band` turns the API's ``None`` into -1. Compiled by numba
+    (``nopython``), callable from Python and from other kernels.
 
     The band test is evaluated as ``abs(j - diag) <= band`` in float64, the same
     expression as dtw-python's, so that cells on the band's edge are in or out of the
@@ -65,8 +71,15 @@ def _local_cost(x: np.ndarray, i: int, y: np.ndarray, j: int) -> float:
 
 
 @nb.njit(cache=True, nogil=True)
-def _dtw_kernel(x: np.ndarray, y: np.ndarray, band: int) -> float:
+def dtw_kernel(x: np.ndarray, y: np.ndarray, band: int) -> float:
     """DTW distance of x (N, D) and y (M, D) float64 with band half-width ``band`` (-1: none).
+
+    The reference kernel behind :func:`dtw_distance`, without its checks: ``x`` (the
+    input) and ``y`` (the template) must be C-contiguous float64 arrays with the same D
+    and at least one frame each, ``band`` an int in frames (≥ 0, or -1 for no band, as
+    :func:`._validate.as_band` returns). Returns the sum of Euclidean frame distances
+    along the cheapest path, in the units of the frames; ``inf`` when the band leaves no
+    path.
 
     Two rows of length M are kept; only the cells inside the band of each row are written
     and read (the limits of the previous row are remembered, so nothing is cleared).
@@ -78,7 +91,7 @@ def _dtw_kernel(x: np.ndarray, y: np.ndarray, band: int) -> float:
     curr = np.empty(m)
     prev_lo, prev_hi = 0, -1  # empty "row -1"
     for i in range(n):
-        lo, hi = _row_limits(i, n, m, band)
+        lo, hi = band_rows(i, n, m, band)
         if lo > hi:
             return inf
         for j in range(lo, hi + 1):
@@ -107,7 +120,7 @@ def _dtw_full_kernel(x: np.ndarray, y: np.ndarray, band: int) -> np.ndarray:
     m = y.shape[0]
     acc = np.full((n, m), np.inf)
     for i in range(n):
-        lo, hi = _row_limits(i, n, m, band)
+        lo, hi = band_rows(i, n, m, band)
         for j in range(lo, hi + 1):
             if i == 0 and j == 0:
                 best = 0.0
@@ -155,7 +168,7 @@ def dtw_distance(x: np.typing.ArrayLike, y: np.typing.ArrayLike, band: int | Non
         units of the inputs; ``inf`` when the band admits no path.
     """
     x, y = _pair(x, y)
-    return float(_dtw_kernel(x, y, as_band(band)))
+    return float(dtw_kernel(x, y, as_band(band)))
 
 
 def dtw_path(
@@ -206,4 +219,4 @@ def band_limits(n: int, m: int, band: int | None) -> np.ndarray:
     r = as_band(band)
     if n < 1 or m < 1:
         raise ValueError(f"n and m must be ≥ 1, got n={n}, m={m}")
-    return np.array([_row_limits(i, n, m, r) for i in range(n)], dtype=np.int64)
+    return np.array([band_rows(i, n, m, r) for i in range(n)], dtype=np.int64)

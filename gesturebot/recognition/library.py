@@ -20,6 +20,17 @@ write is refused for being late and no writer waits for more than the writers ah
 it. A writer that gets no turn within ``write_timeout`` seconds (another program holds
 the library) gets a :class:`LibraryError` and its recogniser is unchanged.
 The schema is documented in docs/recognition.md.
+
+This module is built on the recogniser (it imports :mod:`.recognizer`; the recogniser
+does not import it, but for :meth:`Recognizer.open`'s deferred import) and uses only its
+public interface: :meth:`Recognizer.settings`, :attr:`~Recognizer.next_id`,
+:attr:`~Recognizer.gestures`, :meth:`~Recognizer.examples`,
+:meth:`~Recognizer.held_examples`, :meth:`~Recognizer.set_aside_examples` to write or
+compare it, :meth:`~Recognizer.restore` and :meth:`~Recognizer.adopt` to fill it. A bound
+recogniser calls back :meth:`GestureLibrary.write`, :meth:`~GestureLibrary.refresh`,
+:meth:`~GestureLibrary.unsync`, :meth:`~GestureLibrary.initialise` and
+:meth:`~GestureLibrary.close` (the interface :mod:`.binding` names), and writes its rows
+through :class:`LibraryWrite`.
 """
 
 from __future__ import annotations
@@ -41,7 +52,8 @@ import numpy as np
 
 from . import writers
 from .errors import LibraryError, LibraryLockedError
-from .recognizer import Example, Recognizer, merge_settings
+from .recognizer import Recognizer, merge_settings
+from .values import Example
 
 __all__ = [
     "APPLICATION_ID",
@@ -467,9 +479,10 @@ class GestureLibrary:
             f"write_timeout = {self.write_timeout:g} s; {detail}); nothing was changed"
         )
 
-    def _unsync(self) -> None:
+    def unsync(self) -> None:
         """Forget where the bound recogniser stands: its next refresh or write reads the
-        whole table (after a change committed but not taken into memory)."""
+        whole table. The recogniser calls it when a change committed here could not be
+        taken into its memory (which it then empties)."""
         self._seen_version = self._seen_seq = None
 
     @staticmethod
@@ -587,9 +600,11 @@ class GestureLibrary:
         self._seen_version = self._seen_seq = None  # a bound recogniser takes it in anew
         self._crcs.clear()
 
-    def _initialise(self, recognizer: Recognizer) -> bool:
+    def initialise(self, recognizer: Recognizer) -> bool:
         """Save ``recognizer`` if the file holds none yet, in one transaction; True if saved
-        (``recognizer`` then matches the file, for :meth:`write`)."""
+        (``recognizer`` then matches the file, for :meth:`write`); False, writing nothing,
+        if another process saved one first. :meth:`Recognizer.open` uses it to create a
+        new library."""
         with self._transaction() as db:
             if db.execute("SELECT 1 FROM meta WHERE key = 'settings'").fetchone() is not None:
                 return False  # another process initialised it first
@@ -604,12 +619,12 @@ class GestureLibrary:
         db.execute("DELETE FROM gestures")
         db.execute("DELETE FROM meta")
         self._put_meta(db, "settings", recognizer.settings())
-        self._put_meta(db, "next_id", recognizer._next_id)
+        self._put_meta(db, "next_id", recognizer.next_id)
         for position, label in enumerate(recognizer.gestures):
             db.execute("INSERT INTO gestures VALUES (?, ?)", (label, position))
             for example in recognizer.examples(label):
                 self._insert(db, example)
-        for by, example in recognizer._set_aside.items():
+        for by, example in recognizer.set_aside_examples().items():
             self._insert(db, example, set_aside_by=by)
 
     def load(self, **overrides: Any) -> Recognizer:
@@ -661,7 +676,7 @@ class GestureLibrary:
         for by, ex_id in pending:
             set_aside[by] = by_id[ex_id]  # check() has made sure `by` exists
         try:
-            recognizer._restore(active, set_aside, next_id)
+            recognizer.restore(active, set_aside, next_id)
         except ValueError as exc:
             raise LibraryError(f"{self.path}: {exc}") from None
         self._seen_version, self._seen_seq, self._crcs = version, logged, crcs
@@ -693,7 +708,7 @@ class GestureLibrary:
                     db.execute("DELETE FROM changes WHERE seq <= ?", (seq - CHANGES_KEPT,))
         except BaseException:
             if self._committed:  # committed, then interrupted (releasing the turn, say):
-                self._unsync()  # the caller will not change its memory; read it all back
+                self.unsync()  # the caller will not change its memory; read it all back
             raise
         self._seen_seq = seq  # only now: a commit that failed logged nothing
 
@@ -740,7 +755,7 @@ class GestureLibrary:
             order = [label for (label,) in db.execute(
                 "SELECT label FROM gestures ORDER BY position")]  # fmt: skip
             touched, seq = self._changed_since(db, self._seen_seq)
-            held = recognizer._held()
+            held = recognizer.held_examples()
             if touched is None:  # the whole table
                 rows = db.execute(f"SELECT {_ROW} FROM examples ORDER BY id").fetchall()
                 active: dict[int, Example] = {}
@@ -749,7 +764,7 @@ class GestureLibrary:
                 rows = self._rows(db, _ROW, sorted(touched))
                 active = {e.id: e for e in held.values()}
                 set_aside = {}
-                for by, example in recognizer._set_aside.items():
+                for by, example in recognizer.set_aside_examples().items():
                     del active[example.id]
                     if example.id not in touched:
                         set_aside[by] = example
@@ -782,7 +797,7 @@ class GestureLibrary:
         kept = [e for e in active.values() if e.label in known]
         history = {by: e for by, e in set_aside.items() if e.label in known}
         try:
-            recognizer._adopt(order, kept, history, next_id)
+            recognizer.adopt(order, kept, history, next_id)
         except ValueError as exc:
             raise LibraryError(f"{self.path}: {exc}; not taken in") from None
         if touched is None:

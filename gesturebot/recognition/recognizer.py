@@ -6,6 +6,22 @@ is compared with every stored example of every gesture; the cost against an exam
 best example's; an acceptance rule (the paper's by default: lowest J, accepted iff J < 1)
 makes the decision. :meth:`Recognizer.recognize` keeps an accepted input as a new example
 of its gesture (online learning), up to ``max_examples`` per gesture.
+
+This module holds the :class:`Recognizer` and its settings; its parts are beside it:
+the values it hands out (:mod:`.values`), the index of templates it searches
+(:mod:`.templates`, over the engine of :mod:`.engine`), the calibration of calibrated
+rules (:mod:`.calibration`), the replacement policies (:mod:`.replacement`).
+
+Dependencies run one way, from the library to the recogniser: :mod:`.library` imports
+this module (it saves, loads and updates a :class:`Recognizer` through its public
+methods :meth:`~Recognizer.restore`, :meth:`~Recognizer.adopt`,
+:meth:`~Recognizer.held_examples`, :meth:`~Recognizer.set_aside_examples`,
+:attr:`~Recognizer.next_id` and :meth:`~Recognizer.settings`), and this module does not
+import :mod:`.library` at module level: a bound recogniser commits its changes through
+the public interface named by :mod:`.binding` (``write``, ``refresh``, ``unsync``,
+``close``), and only :meth:`Recognizer.open`, the convenience constructor that opens a
+:class:`~gesturebot.recognition.GestureLibrary`, imports :mod:`.library`, when called.
+The recogniser is the core and knows nothing of SQLite; persistence is built on it.
 """
 
 from __future__ import annotations
@@ -15,22 +31,22 @@ import os
 import time
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager, suppress
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from types import MappingProxyType
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from ._validate import as_band, as_sequence, finite_float, positive_int
-from .dtw import _dtw_kernel
-from .engine import SearchResult, TemplateStore
+from .binding import BoundLibrary, ChangeWriter
+from .calibration import MAX_SPLICES, Calibration
+from .engine import SearchResult
 from .errors import LibraryLockedError
 from .replacement import REPLACEMENT_POLICIES, choose_replaced
 from .rules import AcceptanceRule, make_rule
+from .templates import Built, TemplateIndex, search_plain
 from .thresholds import PAPER_OFFSET, PAPER_SLOPE
-
-if TYPE_CHECKING:
-    from .library import GestureLibrary, LibraryWrite
+from .values import Example, ExampleRef, Gesture, Recognition
 
 __all__ = [
     "DEFAULT_BAND",
@@ -75,8 +91,6 @@ DEFAULT_MAX_HISTORY = 100
 #: ``Recognizer(**RECOMMENDED)``; the paper's values stay the defaults.
 RECOMMENDED: dict = {"band": 10, "features": "body_velocity", "rule": "calibrated",
                      "rule_params": {"factor": 1.0, "ratio": 0.9}}  # fmt: skip
-#: Spliced negatives a calibrated rule's calibration uses at most (:meth:`Recognizer.calibration`).
-MAX_SPLICES = 200
 #: Shortest sequence the recogniser takes; a single frame is a pose, not a gesture.
 DEFAULT_MIN_FRAMES = 2
 
@@ -89,129 +103,7 @@ MAX_ABS_VALUE = 1e6
 MAX_SLOPE = 1e6
 MAX_OFFSET = 1e12
 
-SOURCES = ("demonstration", "learned")
 _MAX_LABEL = 200
-
-
-@dataclass(frozen=True, eq=False, slots=True)
-class Example:
-    """One stored example of a gesture.
-
-    Attributes
-    ----------
-    id : int
-        Unique and increasing within a recogniser (and its library); later is larger.
-    label : str
-        The gesture it belongs to.
-    sequence : float64 array (N, D), read-only
-        The frames, in the units of the features (metres for the paper's).
-    source : str
-        ``"demonstration"`` (the take that taught the gesture) or ``"learned"``.
-    created : float
-        When it was stored, in seconds since the Unix epoch (from the recogniser's clock).
-    accepted_cost : float or None
-        The J at which it was accepted; None for the demonstration.
-    """
-
-    id: int
-    label: str
-    sequence: np.ndarray
-    source: str
-    created: float
-    accepted_cost: float | None = None
-    movement: float = field(init=False)
-
-    def __post_init__(self) -> None:
-        if self.source not in SOURCES:
-            raise ValueError(f"source must be one of {SOURCES}, got {self.source!r}")
-        # always a private copy: a view of the caller's buffer could change under us
-        seq = np.array(self.sequence, dtype=np.float64, order="C", copy=True)
-        seq.flags.writeable = False
-        object.__setattr__(self, "sequence", seq)
-        object.__setattr__(self, "movement", float(np.abs(np.diff(seq, axis=0)).sum()))
-
-    @property
-    def frames(self) -> int:
-        """Number of frames N."""
-        return int(self.sequence.shape[0])
-
-    def __repr__(self) -> str:
-        cost = "" if self.accepted_cost is None else f", accepted_cost={self.accepted_cost:.3f}"
-        return (
-            f"Example(id={self.id}, label={self.label!r}, source={self.source!r}, "
-            f"shape={self.sequence.shape}{cost})"
-        )
-
-
-@dataclass(frozen=True, slots=True)
-class ExampleRef:
-    """Which stored example: its gesture, its id, and its index among the gesture's examples."""
-
-    label: str
-    example_id: int
-    index: int
-
-
-@dataclass(frozen=True, slots=True)
-class Gesture:
-    """A known gesture: its label and its examples (the demonstration first, then by age)."""
-
-    label: str
-    examples: tuple[Example, ...]
-
-    @property
-    def demonstration(self) -> Example:
-        """The example that taught the gesture (never dropped)."""
-        return self.examples[0]
-
-
-@dataclass(frozen=True, slots=True)
-class Recognition:
-    """The outcome of classifying one input.
-
-    Attributes
-    ----------
-    label : str or None
-        The recognised gesture; None when the input is rejected.
-    accepted : bool
-        Whether the acceptance rule took the candidate.
-    cost : float
-        The normalised cost J of ``candidate``'s nearest example: for the paper's rule the
-        lowest J over all examples (``inf`` when nothing is known).
-    costs : Mapping[str, float]
-        Best J per known gesture, in teaching order.
-    candidate : str or None
-        The gesture the rule considered (the lowest J for the paper's rule), even when
-        rejected; None when nothing is known.
-    nearest : ExampleRef or None
-        The stored example of ``candidate`` with the lowest J.
-    distance : float
-        DTW distance to ``nearest`` (units of the features).
-    threshold : float
-        Threshold of ``nearest`` (eq. 3), so ``cost == distance / threshold``.
-    reason : str
-        One sentence saying why it was accepted or rejected.
-    learned : ExampleRef or None
-        Set by :meth:`Recognizer.recognize` when the input was kept as a new example.
-    exact : frozenset of str
-        The gestures whose entry in ``costs`` is their exact best J. The candidate's always
-        is. With the default pruning and the paper's rule only the lowest J is computed
-        exactly; every other gesture's entry is then a lower bound of its best J (its
-        true J is at least that, and above ``cost``). Pass ``exact_costs=True`` to the
-        recogniser to have every cost exact.
-    """
-
-    label: str | None
-    accepted: bool
-    cost: float
-    costs: Mapping[str, float]
-    candidate: str | None
-    nearest: ExampleRef | None
-    distance: float
-    threshold: float
-    reason: str
-    learned: ExampleRef | None = None
-    exact: frozenset[str] = frozenset()
 
 
 def merge_settings(stored: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
@@ -308,7 +200,8 @@ class Recognizer:
         max_history: int | None = DEFAULT_MAX_HISTORY,
         features: str = "paper",
     ) -> None:
-        as_band(band)
+        #: R as the kernels take it (-1: no band), converted once
+        self._kernel_band = as_band(band)
         # online learning's guard: an accepted input is kept as an example only when its J
         # is below this (None: every accepted input, the paper's behaviour)
         self._learn_below = None
@@ -355,13 +248,12 @@ class Recognizer:
         if pruning not in (None, True, False):
             raise ValueError(f"pruning must be None, True or False, got {pruning!r}")
         self._pruning = pruning
-        # the engine's store, kept in step with memory (None: build on next search)
-        self._store: tuple[TemplateStore, list[Example | None], dict[int, int]] | None = None
-        # memory changes bump the version; the calibration (for calibrated rules) and its
-        # DTW distances (negative key, template id) -> distance are reused across versions
+        # the engine's store, kept in step with memory (built on the first pruned search)
+        self._index = TemplateIndex(storage, self._kernel_band)
+        # memory changes bump the version; the calibration (for calibrated rules) is
+        # recomputed for a new version, reusing the DTW distances it already has
         self._version = 0
-        self._calibrated: tuple[int, dict[str, float]] | None = None
-        self._negative_distances: dict[tuple, float] = {}
+        self._calibration = Calibration()
         #: Diagnostics of the last pruned search (a :class:`SearchResult`), or None.
         self.last_search: SearchResult | None = None
         self._memory: dict[str, list[Example]] = {}
@@ -369,7 +261,7 @@ class Recognizer:
         self._set_aside: dict[int, Example] = {}
         self._thresholds: dict[int, float] = {}
         self._next_id = 1
-        self._library: GestureLibrary | None = None
+        self._library: BoundLibrary | None = None
 
     # ------------------------------------------------------------------ settings
     @property
@@ -401,9 +293,15 @@ class Recognizer:
         return None
 
     @property
-    def library(self) -> GestureLibrary | None:
-        """The library every change is written to, if the recogniser is bound to one."""
+    def library(self) -> BoundLibrary | None:
+        """The library every change is written to, if the recogniser is bound to one
+        (a :class:`~gesturebot.recognition.GestureLibrary`)."""
         return self._library
+
+    @property
+    def next_id(self) -> int:
+        """The id the next stored example gets (ids only grow; the library stores it)."""
+        return self._next_id
 
     def settings(self) -> dict[str, Any]:
         """The settings as a JSON-serialisable dict; ``Recognizer(**settings)`` rebuilds them."""
@@ -493,7 +391,7 @@ class Recognizer:
             if tx is not None:
                 tx.forget(label)
         with self._applying():
-            self._store = None
+            self._index.clear()
             self._version += 1
             for example in self._memory.pop(label):
                 self._thresholds.pop(example.id, None)
@@ -544,7 +442,7 @@ class Recognizer:
             with suppress(LibraryLockedError):
                 self._library.refresh(self)
         seq = self._check_sequence(sequence, "the input")
-        band = as_band(self._band)
+        band = self._kernel_band
         if not self._memory:
             costs: dict[str, float] = {}
             nearest: dict[str, tuple[int, Example, float]] = {}
@@ -552,9 +450,13 @@ class Recognizer:
         elif self._pruning or (
             self._pruning is None and len(self._thresholds) >= ENGINE_MIN_EXAMPLES
         ):
-            costs, nearest, exact = self._search_pruned(seq, band)
+            per_gesture = self._exact_costs or getattr(self._rule, "needs_all_costs", True)
+            (costs, nearest, exact), self.last_search = self._index.search(
+                self._memory, self._thresholds, seq, band, per_gesture
+            )
         else:
-            costs, nearest, exact = self._search_plain(seq, band)
+            costs, nearest, exact = search_plain(self._memory, self._thresholds, seq, band)
+            self.last_search = None
         if getattr(self._rule, "needs_calibration", False):
             calibration = MappingProxyType(self.calibration())
             decision = self._rule.decide(MappingProxyType(costs), calibration)
@@ -598,142 +500,31 @@ class Recognizer:
         Recomputed after each change of memory; DTW distances already computed are reused,
         so learning one example costs about (examples + splices) DTWs.
         """
-        if self._calibrated is not None and self._calibrated[0] == self._version:
-            return self._calibrated[1]
-        band = as_band(self._band)
-        negatives = [(("e", e.id), (e.label,), e.sequence)
-                     for exs in self._memory.values() for e in exs]  # fmt: skip
-        negatives += self._splices()
-        old, fresh = self._negative_distances, {}
-        result: dict[str, float] = {}
-        for label, templates in self._memory.items():
-            best = math.inf
-            for key, source, seq in negatives:
-                if label in source:  # its own examples, and splices holding half of it
-                    continue
-                for t in templates:
-                    k = (key, t.id)
-                    d = old.get(k)
-                    if d is None:
-                        d = float(_dtw_kernel(seq, t.sequence, band))
-                    fresh[k] = d
-                    best = min(best, d / self._thresholds[t.id])
-            result[label] = best
-        self._negative_distances = fresh
-        self._calibrated = (self._version, result)
-        return result
+        return self._calibration.of(
+            self._memory, self._thresholds, self._kernel_band, self._version
+        )
 
-    def _splices(self) -> list[tuple[tuple, tuple[str, str], np.ndarray]]:
-        """Synthetic negatives: first half of one demonstration, second half of another's."""
-        demos = [exs[0] for exs in self._memory.values()]
-        pairs = [(a, b) for a in demos for b in demos if a.label != b.label]
-        if len(pairs) > MAX_SPLICES:
-            rng = np.random.default_rng(len(pairs))  # deterministic for a set of gestures
-            pairs = [pairs[i] for i in sorted(rng.choice(len(pairs), MAX_SPLICES, False))]
-        out = []
-        for a, b in pairs:
-            seq = np.concatenate([a.sequence[: max(1, len(a.sequence) // 2)],
-                                  b.sequence[len(b.sequence) // 2 :]])  # fmt: skip
-            out.append((("s", a.id, b.id), (a.label, b.label), seq))
-        return out
+    @property
+    def _store(self) -> Built | None:
+        """The engine's store as built (None: built by the next pruned search)."""
+        return self._index.built
 
-    def _search_plain(
-        self, seq: np.ndarray, band: int
-    ) -> tuple[dict[str, float], dict[str, tuple[int, Example, float]], frozenset[str]]:
-        """Reference path: every example's full DTW, one call each; every cost exact."""
-        costs: dict[str, float] = {}
-        nearest: dict[str, tuple[int, Example, float]] = {}
-        for label, examples in self._memory.items():
-            best_j = math.inf
-            best: tuple[int, Example, float] | None = None
-            for index, example in enumerate(examples):
-                distance = float(_dtw_kernel(seq, example.sequence, band))
-                j = distance / self._thresholds[example.id]
-                if best is None or j < best_j:
-                    best_j, best = j, (index, example, distance)
-            assert best is not None  # every gesture has its demonstration
-            costs[label], nearest[label] = best_j, best
-        self.last_search = None
-        return costs, nearest, frozenset(costs)
-
-    def _search_pruned(
-        self, seq: np.ndarray, band: int
-    ) -> tuple[dict[str, float], dict[str, tuple[int, Example, float]], frozenset[str]]:
-        """The batch engine: exact best J (per gesture, or overall when the rule allows)."""
-        store, refs, _ = self._template_store()
-        per_gesture = self._exact_costs or getattr(self._rule, "needs_all_costs", True)
-        result = store.search(seq, band, per_slot=per_gesture)
-        self.last_search = result
-        labels = list(self._memory)
-        costs: dict[str, float] = {}
-        nearest: dict[str, tuple[int, Example, float]] = {}
-        if per_gesture:
-            for g, label in enumerate(labels):
-                k, j = result.best(store.slots, g)
-                costs[label] = j
-                nearest[label] = self._nearest_of(refs[k], float(result.distances[k]))
-            return costs, nearest, frozenset(labels)
-        k, best = result.best(store.scope_all, 0)
-        winner = store.slots[k]
-        for g, label in enumerate(labels):
-            if g == winner:
-                costs[label] = best
-                nearest[label] = self._nearest_of(refs[k], float(result.distances[k]))
-                continue
-            # Not computed exactly: report a lower bound of its true best J that keeps the
-            # winner first. A gesture taught before the winner lost the tie-break, so its J
-            # is strictly above the best; one taught after may equal it.
-            bound = float(result.bounds[store.slots == g].min())
-            floor = best if g > winner else math.nextafter(best, math.inf)
-            costs[label] = max(bound, floor)
-        return costs, nearest, frozenset((labels[winner],))
-
-    def _nearest_of(self, example: Example | None, distance: float) -> tuple[int, Example, float]:
-        assert example is not None  # a removed template is never the best
-        return self._memory[example.label].index(example), example, distance
-
-    def _template_store(self) -> tuple[TemplateStore, list[Example | None], dict[int, int]]:
-        """The examples as one contiguous store: built on first use, then kept in step.
-
-        Teaching, learning and undo add and remove single templates (O(M·D)); ``forget``
-        and loading rebuild it, and so does a store whose dead slots pile up.
-        """
-        if self._store is None:
-            sequences, thresholds, slots, ranks, refs = [], [], [], [], []
-            for g, examples in enumerate(self._memory.values()):
-                for example in examples:
-                    sequences.append(example.sequence)
-                    thresholds.append(self._thresholds[example.id])
-                    slots.append(g)
-                    ranks.append(example.id)
-                    refs.append(example)
-            store = TemplateStore(sequences, np.array(thresholds), np.array(slots),
-                                  dtype=self._storage, band=as_band(self._band),
-                                  ranks=np.array(ranks))  # fmt: skip
-            self._store = (store, refs, {e.id: k for k, e in enumerate(refs)})
-        return self._store
+    def _template_store(self) -> Built:
+        """The examples as one contiguous store, built now if need be (see
+        :class:`~.templates.TemplateIndex`)."""
+        return self._index.store(self._memory, self._thresholds)
 
     def _store_add(self, example: Example) -> None:
+        """A change of memory: ``example`` (its threshold known) joins the store."""
         self._version += 1
-        if self._store is None:
-            return
-        store, refs, where = self._store
-        slot = list(self._memory).index(example.label)
-        k = store.add(example.sequence, self._thresholds[example.id], slot, example.id)
-        refs.append(example)
-        where[example.id] = k
+        if self._index.built is not None:
+            slot = list(self._memory).index(example.label)
+            self._index.add(example, slot, self._thresholds[example.id])
 
     def _store_remove(self, example: Example) -> None:
+        """A change of memory: ``example`` leaves the store."""
         self._version += 1
-        if self._store is None:
-            return
-        store, refs, where = self._store
-        k = where.pop(example.id)
-        refs[k] = None
-        if store.dead + 1 > max(16, store.count // 3) or len(where) == 0:
-            self._store = None  # compact: rebuild on the next search
-            return
-        store.remove(k)
+        self._index.remove(example)
 
     def recognize(self, sequence: np.typing.ArrayLike, learn: bool = True) -> Recognition:
         """Classify ``sequence``; if accepted and ``learn``, keep it as a new example.
@@ -780,7 +571,7 @@ class Recognizer:
                 candidates = [e for e in examples if e.source == "learned"]
                 if not candidates:  # max_examples == 1: only the demonstration fits
                     return None
-                set_aside = choose_replaced(self._replacement, candidates, new, as_band(self._band))
+                set_aside = choose_replaced(self._replacement, candidates, new, self._kernel_band)
             expired = self._expired_history(label, set_aside is not None)
             if tx is not None:
                 tx.learned(
@@ -823,6 +614,79 @@ class Recognizer:
             counts[example.label] = counts.get(example.label, 0) + 1
         return counts
 
+    # ------------------------------------------------------------------ state (for the library)
+    def held_examples(self) -> dict[int, Example]:
+        """Every example in memory, active or set aside, by id (a new dict)."""
+        held = {e.id: e for examples in self._memory.values() for e in examples}
+        held.update((e.id, e) for e in self._set_aside.values())
+        return held
+
+    def set_aside_examples(self) -> dict[int, Example]:
+        """The history :meth:`undo_last_learned` can bring back: the id of each learned
+        example that set another aside -> the example it set aside (a new dict, in the
+        order they were set aside)."""
+        return dict(self._set_aside)
+
+    def adopt(
+        self,
+        order: list[str],
+        active: list[Example],
+        set_aside: dict[int, Example],
+        next_id: int,
+    ) -> None:
+        """Make memory ``active`` (examples of the gestures in teaching ``order``) and
+        ``set_aside`` (replacer id -> example), with ``next_id`` the next example's id: as
+        another process left the library (:class:`~gesturebot.recognition.GestureLibrary`
+        calls it to take in others' changes). The examples kept (same objects) keep their
+        place in the engine's store, the others are added or removed one by one. Raises
+        ``ValueError`` (memory unchanged) if the state is not one a recogniser can hold:
+        a gesture without its demonstration first, more than ``max_examples`` examples,
+        examples of different D."""
+        memory: dict[str, list[Example]] = {label: [] for label in order}
+        for example in sorted(active, key=lambda e: e.id):
+            memory[example.label].append(example)
+        for label, examples in memory.items():
+            if not examples or examples[0].source != "demonstration":
+                raise ValueError(f"gesture {label!r} has no demonstration first")
+            if len(examples) > self._max_examples:
+                raise ValueError(
+                    f"gesture {label!r} holds {len(examples)} examples, more than "
+                    f"max_examples={self._max_examples}"
+                )
+        dims = {e.sequence.shape[1] for e in active}
+        if len(dims) > 1:
+            raise ValueError(f"examples have different D: {sorted(dims)}")
+        old = {e.id: e for examples in self._memory.values() for e in examples}
+        new = {e.id: e for e in active}
+        removed = [e for k, e in old.items() if new.get(k) is not e]
+        added = [e for k, e in new.items() if old.get(k) is not e]
+        # the store's slots are gesture positions: kept only if the old order is a prefix
+        kept_order = list(self._memory) == order[: len(self._memory)]
+        if not kept_order:
+            self._index.clear()
+        for example in removed:
+            self._store_remove(example)
+            self._thresholds.pop(example.id, None)
+        self._memory = memory
+        for example in added:
+            self._thresholds[example.id] = self.threshold_of(example)
+            self._store_add(example)
+        self._set_aside = dict(set_aside)
+        self._next_id = next_id
+        self._version += 1
+
+    def restore(self, active: list[Example], set_aside: dict[int, Example], next_id: int) -> None:
+        """Install loaded state: ``active`` examples in teaching order (the gestures' order
+        is that of their first example), ``set_aside`` and ``next_id`` as for
+        :meth:`adopt`, which this is from the memory held (for a fresh recogniser: an
+        empty one). :meth:`GestureLibrary.load <gesturebot.recognition.GestureLibrary.load>`
+        uses it. Raises ``ValueError`` as :meth:`adopt`."""
+        order = list(dict.fromkeys(example.label for example in active))
+        self.adopt(order, active, set_aside, next_id)
+
+    # the test suite builds memories straight from examples through this name
+    _restore = restore
+
     # ------------------------------------------------------------------ persistence
     @classmethod
     def open(
@@ -847,6 +711,8 @@ class Recognizer:
         turn before it raises ``LibraryError`` and changes nothing (default
         ``gesturebot.recognition.library.DEFAULT_WRITE_TIMEOUT``, 10 s).
         """
+        # the one use of the library module here, deferred: the library is built on the
+        # recogniser (it imports this module), not the other way round
         from .library import DEFAULT_WRITE_TIMEOUT, GestureLibrary
 
         timeout = DEFAULT_WRITE_TIMEOUT if write_timeout is None else write_timeout
@@ -857,7 +723,7 @@ class Recognizer:
                 raise ValueError(f"{library.path} holds no gesture library to open read-only")
             # an existing library is read without a write (its folder may be read-only);
             # an empty one is created in one transaction (two processes racing: one wins)
-            if readonly or not library.is_empty() or not library._initialise(fresh):
+            if readonly or not library.is_empty() or not library.initialise(fresh):
                 # options that are not stored with the memory (how this process searches
                 # and tells the time) are this process's to choose: pass them on
                 recognizer = library.load(
@@ -908,7 +774,7 @@ class Recognizer:
 
     # ------------------------------------------------------------------ internals
     @contextmanager
-    def _writing(self) -> Iterator[LibraryWrite | None]:
+    def _writing(self) -> Iterator[ChangeWriter | None]:
         """The change of a bound recogniser as one library transaction (its turn, then the
         others' changes taken in, then the rows through the yielded writer); None when
         unbound. The caller changes memory after the block: a raise leaves it as it was."""
@@ -928,61 +794,10 @@ class Recognizer:
         except BaseException:
             if self._library is not None:
                 self._memory, self._set_aside, self._thresholds = {}, {}, {}
-                self._store = None
+                self._index.clear()
                 self._version += 1
-                self._library._unsync()
+                self._library.unsync()
             raise
-
-    def _held(self) -> dict[int, Example]:
-        """Every example in memory, active or set aside, by id (for the library)."""
-        held = {e.id: e for examples in self._memory.values() for e in examples}
-        held.update((e.id, e) for e in self._set_aside.values())
-        return held
-
-    def _adopt(
-        self,
-        order: list[str],
-        active: list[Example],
-        set_aside: dict[int, Example],
-        next_id: int,
-    ) -> None:
-        """Make memory ``active`` (examples of the gestures in teaching ``order``) and
-        ``set_aside`` (replacer id -> example), as another process left the library: the
-        examples kept (same objects) keep their place in the engine's store, the others
-        are added or removed one by one. Raises ``ValueError`` (memory unchanged) if the
-        state is not one a recogniser can hold."""
-        memory: dict[str, list[Example]] = {label: [] for label in order}
-        for example in sorted(active, key=lambda e: e.id):
-            memory[example.label].append(example)
-        for label, examples in memory.items():
-            if not examples or examples[0].source != "demonstration":
-                raise ValueError(f"gesture {label!r} has no demonstration first")
-            if len(examples) > self._max_examples:
-                raise ValueError(
-                    f"gesture {label!r} holds {len(examples)} examples, more than "
-                    f"max_examples={self._max_examples}"
-                )
-        dims = {e.sequence.shape[1] for e in active}
-        if len(dims) > 1:
-            raise ValueError(f"examples have different D: {sorted(dims)}")
-        old = {e.id: e for examples in self._memory.values() for e in examples}
-        new = {e.id: e for e in active}
-        removed = [e for k, e in old.items() if new.get(k) is not e]
-        added = [e for k, e in new.items() if old.get(k) is not e]
-        # the store's slots are gesture positions: kept only if the old order is a prefix
-        kept_order = list(self._memory) == order[: len(self._memory)]
-        if not kept_order:
-            self._store = None
-        for example in removed:
-            self._store_remove(example)
-            self._thresholds.pop(example.id, None)
-        self._memory = memory
-        for example in added:
-            self._thresholds[example.id] = self.threshold_of(example)
-            self._store_add(example)
-        self._set_aside = dict(set_aside)
-        self._next_id = next_id
-        self._version += 1
 
     def _examples_of(self, label: str) -> list[Example]:
         try:
@@ -1003,9 +818,3 @@ class Recognizer:
             dims=None if early and self._library is not None else self.dims,
             max_abs=MAX_ABS_VALUE,
         )
-
-    def _restore(self, active: list[Example], set_aside: dict[int, Example], next_id: int) -> None:
-        """Install loaded state (used by :class:`GestureLibrary`): examples in teaching
-        order; the same as taking in a library's state (:meth:`_adopt`)."""
-        order = list(dict.fromkeys(example.label for example in active))
-        self._adopt(order, active, set_aside, next_id)

@@ -17,12 +17,9 @@ in the :class:`~gesturebot.recognition.GestureLibrary` as history, and
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING
 
-from .dtw import _dtw_kernel
-
-if TYPE_CHECKING:
-    from .recognizer import Example
+from .dtw import dtw_kernel
+from .values import Example
 
 __all__ = ["REPLACEMENT_POLICIES", "choose_replaced"]
 
@@ -33,7 +30,7 @@ def _oldest(candidates: Sequence[Example], new: Example, band: int) -> Example:
 
 def _nearest(candidates: Sequence[Example], new: Example, band: int) -> Example:
     # Ties go to the older example, so the choice is deterministic.
-    return min(candidates, key=lambda e: (_dtw_kernel(new.sequence, e.sequence, band), e.id))
+    return min(candidates, key=lambda e: (dtw_kernel(new.sequence, e.sequence, band), e.id))
 
 
 REPLACEMENT_POLICIES: dict[str, Callable[[Sequence[Example], Example, int], Example]] = {
@@ -43,7 +40,10 @@ REPLACEMENT_POLICIES: dict[str, Callable[[Sequence[Example], Example, int], Exam
 
 
 def choose_replaced(policy: str, candidates: Sequence[Example], new: Example, band: int) -> Example:
-    """The learned example among ``candidates`` that ``new`` replaces under ``policy``."""
+    """The learned example among ``candidates`` that ``new`` replaces under ``policy``.
+
+    ``band`` is the kernels' R in frames (-1: no band; see :func:`._validate.as_band`).
+    """
     if not candidates:
         raise ValueError("no learned example to replace")
     return REPLACEMENT_POLICIES[policy](candidates, new, band)

@@ -25,12 +25,14 @@ from pathlib import Path
 from .openni import OpenNIAssembler, mirror_name
 from .skeleton import JOINTS, SkeletonFrame
 
-__all__ = ["mirror_name", "read_tf_bag", "write_tf_bag"]
+__all__ = ["mirror_name", "read_tf_bag", "typestore", "write_tf_bag"]
 
 _TF_MSG = "geometry_msgs/TransformStamped[] transforms"
 
 
-def _typestore(fmt: str):
+def typestore(fmt: str):
+    """The rosbags type store for ``fmt`` ("ros1" or "mcap"/ROS 2) with the message types
+    the project reads and writes registered."""
     try:
         from rosbags.typesys import Stores, get_types_from_msg, get_typestore
     except ImportError as exc:  # pragma: no cover - depends on the install
@@ -51,7 +53,7 @@ def write_tf_bag(path: str | Path, frames: Iterable[SkeletonFrame], fmt: str = "
     if fmt not in ("ros1", "mcap"):
         raise ValueError(f"fmt must be 'ros1' or 'mcap', got {fmt!r}")
     path = Path(path)
-    store = _typestore(fmt)
+    store = typestore(fmt)
     T = store.types
     TF, TS = T["tf2_msgs/msg/TFMessage"], T["geometry_msgs/msg/TransformStamped"]
     Header, Time = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
@@ -119,7 +121,7 @@ def read_tf_bag(path: str | Path, camera_frame: str = "openni_depth_frame",
     path = Path(path)
     assembler = OpenNIAssembler(camera_frame=camera_frame, mirrored=mirrored)
     frames: list[SkeletonFrame] = []
-    store = _typestore("ros1" if path.is_file() else "mcap")
+    store = typestore("ros1" if path.is_file() else "mcap")
     with AnyReader([path], default_typestore=store) as reader:
         conns = [c for c in reader.connections if c.topic == topic]
         for conn, _, raw in reader.messages(connections=conns):

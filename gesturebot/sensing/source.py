@@ -1,8 +1,10 @@
 """Skeleton sources: anything that hands out :class:`SkeletonFrame` values as time passes.
 
-The simulated tracker (``SkeletonTracker``), a recording being replayed
-(:class:`ReplaySource`) and, later, the ROS adapter are all sources: the interaction loop
-calls ``poll()`` and gets the frames that arrived since the last call. numpy only.
+The simulated tracker (``SkeletonTracker``), a recording or bag being replayed
+(:class:`ReplaySource`: ``gesturebot replay``, the soak) and the ROS node's ``/tf``
+listener are all sources: whoever steps the
+:class:`~gesturebot.interaction.loop.InteractionLoop` calls ``poll()`` and hands it the
+frames that arrived since the last call. numpy only.
 """
 
 from __future__ import annotations
@@ -50,7 +52,7 @@ class ReplaySource:
         while self._next < len(self._frames):
             f = self._frames[self._next]
             t = f.stamp + self._offset
-            if t > now + 1e-12:
+            if t > now + 1e-9:  # the same tolerance as the loop's clock comparisons
                 break
             out.append(f if self._offset == 0 else SkeletonFrame(t, f.user_id, f.positions,
                                                                  f.confidence))  # fmt: skip

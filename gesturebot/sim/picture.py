@@ -19,7 +19,7 @@ import numpy as np
 from ..sensing.skeleton import BONES, JOINT_INDEX, SkeletonFrame
 from .camera import CameraSpec
 
-__all__ = ["BONES", "colorize_depth", "draw_skeleton", "scene_picture", "write_png"]
+__all__ = ["BONES", "colorize_depth", "draw_skeleton", "line_plot", "scene_picture", "write_png"]
 
 
 def write_png(path: str | Path, rgb: np.ndarray) -> Path:
@@ -141,7 +141,7 @@ def _between(items: list[np.ndarray], sep: np.ndarray) -> list[np.ndarray]:
     return out
 
 
-def _line_plot(series: np.ndarray, size=(200, 320), colours=None) -> np.ndarray:
+def line_plot(series: np.ndarray, size=(200, 320), colours=None) -> np.ndarray:
     """A bare line plot (H, W, 3) of ``series`` (N, K) against sample index: white ground,
     grey zero line and frame, one colour per column."""
     h, w = size
@@ -206,7 +206,7 @@ def gesture_pictures(strip_path: str | Path, plot_path: str | Path, seed: int = 
             feats = hands_minus_torso(mine, start + a, start + b)
             sep = np.full((200, 4, 3), 255, dtype=np.uint8)
             rows.append(np.concatenate(_between(tiles, sep), axis=1))
-            panels.append(_line_plot(feats))
+            panels.append(line_plot(feats))
     hsep = np.full((6, rows[0].shape[1], 3), 255, dtype=np.uint8)
     strip = np.concatenate(_between(rows, hsep), axis=0)
     vsep = np.full((200, 8, 3), 255, dtype=np.uint8)

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..paper import PAPER_GESTURES, PAPER_TABLE_I, PAPER_TABLE_II
-from .picture import _line_plot, write_png
+from ..sim.picture import line_plot, write_png
 from .study import StudyResult, run_study
 
 __all__ = ["main_run", "report_dict", "report_markdown"]
@@ -186,7 +186,7 @@ def _figures(rep: dict, out: Path) -> None:
                 if 1 <= int(n) <= 5:
                     series[int(n) - 1, k] = v
         filled = np.where(np.isnan(series), np.nanmean(series), series)
-        write_png(out / "fig4.png", _line_plot(filled - 0.8, size=(240, 360)))
+        write_png(out / "fig4.png", line_plot(filled - 0.8, size=(240, 360)))
     t2 = np.array([[np.nan if v is None else v for v in row] for row in rep["table_ii"]["ours"]])
     if t2.size:
         cell = 60
@@ -203,7 +203,7 @@ def _figures(rep: dict, out: Path) -> None:
 
 
 def main_run(args) -> int:
-    from ..scenario import ScenarioError, load_scenario
+    from .scenario import ScenarioError, load_scenario
 
     try:
         scenario = load_scenario(

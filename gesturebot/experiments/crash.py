@@ -45,7 +45,7 @@ def writer(path: str, journal: str, seed: int, pause: float = 0.0,
     writes done, refusals, and the longest and median wait for a turn (seconds), and
     prints them as one JSON line.
     """
-    from .recognition import LibraryLockedError, Recognizer
+    from ..recognition import LibraryLockedError, Recognizer
 
     rng = np.random.default_rng(seed)
     rec = Recognizer.open(path)
@@ -94,7 +94,7 @@ def _one_write(rec, rng, labels: list, seed: int, count: int, log) -> None:
 
 def _verify(path: Path, journal: Path) -> tuple[list[str], int]:
     """Problems found in the library after a kill, and how many journalled writes it holds."""
-    from .recognition.library import GestureLibrary
+    from ..recognition.library import GestureLibrary
 
     problems: list[str] = []
     with GestureLibrary.open(path) as lib:  # opened as the robot's next start would
@@ -127,7 +127,7 @@ def _new_library(path: Path, *others: Path) -> None:
     """An empty library at ``path`` (what was there and ``others`` removed) that keeps
     every set-aside example (``max_history=None``), so every journalled write stays
     checkable."""
-    from .recognition import Recognizer
+    from ..recognition import Recognizer
 
     path.parent.mkdir(parents=True, exist_ok=True)
     for p in (path, *others):
@@ -157,8 +157,8 @@ def run_kill_test(folder: str | Path, kills: int = 200, seed: int = 0,
     start = time.perf_counter()
     done = 0
     for k in range(kills):
-        proc = subprocess.Popen([sys.executable, "-m", "gesturebot.crash", str(path), str(journal),
-                                 str(seed * 100_000 + k)], stdout=subprocess.PIPE,
+        proc = subprocess.Popen([sys.executable, "-m", "gesturebot.experiments.crash", str(path),
+                                 str(journal), str(seed * 100_000 + k)], stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)  # fmt: skip
         ready = proc.stdout.readline()
         if "ready" not in ready:
@@ -196,7 +196,7 @@ def run_writers_test(folder: str | Path, writers: int = 4, writes: int = 500,
     rise with commits, against tickets). A hung writer is not waited for forever
     (30 minutes: a guard against a deadlock, not a bound on speed).
     """
-    from .recognition.library import GestureLibrary
+    from ..recognition.library import GestureLibrary
 
     folder = Path(folder)
     path = folder / "shared.gbl"
@@ -208,8 +208,9 @@ def run_writers_test(folder: str | Path, writers: int = 4, writes: int = 500,
     for k, journal in enumerate(journals, start=1):
         journal.touch()
         procs.append(subprocess.Popen(
-            [sys.executable, "-m", "gesturebot.crash", str(path), str(journal), str(k), "0",
-             str(writes)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))  # fmt: skip
+            [sys.executable, "-m", "gesturebot.experiments.crash", str(path), str(journal),
+             str(k), "0", str(writes)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))  # fmt: skip
     figures, problems = [], []
     for k, proc in enumerate(procs, start=1):
         try:
@@ -250,7 +251,7 @@ def take_in_cost(folder: str | Path, examples: int, repeats: int = 20) -> tuple[
     examples (four gestures, every set-aside example kept) takes to take in one learned
     example written by another connection: through the change log, and by reading every
     row (what it does when the log cannot say)."""
-    from .recognition import Recognizer
+    from ..recognition import Recognizer
 
     path = Path(folder) / f"take_in_{examples}.gbl"
     for p in (path, path.with_name(path.name + "-writers")):

@@ -21,9 +21,9 @@ from typing import TextIO
 
 import numpy as np
 
-from .paper import PAPER_TABLE_I, PAPER_TABLE_II
-from .recognition import DEFAULT_BAND, Recognizer
-from .synthetic import PAPER_GESTURES, perform, random_user
+from ..paper import PAPER_TABLE_I, PAPER_TABLE_II
+from ..recognition import DEFAULT_BAND, Recognizer
+from ..synthetic import PAPER_GESTURES, perform, random_user
 
 
 @dataclass

@@ -40,9 +40,9 @@ def _wave(t: float) -> dict[str, float]:
 
 
 def run_case(case: str, seconds: float, seed: int = 0) -> WorldBenchResult:
-    from .camera import CameraSpec
-    from .tracker import TrackerConfig
-    from .world import World
+    from ..sim.camera import CameraSpec
+    from ..sim.tracker import TrackerConfig
+    from ..sim.world import World
 
     with World(seed=seed) as world:
         robot = world.add_turtlebot()

@@ -20,9 +20,10 @@ import numpy as np
 from ..paper import PAPER_TABLE_II
 from ..recognition import dtw_distance
 from ..recognition.thresholds import threshold
-from .gestures import PAPER_GESTURES
+from ..sim.gestures import PAPER_GESTURES
 
-__all__ = ["PAPER_TABLE_II", "CostTable", "cost_table", "gesture_takes", "main_users_table"]
+__all__ = ["PAPER_TABLE_II", "CostTable", "cost_table", "gesture_takes", "main_users_table",
+           "user_stages"]  # fmt: skip
 
 #: Where a staged user stands before the robot unless told otherwise, m.
 STAGE_DISTANCE_M = 3.6
@@ -45,15 +46,15 @@ class CostTable:
         return self.mean[~np.eye(len(self.mean), dtype=bool)]
 
 
-def _stages(preset: str, users: int, seed: int, render: bool, stream: int, only=None,
-            distance: float = STAGE_DISTANCE_M):  # fmt: skip
+def user_stages(preset: str, users: int, seed: int, render: bool, stream: int, only=None,
+                distance: float = STAGE_DISTANCE_M):  # fmt: skip
     """Per user of ``preset``: (index, user, rng, (world, human, tracker)) — the user
     ``distance`` m before the robot, at rest, the tracker calibrated. The caller closes the
     world. ``only``: the indexes to stage (default all); each user's stage is the same
     either way."""
-    from .tracker import TrackerConfig
-    from .users import Population
-    from .world import World
+    from ..sim.tracker import TrackerConfig
+    from ..sim.users import Population
+    from ..sim.world import World
 
     for u, user in enumerate(Population(preset, seed).draw(users)):
         if only is not None and u not in only:
@@ -72,13 +73,13 @@ def _stages(preset: str, users: int, seed: int, render: bool, stream: int, only=
 def cost_table(preset: str = "novice", users: int = 10, seed: int = 0, probes: int = 4,
                render: bool = True, band: int = 10, progress=None) -> CostTable:  # fmt: skip
     """Measure the table for ``users`` users of ``preset`` (see the module docstring)."""
-    from .session import watch
+    from ..sim.session import watch
 
     samples: dict[tuple[str, str], list[float]] = {
         (e, k): [] for e in PAPER_GESTURES for k in PAPER_GESTURES
     }
     lost = 0
-    for u, user, rng, (world, human, tracker) in _stages(preset, users, seed, render, 5):
+    for u, user, rng, (world, human, tracker) in user_stages(preset, users, seed, render, 5):
         with world:
             templates = {}
             for name in PAPER_GESTURES:
@@ -112,10 +113,10 @@ def gesture_takes(gestures, preset: str = "novice", users: int = 3, executions: 
     Returns ``{(user, gesture): [features, ...]}``; takes the tracker lost are left out.
     Deterministic for a seed.
     """
-    from .session import watch
+    from ..sim.session import watch
 
     out: dict[tuple[int, str], list[np.ndarray]] = {}
-    for u, user, rng, (world, human, tracker) in _stages(preset, users, seed, render, 9):
+    for u, user, rng, (world, human, tracker) in user_stages(preset, users, seed, render, 9):
         with world:
             for name in gestures:
                 for k in range(executions):

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .sensing.features import FEATURE_SETS
+from ..sensing.features import FEATURE_SETS
 
 __all__ = ["SCHEMA", "Scenario", "ScenarioError", "load_scenario"]
 
@@ -235,10 +235,10 @@ def _override(name: str, text: str, values: dict, loader) -> None:
 
 
 def _check_names(name: str, values: dict) -> None:
-    from .interaction.behaviours import BEHAVIOURS
-    from .recognition.rules import make_rule
-    from .sim.gestures import EVERYDAY, GESTURES
-    from .sim.users import PRESETS, SimUser
+    from ..interaction.behaviours import BEHAVIOURS
+    from ..recognition.rules import make_rule
+    from ..sim.gestures import EVERYDAY, GESTURES
+    from ..sim.users import PRESETS, SimUser
 
     p = values["protocol"]
     for g in p["teach"]:

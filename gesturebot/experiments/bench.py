@@ -49,9 +49,10 @@ from typing import TextIO
 import numba as nb
 import numpy as np
 
-from .recognition.dtw import _dtw_kernel
-from .recognition.engine import TemplateStore, _col_limits
-from .synthetic import population_memories
+from ..recognition.dtw import dtw_kernel
+from ..recognition.engine import TemplateStore
+from ..recognition.kernels import band_columns
+from ..synthetic import population_memories
 
 
 @dataclass
@@ -167,7 +168,7 @@ def _local_costs_only(x, frames_t, offsets, band):
         acc = 0.0
         cells = 0
         for j in range(m):
-            lo, hi = _col_limits(j, n, m, band)
+            lo, hi = band_columns(j, n, m, band)
             for i in range(lo, hi + 1):
                 s = 0.0
                 for c in range(d):
@@ -211,7 +212,7 @@ def run_case(
         ("gesturebot, no pruning", lambda q: np.argmin(store64.distances(q, band) / thr), False,
          "parallel batch, every DTW in full"),
         ("plain kernel in a loop", lambda q: np.argmin(
-            [_dtw_kernel(q, t, band) for t in templates] / thr), False,
+            [dtw_kernel(q, t, band) for t in templates] / thr), False,
          "the reference kernel, one call per template"),
     ]  # fmt: skip
     if "dtaidistance" in peers:
@@ -258,7 +259,7 @@ def run_case(
         if reference is None:
             reference = answers
         if estimated:  # it saw only a subset: compare with our nearest within that subset
-            sub = [int(np.argmin([_dtw_kernel(q, t, band) for t in templates[:dtw_python_max]]
+            sub = [int(np.argmin([dtw_kernel(q, t, band) for t in templates[:dtw_python_max]]
                                  / thr[:dtw_python_max])) for q in queries]  # fmt: skip
             agree = float(np.mean([a == b for a, b in zip(answers, sub, strict=True)]))
         else:

@@ -14,14 +14,16 @@ simulated hours, people of a ``preset`` population walk up one at a time, at ran
 * or do an everyday motion without the attention pose (scratch their head, check the
   watch, …) — a false positive when any behaviour runs.
 
-Everything goes through :class:`~gesturebot.hardware.loop.LiveLoop` — the loop the ROS
-node runs — with a :class:`~gesturebot.hardware.loop.CommandedBase` (dead-reckoned) and a
-recogniser bound to a :class:`~gesturebot.recognition.GestureLibrary` on disk, learning
-online as in the paper. The people's tracker frames come from a pool of takes recorded
+Everything goes through :class:`~gesturebot.interaction.loop.InteractionLoop` — the loop the
+ROS node runs, re-centring included — with a
+:class:`~gesturebot.interaction.base.CommandedBase` (dead-reckoned) and a recogniser bound
+to a :class:`~gesturebot.recognition.GestureLibrary` on disk, learning online as in the
+paper. The people's tracker frames come from a pool of takes recorded
 through the simulated tracker (:func:`~gesturebot.sim.takes.protocol_take`, PyBullet, no
 rendering), each reused with a random tempo (×0.85–1.15) and 5 mm of fresh joint noise; the
-frames are replayed in the sensor frame as if the robot still faced the user (the PyBullet
-studies cover the geometry of a moving robot; this run is about the loop lasting).
+frames are played through a :class:`~gesturebot.sensing.source.ReplaySource`, in the sensor
+frame as if the robot still faced the user (the PyBullet studies cover the geometry of a
+moving robot; this run is about the loop lasting).
 
 Per simulated hour it prints the commands, outcomes, the loop's events, the library (active
 examples, history, file size) and the process's memory (resident set); at the end the
@@ -45,9 +47,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ..interaction.controller import EVENT_KINDS
 from ..paper import PAPER_GESTURES
 from ..sensing.skeleton import SkeletonFrame
-from .gestures import CONFUSABLE, EVERYDAY
+from ..sensing.source import ReplaySource
+from ..sim.gestures import CONFUSABLE, EVERYDAY
 
 __all__ = ["SoakConfig", "main_soak", "run_soak"]
 
@@ -55,12 +59,8 @@ __all__ = ["SoakConfig", "main_soak", "run_soak"]
 LOOKALIKES = tuple(b for a, b in CONFUSABLE if a in PAPER_GESTURES)
 #: Everyday motions done in front of the robot without the attention pose.
 MOTIONS = tuple(EVERYDAY)
-#: Events a healthy loop produces when people do unexpected things (refusals with a reason).
-EXPECTED = frozenset(
-    {"teaching_started", "command_started", "recording_started", "recorded", "refused",
-     "labelled", "recognised", "rejected", "behaviour_started", "behaviour_finished",
-     "behaviour_cancelled", "user_lost", "timeout"}
-)  # fmt: skip
+#: Events a healthy loop produces when people do unexpected things (all but ``error``).
+EXPECTED = frozenset(EVENT_KINDS) - {"error"}
 _FRAME_HZ = 30.0
 _IDLE_TICK = 0.1  # s between loop ticks while nobody is in view (the ROS node's idle timer)
 
@@ -134,8 +134,8 @@ def _steps(kind: str, gesture: str, tail: float) -> list[tuple]:
 def build_pool(cfg: SoakConfig, say=lambda text: None) -> tuple[dict, dict]:
     """Takes through the simulated tracker: the owner's teaching takes per gesture, and per
     (person, kind, gesture) a list of command takes (each a list of SkeletonFrame)."""
-    from .takes import protocol_take
-    from .users import Population
+    from ..sim.takes import protocol_take
+    from ..sim.users import Population
 
     people = Population(cfg.preset, seed=cfg.seed).draw(cfg.users)
     teach = {g: [protocol_take(_steps("teach", g, 0.0), seed=cfg.seed * 1000 + 17 * k + i,
@@ -187,7 +187,7 @@ class _Day:
     """The loop, the base and the library, driven through simulated time."""
 
     def __init__(self, cfg: SoakConfig, library: Path) -> None:
-        from ..hardware.loop import CommandedBase, LiveLoop
+        from ..interaction import CommandedBase, InteractionLoop
         from ..recognition import Recognizer
 
         self.now = 0.0
@@ -195,7 +195,7 @@ class _Day:
         self.base = CommandedBase(lambda v, w: None, lambda: self.now)
         self.rec = Recognizer.open(library, max_history=cfg.max_history,
                                    learn_below=cfg.learn_below, clock=lambda: self.now)  # fmt: skip
-        self.loop = LiveLoop(self.rec, self.base, ask=lambda options: self.answer,
+        self.loop = InteractionLoop(self.rec, self.base, ask=lambda options: self.answer,
                              behaviours=list(PAPER_GESTURES))  # fmt: skip
         self.events: Counter[str] = Counter()
         self.reasons: Counter[str] = Counter()
@@ -208,7 +208,7 @@ class _Day:
         try:
             events = self.loop.step(t, frames)
         except Exception as exc:  # the loop promises never to raise: a soak failure
-            self.unexpected.append(f"t={t:.1f} s: LiveLoop.step raised {exc!r}")
+            self.unexpected.append(f"t={t:.1f} s: InteractionLoop.step raised {exc!r}")
             return []
         self.steps += 1
         for e in events:
@@ -217,17 +217,25 @@ class _Day:
                 self.reasons[f"{e.kind}: {e.reason}"] += 1
             if e.kind not in EXPECTED and len(self.unexpected) < 50:
                 self.unexpected.append(f"t={t:.1f} s: {e.kind} ({e.reason})")
-        if self.loop.behaviour is not None:
+        if self.loop.busy:  # a behaviour, or the turn back to the user after it
             self.last_behaviour = t
         if self.base.moving and t - self.last_behaviour > 1.0 and len(self.unexpected) < 50:
             self.unexpected.append(f"t={t:.1f} s: the base moves with no behaviour running")
         return events
 
     def visit(self, frames: list[SkeletonFrame]) -> list:
-        """Deliver the frames at their stamps (30 Hz ticks); returns the visit's events."""
+        """Play the frames through a :class:`~gesturebot.sensing.source.ReplaySource`, the
+        loop ticking at the tracker's 30 Hz from the first stamp until all are delivered;
+        returns the visit's events."""
         out = []
-        for f in frames:
-            out += self._step(f.stamp, [f])
+        if not frames:
+            return out
+        source = ReplaySource(frames, lambda: self.now)
+        t0, k = frames[0].stamp, 0
+        while not source.done:
+            self.now = t0 + k / _FRAME_HZ
+            out += self._step(self.now, source.poll())
+            k += 1
         return out
 
     def idle(self, until: float) -> list:

@@ -69,8 +69,8 @@ def _measure(pid: int, seconds: float) -> float:
 
 
 def main_bench_ros(args) -> int:
-    from .master import RosCore
-    from .ros1 import missing_ros
+    from ..hardware.master import RosCore
+    from ..hardware.ros1 import missing_ros
 
     why = missing_ros()
     if why is not None:
@@ -87,7 +87,7 @@ def main_bench_ros(args) -> int:
         os.environ.update({k: core.env[k] for k in ("ROS_MASTER_URI", "ROS_IP", "ROS_HOME")})
         import rospy
 
-        from .ros1 import publish_take
+        from ..hardware.ros1 import publish_take
 
         node = subprocess.Popen(
             [sys.executable, "-m", "gesturebot", "live", "--ros", "--library", str(lib),

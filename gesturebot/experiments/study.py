@@ -25,22 +25,18 @@ from pathlib import Path
 
 import numpy as np
 
-from ..hardware.loop import LoopConfig, path_blocked
-from ..interaction.behaviours import face_user
-from ..interaction.behaviours import make as make_behaviour
-from ..interaction.controller import ControllerConfig, Event, InteractionController
+from ..interaction.controller import ControllerConfig, Event
+from ..interaction.loop import InteractionLoop, LoopConfig
 from ..recognition import Recognizer
-from ..recognition.engine import _workers  # the cores this process may use
-from ..scenario import Scenario
-from ..sensing.skeleton import JOINT_INDEX
-from .camera import CameraSpec, DepthNoise
-from .tracker import TrackerConfig
-from .users import Population, SimUser, sequence
+from ..recognition.engine import available_workers
+from ..sim.camera import CameraSpec, DepthNoise
+from ..sim.tracker import TrackerConfig
+from ..sim.users import Population, SimUser, sequence
+from .scenario import Scenario
 
 __all__ = ["CommandResult", "StudyResult", "run_study"]
 
-_TORSO = JOINT_INDEX["torso"]
-_GUARD = LoopConfig()  # the path guard's distances, as on the robot
+_LONGEST_BEHAVIOUR = 120.0  # s: a person waits no longer for the robot to finish
 
 
 @dataclass
@@ -119,7 +115,7 @@ class _Session:
     """One user's world and loop."""
 
     def __init__(self, scenario: Scenario, user: SimUser, index: int, events_log) -> None:
-        from .world import World
+        from ..sim.world import World
 
         sc = scenario
         self.sc, self.user, self.index = sc, user, index
@@ -156,22 +152,32 @@ class _Session:
         p = sc["protocol"]
         self.behaviour_of = {g: p["behaviour_of"].get(g, g) for g in p["teach"]}
         self.answer: str | None = None
-        self.controller = InteractionController(
+        # the robot's loop, as on the robot: the tracker is its source, the simulated base
+        # its driver; it notices a lost user from frames stopping, runs behaviours under
+        # the watchdog and the path guard, and re-centres its user after each one
+        self.loop = InteractionLoop(
             self.recognizer,
-            sorted(set(self.behaviour_of.values())),
+            self.robot,
             ask=lambda options: self.answer,
-            config=ControllerConfig(features=r["features"]),
+            behaviours=sorted(set(self.behaviour_of.values())),
+            config=LoopConfig(
+                behaviours=w["behaviours"], controller=ControllerConfig(features=r["features"])
+            ),
             log=events_log,
         )
+        self.controller = self.loop.controller
         self.events: list[Event] = []
-        self._ran: set[int] = set()
         self._glitch = None
-        self.lost = 0
-        self.reacquired = 0
+        self.lost = 0  # times the loop noticed this user's frames stop
+        self.reacquired = 0  # times their frames came back after that
         self.collisions = 0
-        self.path_stops = 0  # behaviours the path guard stopped
-        self._was_tracked = False
-        self._last_id: int | None = None
+        self._lost_pending = False
+        self.record: list | None = None  # a list: every frame handed to the loop is added
+
+    @property
+    def path_stops(self) -> int:
+        """Behaviours the path guard stopped."""
+        return self.loop.path_stops
 
     def _bystander(self, b: int) -> None:
         sc = self.sc["bystanders"]
@@ -198,27 +204,30 @@ class _Session:
 
     # -- the loop -------------------------------------------------------------------------
     def _step(self, seconds: float) -> list[Event]:
-        """Advance the world, feeding the controller every frame of our user."""
+        """Advance the world at the tracker's 30 Hz, handing the robot's loop every frame
+        the tracker reported (bystanders' too) at each tick."""
         out: list[Event] = []
         end = self.world.time + seconds
         while self.world.time < end - 1e-9:
-            self._sway()
+            if not self.loop.busy:
+                self._sway()
             self.world.run(1.0 / 30.0)
             self.collisions += bool(self.world.people_touching(self.robot))
-            for f in self.tracker.poll():  # everyone the tracker sees: bystanders too
-                mine = self.tracker.owner(f.user_id) is self.human
-                out += self.controller.feed(self._glitched(f) if mine else f)
-            tracked = self.tracker.state_of(self.human).state == "tracked"
-            if self._was_tracked and not tracked:
-                self.lost += 1
-                out += self.controller.user_lost(self.world.time, self._last_id)
-            elif tracked and not self._was_tracked and self._last_id is not None:
-                self.reacquired += 1  # tracked again after a loss (not the first time)
-            if tracked:
-                self._last_id = self.tracker.state_of(self.human).user_id
-            self._was_tracked = tracked
-            out += self.controller.tick(self.world.time)
-            out = self._run_behaviours(out)
+            frames = []
+            for f in self.tracker.poll():
+                if self.tracker.owner(f.user_id) is self.human:
+                    if self._lost_pending:
+                        self.reacquired += 1
+                        self._lost_pending = False
+                    f = self._glitched(f)
+                frames.append(f)
+            if self.record is not None:
+                self.record += frames
+            out += self.loop.step(self.world.time, frames)
+            for uid in self.loop.lost_in_step:  # measured against the simulator's truth
+                if self.tracker.owner(uid) is self.human:
+                    self.lost += 1
+                    self._lost_pending = True
         self.events += out
         return out
 
@@ -239,60 +248,13 @@ class _Session:
         if self._glitch is None:
             return f
         start, g = self._glitch
-        from .session import apply_glitch
+        from ..sim.session import apply_glitch
 
         return apply_glitch([f], g, start)[0]
 
-    def _run_behaviours(self, events: list[Event]) -> list[Event]:
-        for e in events:
-            if e.kind == "behaviour_started" and id(e) not in self._ran:
-                self._ran.add(id(e))
-                finished = self._behave(e.label)
-                events = events + finished
-        return events
-
-    def _behave(self, label: str) -> list[Event]:
-        """Run behaviour ``label`` on the simulated base at 10 Hz, under the path guard of
-        the robot's loop (:func:`~gesturebot.hardware.loop.path_blocked`): anyone the
-        tracker sees too close, or ahead in the path of a forward drive, stops it."""
-        blocked = None
-        if self.sc["world"]["behaviours"]:
-            b = make_behaviour(label)
-            while b.step(self.robot):
-                self.world.run(0.1)
-                self.collisions += bool(self.world.people_touching(self.robot))
-                torsos = {}
-                for f in self.tracker.poll():  # the controller ignores them while behaving
-                    if self.tracker.owner(f.user_id) is self.human:
-                        self.controller.feed(f)
-                    torsos[f.user_id] = (f.user_id, float(f.positions[_TORSO, 0]),
-                                         float(f.positions[_TORSO, 1]))  # fmt: skip
-                blocked = path_blocked(torsos.values(), self.robot.odometry().v, _GUARD)
-                if blocked is not None:
-                    self.robot.stop()
-                    self.path_stops += 1
-                    break
-            self.world.run(0.5)
-            self._face_user()
-        if blocked is not None:
-            return self.controller.behaviour_cancelled(self.world.time, label, blocked)
-        return self.controller.behaviour_finished(self.world.time, label)
-
-    def _face_user(self) -> None:
-        """Once the tracker has the user again, turn to put them in the middle of the view
-        (slowly: under the rotation-loss threshold)."""
-        self.wait_tracked(limit=8.0)
-        frames = [f for f in self.tracker.poll() if self.tracker.owner(f.user_id) is self.human]
-        if not frames:
-            self.world.run(0.2)
-            frames = [f for f in self.tracker.poll() if self.tracker.owner(f.user_id) is self.human]
-        if frames:
-            turn = face_user(frames[-1].positions[2])
-            while turn.step(self.robot):
-                self.world.run(0.1)
-            self.world.run(0.3)
-
     def wait_tracked(self, limit: float = 20.0) -> bool:
+        """The person waits (up to ``limit`` s) until the robot has them in view — what a
+        person sees by the robot facing them; the simulator reads it from the tracker."""
         waited = 0.0
         while self.tracker.state_of(self.human).state != "tracked" and waited < limit:
             self._step(0.2)
@@ -301,8 +263,8 @@ class _Session:
 
     def act(self, pose: str | None, gesture: str, training: bool) -> list[Event]:
         """Hold ``pose`` (T-pose or attention; None: just stand at rest), then perform
-        ``gesture``; returns the events until the controller is waiting again."""
-        self._ran: set[int] = set()
+        ``gesture``; returns the events until the loop is idle again (the controller
+        waiting, any behaviour and the re-centring after it over)."""
         self._glitch = None
         self.wait_tracked()
         hold = 1.5 + float(self.rng.exponential(0.3))
@@ -313,10 +275,12 @@ class _Session:
         self.human.script = perf.script(start, self.human.pose())
         events = self._step(perf.duration)
         self.human.script = None
-        extra = 0.0
-        while self.controller.state != "waiting" and extra < 4.0:
+        extra = waited = 0.0
+        # the person waits up to 4 s for the robot to decide, and for any behaviour
+        while not self.loop.idle and extra < 4.0 and waited < _LONGEST_BEHAVIOUR:
             events += self._step(0.2)
-            extra += 0.2
+            waited += 0.2
+            extra += 0.0 if self.loop.busy else 0.2
         self._glitch = None
         return events
 
@@ -343,14 +307,16 @@ def _outcome(
     return ("fn" if expected is not None else "tn"), None, None, {}, why
 
 
-def _run_user(scenario: Scenario, user: SimUser, u: int) -> dict:
-    """One user's whole session (runs in a worker process); returns plain values."""
+def _run_user(scenario: Scenario, user: SimUser, u: int, record: list | None = None) -> dict:
+    """One user's whole session (runs in a worker process); returns plain values.
+    ``record``: a list that receives every frame handed to the robot's loop."""
     import io
 
     log = io.StringIO()
     sc = scenario
     p = sc["protocol"]
     s = _Session(sc, user, u, log)
+    s.record = record
     log.write(json.dumps({"kind": "user", "user": u + 1, "height": user.height}) + "\n")
     taught = []
     for g in p["teach"]:
@@ -411,7 +377,7 @@ def run_study(
         sc["users"]["count"]
     )
     result = StudyResult(sc.name, sc.seed, len(users))
-    workers = min(workers or _workers(), len(users))
+    workers = min(workers or available_workers(), len(users))
     outs: list[dict | None] = [None] * len(users)
     if workers <= 1:
         for u, user in enumerate(users):

@@ -20,8 +20,8 @@ import numpy as np
 
 from ..paper import PAPER_GESTURES
 from ..recognition import Recognizer
-from .gestures import CONFUSABLE
-from .table import gesture_takes
+from ..sim.gestures import CONFUSABLE
+from .users_table import gesture_takes
 
 __all__ = ["LOOKALIKES", "run_drift"]
 

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from .table import STAGE_DISTANCE_M
+from .users_table import STAGE_DISTANCE_M
 
 __all__ = ["Variant", "evaluate", "main_sweep", "parse_rule", "record_takes", "run_sweep"]
 
@@ -135,13 +135,13 @@ def record_takes(preset: str, seed: int, users: int, teach: Sequence[str],
                 return _load(path, spec)
             except (OSError, ValueError, KeyError):
                 pass  # a damaged cache file is recorded again (and replaced)
-    from .session import watch
-    from .table import _stages
+    from ..sim.session import watch
+    from .users_table import user_stages
 
     out = TakeSet(preset, seed, list(teach), list(negatives))
     plan = [(g, commands_each + 1) for g in teach] + [(g, negatives_each) for g in negatives]
     only = None if user is None else {user}
-    stages = _stages(preset, users, seed, False, 12, only, distance)
+    stages = user_stages(preset, users, seed, False, 12, only, distance)
     for u, person, rng, (world, human, tracker) in stages:
         with world:
             for g, count in plan:
@@ -407,7 +407,7 @@ def _summary(what: str, row: dict) -> str:
 
 def main_sweep(args) -> int:
     """CLI glue: ``gesturebot sweep``."""
-    from ..scenario import load_scenario
+    from .scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     report = run_sweep(

@@ -1,0 +1,189 @@
+"""The recogniser's template index: its examples as one search-engine store, and the
+two ways of finding each gesture's nearest example.
+
+:class:`TemplateIndex` keeps a :class:`~.engine.TemplateStore` in step with the
+recogniser's memory: built from memory on the first pruned search, then updated one
+template at a time as examples are learned, set aside or undone (O(M·D) each), and
+dropped (to be rebuilt) when the gestures' order changes or dead slots pile up.
+:meth:`TemplateIndex.search` asks the engine; :func:`search_plain` is the reference path,
+one full DTW per example, that the recogniser uses for small memories.
+
+Both take memory as the recogniser holds it: ``memory`` maps each gesture label, in
+teaching order, to its examples (the demonstration first), and ``thresholds`` maps each
+example id to its threshold (eq. 3, in the units of the DTW distance). Both return
+``(costs, nearest, exact)``: the best J per gesture, ``label -> (index among the gesture's
+examples, example, DTW distance)`` for the gestures whose cost is exact, and the set of
+those gestures.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from .dtw import dtw_kernel
+from .engine import SearchResult, TemplateStore
+from .values import Example
+
+__all__ = ["Nearest", "SearchOutcome", "TemplateIndex", "search_plain"]
+
+#: A gesture's nearest example: its index among the gesture's examples, the example,
+#: and its DTW distance to the input.
+Nearest = tuple[int, Example, float]
+#: Best J per gesture, the nearest example of each gesture whose J is exact, and those
+#: gestures.
+SearchOutcome = tuple[dict[str, float], dict[str, Nearest], frozenset[str]]
+#: The built store, the example of each template (None: removed) and each example's
+#: template index.
+Built = tuple[TemplateStore, list[Example | None], dict[int, int]]
+
+
+def search_plain(
+    memory: Mapping[str, Sequence[Example]],
+    thresholds: Mapping[int, float],
+    seq: np.ndarray,
+    band: int,
+) -> SearchOutcome:
+    """Reference path: every example's full DTW, one call each; every cost exact.
+
+    ``seq`` is the checked input (N, D) float64, ``band`` the kernels' R (-1: none).
+    """
+    costs: dict[str, float] = {}
+    nearest: dict[str, Nearest] = {}
+    for label, examples in memory.items():
+        best_j = math.inf
+        best: Nearest | None = None
+        for index, example in enumerate(examples):
+            distance = float(dtw_kernel(seq, example.sequence, band))
+            j = distance / thresholds[example.id]
+            if best is None or j < best_j:
+                best_j, best = j, (index, example, distance)
+        assert best is not None  # every gesture has its demonstration
+        costs[label], nearest[label] = best_j, best
+    return costs, nearest, frozenset(costs)
+
+
+class TemplateIndex:
+    """A recogniser's examples as one contiguous :class:`~.engine.TemplateStore`.
+
+    Parameters
+    ----------
+    storage : "float64" or "float32"
+        How the store holds the frames.
+    band : int
+        The kernels' R in frames (-1: no band) the store is built for.
+
+    The store's slots are the gestures' positions in teaching order, and each template's
+    rank is its example id (ties go to the gesture taught first, then its oldest example,
+    as on the plain path).
+    """
+
+    def __init__(self, storage: str, band: int) -> None:
+        self._storage = storage
+        self._band = band
+        self._built: Built | None = None
+
+    @property
+    def built(self) -> Built | None:
+        """The store with its examples, or None until the next search builds it."""
+        return self._built
+
+    def clear(self) -> None:
+        """Drop the store; the next search rebuilds it from memory."""
+        self._built = None
+
+    def store(
+        self, memory: Mapping[str, Sequence[Example]], thresholds: Mapping[int, float]
+    ) -> Built:
+        """The examples as one contiguous store: built on first use, then kept in step.
+
+        Teaching, learning and undo add and remove single templates (O(M·D)); ``forget``
+        and loading rebuild it, and so does a store whose dead slots pile up.
+        """
+        if self._built is None:
+            sequences, values, slots, ranks, refs = [], [], [], [], []
+            for g, examples in enumerate(memory.values()):
+                for example in examples:
+                    sequences.append(example.sequence)
+                    values.append(thresholds[example.id])
+                    slots.append(g)
+                    ranks.append(example.id)
+                    refs.append(example)
+            store = TemplateStore(sequences, np.array(values), np.array(slots),
+                                  dtype=self._storage, band=self._band,
+                                  ranks=np.array(ranks))  # fmt: skip
+            self._built = (store, refs, {e.id: k for k, e in enumerate(refs)})
+        return self._built
+
+    def add(self, example: Example, slot: int, threshold: float) -> None:
+        """Add ``example`` of the gesture at position ``slot`` (teaching order), whose
+        threshold is ``threshold``; nothing to do while the store is not built."""
+        if self._built is None:
+            return
+        store, refs, where = self._built
+        k = store.add(example.sequence, threshold, slot, example.id)
+        refs.append(example)
+        where[example.id] = k
+
+    def remove(self, example: Example) -> None:
+        """Take ``example`` out of later searches (or drop the store when dead slots
+        pile up: the next search then rebuilds it)."""
+        if self._built is None:
+            return
+        store, refs, where = self._built
+        k = where.pop(example.id)
+        refs[k] = None
+        if store.dead + 1 > max(16, store.count // 3) or len(where) == 0:
+            self._built = None  # compact: rebuild on the next search
+            return
+        store.remove(k)
+
+    def search(
+        self,
+        memory: Mapping[str, Sequence[Example]],
+        thresholds: Mapping[int, float],
+        seq: np.ndarray,
+        band: int,
+        per_gesture: bool,
+    ) -> tuple[SearchOutcome, SearchResult]:
+        """The batch engine: the exact best J per gesture (``per_gesture``) or overall.
+
+        ``seq`` is the checked input (N, D) float64, ``band`` the kernels' R (-1: none).
+        Overall, only the winner's J is exact; every other gesture's cost is a lower
+        bound of its best J that keeps the winner first. Returns the outcome and the
+        engine's diagnostics.
+        """
+        store, refs, _ = self.store(memory, thresholds)
+        result = store.search(seq, band, per_slot=per_gesture)
+        labels = list(memory)
+        costs: dict[str, float] = {}
+        nearest: dict[str, Nearest] = {}
+
+        def nearest_of(k: int) -> Nearest:
+            example = refs[k]
+            assert example is not None  # a removed template is never the best
+            distance = float(result.distances[k])
+            return memory[example.label].index(example), example, distance
+
+        if per_gesture:
+            for g, label in enumerate(labels):
+                k, j = result.best(store.slots, g)
+                costs[label] = j
+                nearest[label] = nearest_of(k)
+            return (costs, nearest, frozenset(labels)), result
+        k, best = result.best(store.scope_all, 0)
+        winner = store.slots[k]
+        for g, label in enumerate(labels):
+            if g == winner:
+                costs[label] = best
+                nearest[label] = nearest_of(k)
+                continue
+            # Not computed exactly: report a lower bound of its true best J that keeps the
+            # winner first. A gesture taught before the winner lost the tie-break, so its J
+            # is strictly above the best; one taught after may equal it.
+            bound = float(result.bounds[store.slots == g].min())
+            floor = best if g > winner else math.nextafter(best, math.inf)
+            costs[label] = max(bound, floor)
+        return (costs, nearest, frozenset((labels[winner],))), result
