@@ -46,11 +46,20 @@ from pathlib import Path
 from . import __version__
 
 
+def _band(text: str) -> int | None:
+    """argparse type of a band: frames ≥ 0, or ``none``."""
+    from .experiments.scenario import parse_band
+
+    try:
+        return parse_band(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _demo(args: argparse.Namespace) -> int:
     from .experiments.demo import run_demo
 
-    band = None if args.band < 0 else args.band
-    result = run_demo(users=args.users, seed=args.seed, band=band, verbose=not args.quiet)
+    result = run_demo(users=args.users, seed=args.seed, band=args.band, verbose=not args.quiet)
     return 0 if result.commands else 1
 
 
@@ -99,7 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--users", type=int, default=10, help="number of users (default 10)")
     demo.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     demo.add_argument(
-        "--band", type=int, default=10, help="Sakoe-Chiba half-width R in frames; -1: none"
+        "--band", type=_band, default=10, help="Sakoe-Chiba half-width R in frames; none: no band"
     )
     demo.add_argument("--quiet", action="store_true", help="print only the summary")
     demo.set_defaults(func=_demo)
@@ -356,7 +365,9 @@ def build_parser() -> argparse.ArgumentParser:
         "scenario's users, in parallel (local processes or Ray); one table",
     )
     sweep.add_argument("scenario", help="a scenario file: its users and protocol are swept")
-    sweep.add_argument("--band", default="10", help="Sakoe-Chiba R values, e.g. 5,10,15")
+    sweep.add_argument(
+        "--band", default="10", help="Sakoe-Chiba R values, e.g. 5,10,15 (none: no band)"
+    )
     sweep.add_argument("--features", default="paper",
                        help="feature sets, e.g. paper,body,arms")  # fmt: skip
     sweep.add_argument("--rule", action="append",
@@ -458,7 +469,7 @@ def _record_take(args: argparse.Namespace) -> int:
         raise SystemExit(f"gesturebot record-take: unknown gesture {args.gesture!r}; known: "
                          f"{', '.join(GESTURES)}")  # fmt: skip
     steps = (COMMAND if args.command_only else TEACH_AND_COMMAND)(args.gesture, args.tail)
-    frames = protocol_take(steps, seed=args.seed)
+    frames = protocol_take(steps, seed=args.seed).frames
     out = Path(args.out)
     if out.suffix == ".bag":
         from .sensing.rosbag import write_tf_bag

@@ -14,6 +14,7 @@ from gymnasium.utils.env_checker import check_env
 import gesturebot  # noqa: F401 - registers the environments
 from gesturebot.envs.agents import ScriptedAgent, evaluate
 from gesturebot.envs.recognition_env import paper_rule
+from gesturebot.sim.users import STANDING_DISTANCE_M
 
 BOT = "gesturebot/GestureBot-v0"
 REC = "gesturebot/GestureRecognition-v0"
@@ -69,6 +70,28 @@ def test_the_recognition_env_replays_after_pickling():
     for k in (0, 2, 1):
         x, y = env.step(k), copy.step(k)
         assert x[0].tobytes() == y[0].tobytes() and x[1:4] == y[1:4]
+
+
+def test_the_recognition_env_segments_as_the_robot_does():
+    env = gym.make(REC, config=QUICK_REC).unwrapped
+    obs, _ = env.reset(seed=0)
+    assert env.config["distance"] == STANDING_DISTANCE_M
+    kinds = [e.kind for e in env.events]
+    assert kinds.count("labelled") == 2  # taught through the loop: T-pose, gesture, idle
+    # every input is the controller's segment: its "recorded" event after the attention pose
+    assert len(env.recorded) == 6 and {e.kind for e in env.recorded} == {"recorded"}
+    assert kinds.count("command_started") >= 6
+    # the loop classified but learned nothing: the agent decides (and learns) in step
+    decided = [e for e in env.events if e.kind == "recognised"]
+    assert decided and not any(e.learned for e in decided)
+    assert [len(env.recognizer.examples(g)) for g in QUICK_REC["gestures"]] == [1, 1]
+    done = False
+    for rec in env.recorded:
+        assert not done
+        # the input's length (obs: duration / 10 s) is the recording's, at 10 Hz
+        assert round(float(obs[2]) * 100) == int(np.floor(rec.duration * 10 + 1e-9)) + 1
+        obs, _, done, _, _ = env.step(1)  # accepted: learned as move_right
+    assert done and len(env.recognizer.examples("move_right")) > 1
 
 
 def test_async_vector_envs_run():

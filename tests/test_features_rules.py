@@ -209,7 +209,7 @@ def test_the_body_frame_does_not_wobble_with_the_noise_on_the_shoulders():
 
 
 def test_unknown_feature_sets_are_refused_with_the_known_ones():
-    with pytest.raises(KeyError, match="known: paper, body"):
+    with pytest.raises(ValueError, match="known: paper, body"):
         features(_stream(), "elbows")
     for bad in ("", "two words", 3):
         with pytest.raises(ValueError, match="feature-set name"):

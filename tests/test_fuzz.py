@@ -41,7 +41,7 @@ NEEDS_REASON = {"refused", "timeout", "user_lost", "error", "behaviour_cancelled
 def take():
     from gesturebot.sim.takes import TEACH_AND_COMMAND, protocol_take
 
-    return protocol_take(TEACH_AND_COMMAND(GESTURE, tail=6.0), seed=0)
+    return protocol_take(TEACH_AND_COMMAND(GESTURE, tail=6.0), seed=0).frames
 
 
 # one damage applied to a window of the stream

@@ -23,7 +23,7 @@ GESTURE = "turn_back_and_forth"
 def take():
     from gesturebot.sim.takes import TEACH_AND_COMMAND, protocol_take
 
-    return protocol_take(TEACH_AND_COMMAND(GESTURE, tail=9.0), seed=0)
+    return protocol_take(TEACH_AND_COMMAND(GESTURE, tail=9.0), seed=0).frames
 
 
 def _skeleton(user=1, stamp=0.0, seed=0):
@@ -432,7 +432,8 @@ def test_replay_from_a_library_reads_it_and_never_writes_it(take, tmp_path):
                         ask=lambda options: GESTURE)  # fmt: skip
         _play(loop, clock, take)
     before = lib.read_bytes()
-    bag = write_tf_bag(tmp_path / "cmd.bag", protocol_take(COMMAND(GESTURE, tail=8.0), seed=3))
+    command = protocol_take(COMMAND(GESTURE, tail=8.0), seed=3)
+    bag = write_tf_bag(tmp_path / "cmd.bag", command.frames)
     result = replay_bag(bag, library=lib)
     assert [e.label for e in result["events"] if e.kind == "recognised"] == [GESTURE]
     assert lib.read_bytes() == before

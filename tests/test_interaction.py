@@ -409,9 +409,9 @@ def test_a_demonstration_the_robot_did_not_take_is_made_again(tmp_path, monkeypa
     """The simulated person does not answer the robot's question the first time (the
     demonstration is refused): with ``teach_attempts`` 2 they demonstrate again and the
     gesture is taught; with 1 it stays untaught and its command is a false negative."""
-    from gesturebot.experiments import study
+    from gesturebot.experiments import session as study
 
-    act = study._Session.act
+    act = study.UserSession.act
     asked = []
 
     def forgetful(self, pose, gesture, training):
@@ -424,7 +424,7 @@ def test_a_demonstration_the_robot_did_not_take_is_made_again(tmp_path, monkeypa
                 self.answer = answer
         return act(self, pose, gesture, training)
 
-    monkeypatch.setattr(study._Session, "act", forgetful)
+    monkeypatch.setattr(study.UserSession, "act", forgetful)
     path = tmp_path / "retry.yaml"
     path.write_text("name: retry\nusers: {count: 1, preset: expert}\n"
                     "world: {render: false, behaviours: false}\n"
@@ -517,7 +517,7 @@ def test_a_simulated_behaviour_stops_for_a_person_in_its_path(in_the_way):
     adult closer than about 1.5 m, and reports the last skeleton of someone who left the
     view, so a real humanoid that close would not be seen (docs/reliability.md).
     """
-    from gesturebot.experiments.study import _Session
+    from gesturebot.experiments.session import UserSession as _Session
     from gesturebot.interaction.behaviours import BEHAVIOURS, Drive
 
     sc = load_scenario(ROOT / "scenarios" / "paper_study.yaml")
@@ -566,7 +566,7 @@ def test_scenario_keys_can_be_overridden_one_by_one_and_are_validated(tmp_path):
 
 
 def test_a_swaying_robot_turns_its_heading_within_the_scenario_s_bounds():
-    from gesturebot.experiments.study import _Session
+    from gesturebot.experiments.session import UserSession as _Session
 
     sc = load_scenario(ROOT / "scenarios" / "moving_robot.yaml")
     session = _Session(sc, SimUser(), 0, None)
@@ -588,3 +588,24 @@ def test_the_robot_s_loop_records_the_features_its_library_was_built_with():
     rec = Recognizer(features="body_velocity")
     loop = InteractionLoop(rec, CommandedBase(lambda v, w: None, lambda: 0.0), ask=lambda o: None)
     assert loop.controller.config.features == "body_velocity"
+
+
+def test_no_band_has_one_name_none_in_scenarios_and_on_the_command_line(tmp_path):
+    """``null`` in a scenario and ``none`` on the command line mean the API's
+    ``band=None``; the kernels' −1 is refused where people write bands."""
+    from gesturebot.cli import main
+    from gesturebot.experiments.scenario import parse_band
+
+    path = ROOT / "scenarios" / "paper_study.yaml"
+    assert load_scenario(path, overrides=["recognizer.band=null"])["recognizer"]["band"] is None
+    assert load_scenario(path, overrides=["recognizer.band=5"])["recognizer"]["band"] == 5
+    with pytest.raises(ScenarioError, match="out of range"):
+        load_scenario(path, overrides=["recognizer.band=-1"])
+    with pytest.raises(ScenarioError, match="expected int or null"):
+        load_scenario(path, overrides=["recognizer.band=wide"])
+    assert parse_band("none") is None and parse_band(" 7 ") == 7
+    for bad in ("-1", "2.5", "wide"):
+        with pytest.raises(ValueError, match="band"):
+            parse_band(bad)
+    with pytest.raises(SystemExit):
+        main(["demo", "--band", "-1"])

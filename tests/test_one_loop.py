@@ -18,7 +18,7 @@ pytest.importorskip("pybullet")
 pytest.importorskip("rosbags")
 
 from gesturebot.experiments.scenario import load_scenario
-from gesturebot.experiments.study import _run_user
+from gesturebot.experiments.session import run_user
 from gesturebot.hardware.replay import replay_bag
 from gesturebot.sensing.rosbag import write_tf_bag
 from gesturebot.sim.users import Population
@@ -43,7 +43,7 @@ def test_the_same_frames_through_the_study_and_through_gesturebot_replay_give_th
     sc = load_scenario(path)
     user = Population(sc["users"]["preset"], sc.seed).draw(1)[0]
     frames: list = []
-    out = _run_user(sc, user, 0, record=frames)
+    out = run_user(sc, user, 0, record=frames)
     study = [json.loads(line) for line in io.StringIO(out["log"]) if '"kind"' in line]
     study = [e for e in study if e["kind"] != "user"]
     kinds = [e["kind"] for e in study]

@@ -56,7 +56,7 @@ def _take(tmp_path_factory, name, steps, seed):
 
     path = tmp_path_factory.mktemp("takes") / f"{name}.jsonl"
     with SkeletonWriter(path, source=name) as w:
-        w.frames(protocol_take(steps, seed=seed))
+        w.frames(protocol_take(steps, seed=seed).frames)
     return read_recording(path).frames
 
 

@@ -26,7 +26,7 @@ from gesturebot.sim.gestures import CONFUSABLE, GESTURES, PAPER_GESTURES, POSES,
 from gesturebot.sim.humanoid import ANGLE_LIMITS, BodyProportions
 from gesturebot.sim.kinematics import arm_fk, arm_ik
 from gesturebot.sim.mocap import load_clip
-from gesturebot.sim.session import watch
+from gesturebot.sim.takes import watch
 from gesturebot.sim.users import PRESETS, Population, SimUser
 
 
@@ -362,3 +362,20 @@ def test_a_recording_replays_as_a_skeleton_source_and_through_the_humanoid(ideal
                               start + (take.segment[1] - t0))  # fmt: skip
     j = dtw_distance(feats, take.features, 10) / threshold(take.features)
     assert j < 0.5
+
+
+def test_a_take_survives_its_array_form_exactly():
+    """The sweep keeps takes on disk as arrays: what comes back is the same take."""
+    from gesturebot.sim.takes import COMMAND, Take, protocol_take
+
+    take = protocol_take(COMMAND("wave", tail=1.0), seed=2)
+    assert take.label == "protocol" and take.segment is None and len(take.frames) > 30
+    back = Take.from_arrays(take.label, take.arrays())
+    assert back.segment is None and len(back.frames) == len(take.frames)
+    for a, b in zip(take.frames, back.frames, strict=True):
+        assert (a.stamp, a.user_id) == (b.stamp, b.user_id)
+        np.testing.assert_array_equal(a.positions, b.positions)
+        np.testing.assert_array_equal(a.confidence, b.confidence)
+    cut = Take("wave", take.frames, (1.0, 2.0)).trimmed(0.2)
+    assert cut.segment == (1.0, 2.0) and all(0.8 <= f.stamp <= 2.2 for f in cut.frames)
+    assert Take.from_arrays("wave", cut.arrays()).segment == (1.0, 2.0)

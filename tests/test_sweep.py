@@ -10,10 +10,12 @@ from __future__ import annotations
 import json
 import os
 
+import numpy as np
 import pytest
 
 from gesturebot.experiments.scenario import load_scenario
-from gesturebot.experiments.sweep import format_table, parse_rule, record_takes, run_sweep
+from gesturebot.experiments.sweep import format_table, parse_rule, run_sweep
+from gesturebot.experiments.takesets import record_takes
 
 SCENARIO = """
 name: tiny
@@ -82,7 +84,9 @@ def test_recorded_takes_replay_from_the_cache_and_a_damaged_file_is_recorded_aga
     assert fresh.takes.keys() == cached.takes.keys()
     for key in fresh.takes:
         for a, b in zip(fresh.takes[key], cached.takes[key], strict=True):
-            assert all((x == y).all() for x, y in zip(a[:3], b[:3], strict=True)) and a[3] == b[3]
+            assert a.segment == b.segment and a.label == b.label
+            x, y = a.arrays(), b.arrays()
+            assert all(np.array_equal(x[k], y[k]) for k in x)
     target = next(f for f in files if "-u1-" in f.name)
     target.write_bytes(b"not a zip file")
     again = record_takes(*args, cache=cache, user=1, distance=at)

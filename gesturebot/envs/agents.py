@@ -17,6 +17,7 @@ import numpy as np
 
 from ..interaction.base import BaseDriver, DriveLimits, Odometry
 from ..interaction.behaviours import make
+from ..paper import PAPER_GESTURES
 
 __all__ = ["ScriptedAgent", "evaluate", "main_bench_env", "main_env_agents"]
 
@@ -92,7 +93,7 @@ def main_env_agents(args) -> int:
 
     from .recognition_env import paper_rule
 
-    gestures = ["move_right", "move_left", "turn_back_and_forth", "rotate_in_circle"]
+    gestures = list(PAPER_GESTURES)
     rows = [
         ("GestureBot-v0", "random", lambda env: lambda obs: env.action_space.sample()),
         ("GestureBot-v0", "scripted", lambda env: ScriptedAgent(gestures)),

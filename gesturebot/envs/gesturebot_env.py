@@ -43,11 +43,13 @@ import numpy as np
 from ..interaction.base import BaseDriver, DriveLimits, Odometry
 from ..interaction.behaviours import BEHAVIOURS, make
 from ..interaction.loop import InteractionLoop
+from ..paper import PAPER_GESTURES
+from ..sim.users import STANDING_DISTANCE_M
 from .observations import OBSERVATIONS
 
 __all__ = ["BEHAVIOUR_NAMES", "GestureBotEnv", "default_config"]
 
-BEHAVIOUR_NAMES = ("move_right", "move_left", "turn_back_and_forth", "rotate_in_circle")
+BEHAVIOUR_NAMES = PAPER_GESTURES  # each taught gesture means the behaviour of its name
 STEP_S = 0.1
 
 
@@ -58,7 +60,7 @@ def default_config() -> dict:
         "preset": "novice",  # user population preset
         "gestures": list(BEHAVIOUR_NAMES),  # taught at reset, each meaning that behaviour
         "commands": 4,  # commands per episode
-        "distance": 3.9,  # m between robot and user
+        "distance": STANDING_DISTANCE_M,  # m between robot and user
         "render_depth": False,  # render depth + segmentation (occlusion) in the tracker
         "calibration_delay": 3.0,
         "action_type": "continuous",

@@ -1,13 +1,26 @@
 """``gesturebot/GestureRecognition-v0``: the agent is the decision rule.
 
-At ``reset`` a simulated user (seeded) teaches the configured gestures once, through the
-tracker, and then performs a seeded mix of ``inputs`` executions: taught gestures, gestures
-nobody taught, and everyday motions. Each is segmented as the controller would (the
-performance's own segment of the tracker's frames) and each step presents one: the
-recogniser's normalised cost J against every known gesture (its closest example) and the
-input's length and movement. The action is 0 "reject" or k ≥ 1 "it is the k-th gesture";
-an accepted input is learned as an example of the chosen gesture (the paper's online
-learning — so a wrong acceptance pollutes the library, as on the robot).
+At ``reset`` a simulated user (seeded) stands before the robot and teaches the configured
+gestures once, then performs a seeded mix of ``inputs`` executions: taught gestures,
+gestures nobody taught, and everyday motions. They are segmented as on the robot, by the
+one loop (:class:`~gesturebot.interaction.loop.InteractionLoop`, a dry run: the base never
+moves), stepped at the tracker's 30 Hz with the frames the tracker reported: a teaching
+take is the T-pose held, the gesture, idle; an input is the attention pose, the motion,
+idle — and the controller's pose detectors and recorder cut the segment (its ``recorded``
+event), with whatever they get wrong. A take the loop did not segment (the tracker lost
+the user, the pose was not detected, the recording was refused) is performed again, up to
+three times; an input none of whose takes was segmented would never reach a decision on the
+robot, so it is left out and another drawn (:attr:`GestureRecognitionEnv.unsegmented`;
+mostly ``hands_on_hips``, which the idle detector often reads as rest). The loop's
+recogniser defers to the agent: teaching goes to the env's recogniser, a command's segment
+is kept for the agent and only classified (nothing is learned), so the loop's events stay
+meaningful.
+
+Each step presents one input: the recogniser's normalised cost J against every known
+gesture (its closest example) and the input's length and movement. The action is 0
+"reject" or k ≥ 1 "it is the k-th gesture"; an accepted input is learned as an example of
+the chosen gesture (the paper's online learning — so a wrong acceptance pollutes the
+library, as on the robot).
 
 Reward, as the paper argues (a false positive is worse than a miss, since it is learned):
 +1 for a correct acceptance, +1 for rejecting an input that is no known gesture, −1 for
@@ -27,8 +40,15 @@ import gymnasium as gym
 import numpy as np
 
 from ..recognition.thresholds import movement
+from ..sim.users import STANDING_DISTANCE_M
 
 __all__ = ["GestureRecognitionEnv", "default_config", "paper_rule"]
+
+ATTEMPTS = 3  # a take the loop did not segment is performed again, up to this often
+TICK_S = 1.0 / 30.0  # the loop is stepped at the tracker's rate
+# after a take the user stays idle until the loop is (the controller's waits time out after
+# 10 s), so every take is over — segmented, refused or timed out — before the next begins
+WAIT_S = 12.0
 
 
 def default_config() -> dict:
@@ -40,7 +60,7 @@ def default_config() -> dict:
         "inputs": 16,  # steps per episode
         "known_share": 0.6,  # share of inputs that are taught gestures
         "false_positive": -3.0,
-        "distance": 3.6,
+        "distance": STANDING_DISTANCE_M,  # m between robot and user
     }
 
 
@@ -49,6 +69,123 @@ def paper_rule(obs: np.ndarray, n_gestures: int) -> int:
     costs = obs[:n_gestures]
     k = int(np.argmin(costs))
     return k + 1 if costs[k] < 1.0 else 0
+
+
+class _Deferring:
+    """The loop's recogniser in this env: the agent decides, not the loop.
+
+    Teaching (``teach``, ``label in``, ``features``) goes to the env's recogniser. A
+    command's segment (``recognize``) is kept in :attr:`segments` for the agent and only
+    classified — nothing is learned; the env learns on the agent's decision.
+    """
+
+    def __init__(self, recognizer) -> None:
+        self._recognizer = recognizer
+        self.segments: list[np.ndarray] = []
+
+    @property
+    def features(self) -> str:
+        return self._recognizer.features
+
+    def __contains__(self, label: object) -> bool:
+        return label in self._recognizer
+
+    def teach(self, label: str, sequence):
+        return self._recognizer.teach(label, sequence)
+
+    def recognize(self, sequence, learn: bool = True):
+        result = self._recognizer.classify(sequence)  # raises for a malformed segment
+        self.segments.append(np.array(sequence, dtype=np.float64))
+        return result
+
+
+class _Robot:
+    """The simulated user before the robot's loop, for one episode's takes."""
+
+    def __init__(self, world, user, distance: float, deferring: _Deferring,
+                 gestures: list[str], rng: np.random.Generator) -> None:  # fmt: skip
+        from ..interaction.loop import InteractionLoop, LoopConfig
+        from ..sim.tracker import TrackerConfig
+
+        self.world, self.user, self.rng, self.deferring = world, user, rng, deferring
+        robot = world.add_turtlebot()
+        self.human = world.add_humanoid(user.height, x=distance)
+        self.tracker = world.add_tracker(
+            robot, TrackerConfig(occlusion=False, calibration_delay=0.5), render=False
+        )
+        self.answer: str | None = None
+        # a dry run: the base never moves; recognised commands finish at once
+        self.loop = InteractionLoop(
+            deferring, robot, ask=lambda options: self.answer, behaviours=gestures,
+            config=LoopConfig(behaviours=False),
+        )  # fmt: skip
+        self.events: list = []  # every event of the loop in this episode
+        self._glitch = None  # (start, Glitch) of the take being performed
+
+    def run(self, seconds: float) -> list:
+        """Advance the world, stepping the loop with the tracker's frames at each tick."""
+        from ..sim.takes import apply_glitch
+
+        out = []
+        end = self.world.time + seconds
+        while self.world.time < end - 1e-9:
+            self.world.run(TICK_S)
+            frames = self.tracker.poll()
+            if self._glitch is not None:
+                start, glitch = self._glitch
+                frames = [apply_glitch([f], glitch, start)[0]
+                          if self.tracker.owner(f.user_id) is self.human else f
+                          for f in frames]  # fmt: skip
+            out += self.loop.step(self.world.time, frames)
+        self.events += out
+        return out
+
+    def act(self, pose: str, name: str, training: bool) -> list:
+        """Hold ``pose``, perform ``name``, stay idle until the loop is (up to
+        :data:`WAIT_S`); returns the loop's events from the start (waiting to be tracked)."""
+        from ..sim.users import sequence
+
+        events, waited = [], 0.0  # the user waits to be tracked (they see the robot face them)
+        while self.tracker.state_of(self.human).state != "tracked" and waited < 20.0:
+            events += self.run(0.2)
+            waited += 0.2
+        hold = 1.5 + float(self.rng.exponential(0.3))
+        perf = sequence(self.user, [("pose", pose, hold), ("gesture", name, training)], self.rng)
+        start = self.world.time
+        self._glitch = None if perf.glitch is None else (start, perf.glitch)
+        self.human.script = perf.script(start, self.human.pose())
+        events += self.run(perf.duration)
+        self.human.script = None  # the humanoid holds its last (idle) pose
+        self._glitch = None
+        extra = 0.0
+        while not self.loop.idle and extra < WAIT_S:
+            events += self.run(0.2)
+            extra += 0.2
+        return events
+
+    def teach(self, name: str) -> None:
+        """T-pose, the gesture, idle — until the loop labels it."""
+        self.answer = name
+        try:
+            for _ in range(ATTEMPTS):
+                if any(e.kind == "labelled" for e in self.act("t_pose", name, training=True)):
+                    return
+        finally:
+            self.answer = None
+        raise RuntimeError(f"the robot's loop did not record {name!r} in {ATTEMPTS} takes")
+
+    def command(self, name: str):
+        """Attention, the motion, idle — until the loop segments it; returns the segment
+        and its ``recorded`` event, or None when no take of the three was segmented."""
+        for _ in range(ATTEMPTS):
+            n = len(self.deferring.segments)
+            events = self.act("attention", name, training=False)
+            if len(self.deferring.segments) > n:
+                decided = next(i for i, e in enumerate(events)
+                               if e.kind in ("recognised", "rejected"))  # fmt: skip
+                recorded = next(e for e in reversed(events[:decided]) if e.kind == "recorded")
+                return self.deferring.segments[n], recorded
+        return None
 
 
 class GestureRecognitionEnv(gym.Env):
@@ -69,6 +206,11 @@ class GestureRecognitionEnv(gym.Env):
         self._set_spaces()
         self._replay = None
         self._inputs: list = []
+        #: the loop's events at the last reset; the ``recorded`` event of each input
+        self.events: list = []
+        self.recorded: list = []
+        #: inputs dropped at the last reset: the loop segmented none of their takes
+        self.unsegmented: list[str] = []
 
     def _set_spaces(self) -> None:
         n = len(self.config["gestures"])
@@ -134,8 +276,6 @@ class GestureRecognitionEnv(gym.Env):
 
     def _make_episode(self, seed: int) -> None:
         from ..recognition import Recognizer
-        from ..sim.session import watch
-        from ..sim.tracker import TrackerConfig
         from ..sim.users import Population
         from ..sim.world import World
 
@@ -143,31 +283,28 @@ class GestureRecognitionEnv(gym.Env):
         rng = np.random.default_rng(seed)
         user = Population(cfg["preset"], seed=seed).draw(1)[0]
         self.recognizer = Recognizer(exact_costs=True)
+        self._inputs, self.recorded, self.unsegmented = [], [], []
         with World(seed=seed) as world:
-            robot = world.add_turtlebot()
-            human = world.add_humanoid(user.height, x=cfg["distance"])
-            tracker = world.add_tracker(
-                robot, TrackerConfig(occlusion=False, calibration_delay=0.5), render=False
-            )
-            world.run(1.0)
-
-            def take(name: str, training: bool = False):
-                for _ in range(3):  # the tracker may drop a take: perform it again
-                    t = watch(world, human, tracker, user.perform(name, rng, training=training))
-                    if t.features is not None:
-                        return t.features
-                raise RuntimeError(f"the tracker lost the user three times during {name!r}")
-
+            robot = _Robot(world, user, cfg["distance"], _Deferring(self.recognizer),
+                           list(cfg["gestures"]), rng)  # fmt: skip
+            robot.run(1.0)
             for g in cfg["gestures"]:
-                self.recognizer.teach(g, take(g, training=True))
-            self._inputs = []
+                robot.teach(g)
             others = list(cfg["untaught"]) + list(cfg["everyday"])
-            for _ in range(cfg["inputs"]):
+            while len(self._inputs) < cfg["inputs"]:
                 if rng.random() < cfg["known_share"] or not others:
                     name = cfg["gestures"][int(rng.integers(len(cfg["gestures"])))]
                 else:
                     name = others[int(rng.integers(len(others)))]
-                self._inputs.append((name, take(name)))
+                got = robot.command(name)
+                if got is None:  # the robot never saw it: it is no decision to make
+                    self.unsegmented.append(name)
+                    if len(self.unsegmented) > 4 * cfg["inputs"]:
+                        raise RuntimeError("the robot's loop segments almost none of the inputs")
+                    continue
+                self._inputs.append((name, got[0]))
+                self.recorded.append(got[1])
+            self.events = robot.events
 
     def __getstate__(self):
         return {"config": self._base_config, "replay": self._replay}

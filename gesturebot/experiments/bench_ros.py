@@ -79,7 +79,7 @@ def main_bench_ros(args) -> int:
     from ..sim.takes import COMMAND, protocol_take
 
     seconds = float(args.seconds)
-    frames = protocol_take(COMMAND("turn_back_and_forth", tail=4.0), seed=1)
+    frames = protocol_take(COMMAND("turn_back_and_forth", tail=4.0), seed=1).frames
     with tempfile.TemporaryDirectory() as tmp, RosCore() as core:
         lib = Path(tmp) / "bench.gbl"
         examples = _library(lib)

@@ -24,6 +24,7 @@ import numpy as np
 from ..paper import PAPER_TABLE_I, PAPER_TABLE_II
 from ..recognition import DEFAULT_BAND, Recognizer
 from ..synthetic import PAPER_GESTURES, perform, random_user
+from .outcomes import mean_cost_table, outcome
 
 
 @dataclass
@@ -34,10 +35,8 @@ class DemoResult:
     true_positive: int = 0
     false_negative: int = 0
     false_positive: int = 0
-    # executed gesture -> known gesture -> list of J
-    costs: dict[str, dict[str, list[float]]] = field(
-        default_factory=lambda: defaultdict(lambda: defaultdict(list))
-    )
+    # (executed gesture, {known gesture: J}) per command
+    samples: list[tuple[str, dict[str, float]]] = field(default_factory=list)
     # number of examples of the executed gesture -> list of its J
     cost_by_examples: dict[int, list[float]] = field(default_factory=lambda: defaultdict(list))
 
@@ -45,9 +44,7 @@ class DemoResult:
         return getattr(self, name) / self.commands if self.commands else float("nan")
 
     def table_ii(self) -> np.ndarray:
-        return np.array(
-            [[np.mean(self.costs[e][t]) for t in PAPER_GESTURES] for e in PAPER_GESTURES]
-        )
+        return mean_cost_table(self.samples, PAPER_GESTURES)
 
 
 def run_demo(
@@ -76,13 +73,13 @@ def run_demo(
             before = len(recognizer.examples(name))
             r = recognizer.recognize(x)
             result.commands += 1
-            for known, j in r.costs.items():
-                result.costs[name][known].append(j)
+            result.samples.append((name, dict(r.costs)))
             result.cost_by_examples[before].append(r.costs[name])
-            if r.accepted and r.label == name:
+            verdict = outcome(name, r.label if r.accepted else None)
+            if verdict == "tp":
                 result.true_positive += 1
                 verdict = "recognised"
-            elif r.accepted:
+            elif verdict == "fp":
                 result.false_positive += 1
                 verdict = f"WRONG: taken as {r.label}"
             else:

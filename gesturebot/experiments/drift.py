@@ -21,6 +21,7 @@ import numpy as np
 from ..paper import PAPER_GESTURES
 from ..recognition import Recognizer
 from ..sim.gestures import CONFUSABLE
+from .outcomes import outcome
 from .users_table import gesture_takes
 
 __all__ = ["LOOKALIKES", "run_drift"]
@@ -55,13 +56,13 @@ def _run(streams, learn_below: float | None, parts: int = 3) -> dict:
         for k, (g, x) in enumerate(commands):
             part = min(parts - 1, k * parts // len(commands))
             r = rec.recognize(x)
+            result = outcome(g if g in PAPER_GESTURES else None, r.label if r.accepted else None)
+            tp[part] += result == "tp"
+            fp[part] += result == "fp"
             if g in PAPER_GESTURES:
                 taught[part] += 1
-                tp[part] += r.accepted and r.label == g
-                fp[part] += r.accepted and r.label != g
             else:
                 lookalike[part] += 1
-                fp[part] += r.accepted
                 accepted_lookalike[part] += r.accepted
                 learned_lookalikes += r.learned is not None
     commands = taught + lookalike

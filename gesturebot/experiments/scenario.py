@@ -14,7 +14,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..paper import PAPER_GESTURES
 from ..sensing.features import FEATURE_SETS
+from ..sim.users import STANDING_DISTANCE_M
 
 __all__ = ["SCHEMA", "Scenario", "ScenarioError", "load_scenario"]
 
@@ -56,7 +58,12 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "rotation_loss": (bool, True, None, "lose users while turning fast"),
     },
     "recognizer": {
-        "band": (int, 10, lambda v: v >= -1, "Sakoe-Chiba R (-1: none)"),
+        "band": (
+            (int, type(None)),
+            10,
+            lambda v: v is None or v >= 0,
+            "Sakoe-Chiba R in frames, ≥ 0; null: no band",
+        ),
         "max_examples": (int, 5, lambda v: v >= 1, "examples kept per gesture"),
         "rule": (str, "paper", None, "acceptance rule by name"),
         "rule_params": (dict, {}, None, "the rule's parameters, e.g. {ratio: 0.9}"),
@@ -70,7 +77,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
     "users": {
         "preset": (str, "novice", None, "user preset: ideal, expert, novice, nervous"),
         "count": (int, 10, lambda v: 1 <= v <= 10000, "how many users (one world each)"),
-        "distance": (float, 3.9, lambda v: 0.8 <= v <= 4.4, "m from the robot"),
+        "distance": (float, STANDING_DISTANCE_M, lambda v: 0.8 <= v <= 4.4, "m from the robot"),
         "lateral": (float, 0.0, lambda v: abs(v) <= 3.0, "m to the robot's left"),
         "heading_deg": (float, 0.0, lambda v: abs(v) <= 180, "0: facing the robot"),
         "overrides": (dict, {}, None, "user traits fixed for everyone"),
@@ -78,7 +85,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
     "protocol": {
         "teach": (
             list,
-            ["move_right", "move_left", "turn_back_and_forth", "rotate_in_circle"],
+            list(PAPER_GESTURES),
             None,
             "gestures taught once each, in order; each means the behaviour of the "
             "same name unless 'behaviours' maps it",
@@ -117,6 +124,23 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "distance": (float, 2.8, lambda v: 0.8 <= v <= 4.4, "m from the robot"),
     },
 }
+
+
+def parse_band(text: str) -> int | None:
+    """A Sakoe-Chiba R from the command line: a whole number of frames ≥ 0, or ``none``
+    for no band (the API's ``band=None``; YAML's ``null``). ValueError otherwise."""
+    word = str(text).strip().lower()
+    if word in ("none", "null"):
+        return None
+    try:
+        band = int(word)
+    except ValueError:
+        raise ValueError(
+            f"a band is a whole number of frames ≥ 0 or 'none', got {text!r}"
+        ) from None
+    if band < 0:
+        raise ValueError(f"a band is ≥ 0 frames, or 'none' for no band; got {text!r}")
+    return band
 
 
 @dataclass
@@ -207,8 +231,10 @@ def _set(name: str, section: str, knode, vnode, values: dict, loader) -> None:
     value = loader.construct_object(vnode, deep=True)
     if kind is float and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
-    if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
-        raise ScenarioError(f"{where}: expected {kind.__name__} ({help_}), got {value!r}")
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    if not isinstance(value, kinds) or (int in kinds and isinstance(value, bool)):
+        names = " or ".join("null" if k is type(None) else k.__name__ for k in kinds)
+        raise ScenarioError(f"{where}: expected {names} ({help_}), got {value!r}")
     if check is not None and not check(value):
         raise ScenarioError(f"{where}: {value!r} is out of range ({help_})")
     values[section][key] = value

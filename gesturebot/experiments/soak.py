@@ -52,6 +52,7 @@ from ..paper import PAPER_GESTURES
 from ..sensing.skeleton import SkeletonFrame
 from ..sensing.source import ReplaySource
 from ..sim.gestures import CONFUSABLE, EVERYDAY
+from .outcomes import outcome
 
 __all__ = ["SoakConfig", "main_soak", "run_soak"]
 
@@ -139,7 +140,7 @@ def build_pool(cfg: SoakConfig, say=lambda text: None) -> tuple[dict, dict]:
 
     people = Population(cfg.preset, seed=cfg.seed).draw(cfg.users)
     teach = {g: [protocol_take(_steps("teach", g, 0.0), seed=cfg.seed * 1000 + 17 * k + i,
-                               user=people[0]) for k in range(2)]
+                               user=people[0]).frames for k in range(2)]
              for i, g in enumerate(PAPER_GESTURES)}  # fmt: skip
     pool: dict[tuple[int, str, str], list[list[SkeletonFrame]]] = {}
     items = ([("command", g, cfg.takes) for g in PAPER_GESTURES]
@@ -154,7 +155,8 @@ def build_pool(cfg: SoakConfig, say=lambda text: None) -> tuple[dict, dict]:
             for k in range(n):
                 key = [cfg.seed, u, k, zlib.crc32(f"{kind}/{g}".encode())]
                 seed = int(np.random.SeedSequence(key).generate_state(1)[0] % 2**31)
-                takes.append(protocol_take(_steps(kind, g, cfg.tail), seed=seed, user=person))
+                take = protocol_take(_steps(kind, g, cfg.tail), seed=seed, user=person)
+                takes.append(take.frames)
                 done += 1
             pool[(u, "lookalike" if kind == "lookalike" else kind, g)] = takes
         say(f"  takes of person {u + 1}/{cfg.users} recorded ({done}/{total}, "
@@ -338,14 +340,12 @@ def run_soak(cfg: SoakConfig, library: str | os.PathLike[str] | None = None,
             ran = [e.label for e in events if e.kind == "behaviour_started"]
             row = rows[-1]
             row.commands += 1
-            if kind == "command":
-                outcome = "tp" if g in ran else ("fp" if ran else "fn")
-            else:
+            result = outcome(g if kind == "command" else None, ran[0] if ran else None)
+            if kind != "command":
                 row.negatives += 1
-                outcome = "fp" if ran else "tn"
-            if outcome != "tn":
-                setattr(row, outcome, getattr(row, outcome) + 1)
-            totals[(kind, outcome)] += 1
+            if result != "tn":
+                setattr(row, result, getattr(row, result) + 1)
+            totals[(kind, result)] += 1
             for e in events:
                 row.events[e.kind] = row.events.get(e.kind, 0) + 1
         day.loop.shutdown(day.now)

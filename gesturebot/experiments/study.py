@@ -1,365 +1,36 @@
 """Running a scenario: simulated users teach and command the simulated robot, end to end.
 
-For each user, a World with the robot, the user (and any bystanders), the tracker and an
-:class:`~gesturebot.interaction.InteractionController`. The user's actions follow the
-scenario's protocol: teach each gesture once (T-pose, rest, gesture, idle, then answer the
-controller's question with the behaviour; a demonstration the robot did not take is made
-again, up to ``protocol.teach_attempts`` times in all), then the commands (attention pose, rest,
-gesture, idle) in a seeded order, then any everyday motions. Nothing is bypassed: the
-humanoid performs, the tracker sees, the controller segments by the poses, the recogniser
-decides, and a recognised command runs its behaviour on the simulated base, which can
-lose the user (the next action then waits until the tracker has them again).
+For each user, a World with the robot, the user (and any bystanders) and the tracker, and
+the robot's own loop (:class:`~gesturebot.interaction.loop.InteractionLoop`, the simulated
+TurtleBot as its base: :mod:`gesturebot.experiments.session`). The user's actions follow
+the scenario's protocol: teach each gesture once (T-pose, rest, gesture, idle, then answer
+the controller's question with the behaviour; a demonstration the robot did not take is
+made again, up to ``protocol.teach_attempts`` times in all), then the commands (attention
+pose, rest, gesture, idle) in a seeded order, then any everyday motions. Nothing is
+bypassed: the humanoid performs, the tracker sees, the controller segments by the poses,
+the recogniser decides, and a recognised command runs its behaviour on the simulated base —
+under the loop's watchdog and path guard, with the turn back to the user after it — which
+can lose the user (the next action then waits until the tracker has them again).
 
-The outcome of each command is read from the controller's events: *true positive* (the
-intended behaviour recognised), *false positive* (another one), *false negative*
-(rejected, refused, timed out or lost). Everyday motions that get recognised are false
-positives too, counted per hour of such motion.
+The outcome of each command is read from the loop's events
+(:func:`~gesturebot.experiments.outcomes.outcome`): *true positive* (the intended behaviour
+ran), *false positive* (another one), *false negative* (none: rejected, refused, timed out
+or lost). Everyday motions that run a behaviour are false positives too, counted per hour
+of such motion. The results are :mod:`gesturebot.experiments.results`.
 """
 
 from __future__ import annotations
 
-import json
-import math
-from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
-from ..interaction.controller import ControllerConfig, Event
-from ..interaction.loop import InteractionLoop, LoopConfig
-from ..recognition import Recognizer
 from ..recognition.engine import available_workers
-from ..sim.camera import CameraSpec, DepthNoise
-from ..sim.tracker import TrackerConfig
-from ..sim.users import Population, SimUser, sequence
+from ..sim.users import Population
+from .pool import pool_map
+from .results import CommandResult, StudyResult
 from .scenario import Scenario
+from .session import run_user
 
 __all__ = ["CommandResult", "StudyResult", "run_study"]
-
-_LONGEST_BEHAVIOUR = 120.0  # s: a person waits no longer for the robot to finish
-
-
-@dataclass
-class CommandResult:
-    user: int
-    index: int  # the command's number for this user, from 1
-    gesture: str  # what was performed
-    expected: str | None  # the behaviour it means (None: an everyday motion)
-    outcome: str  # "tp", "fp", "fn", "tn" (everyday motion not recognised)
-    label: str | None  # what was recognised
-    cost: float | None
-    costs: dict[str, float]
-    examples_before: int  # stored examples of the expected gesture before the command
-    time: float
-    reason: str | None = None
-
-
-@dataclass
-class StudyResult:
-    scenario: str
-    seed: int
-    users: int
-    commands: list[CommandResult] = field(default_factory=list)
-    taught: dict[int, list[str]] = field(default_factory=dict)
-    user_lost: int = 0
-    reacquired: int = 0
-    collisions: int = 0  # control steps in which the robot touched a person
-    path_stops: int = 0  # behaviours the path guard stopped (someone in the way)
-    everyday_seconds: float = 0.0
-    simulated_seconds: float = 0.0
-
-    def rates(self) -> dict[str, float]:
-        cmds = [c for c in self.commands if c.expected is not None]
-        n = len(cmds)
-        count = {k: sum(c.outcome == k for c in cmds) for k in ("tp", "fp", "fn")}
-        return {
-            "commands": n,
-            "true_positive": count["tp"] / n if n else math.nan,
-            "false_positive": count["fp"] / n if n else math.nan,
-            "false_negative": count["fn"] / n if n else math.nan,
-        }
-
-    def table_ii(self, gestures: list[str]) -> np.ndarray:
-        """Mean J by executed gesture (rows) and known gesture (columns)."""
-        out = np.full((len(gestures), len(gestures)), np.nan)
-        for i, e in enumerate(gestures):
-            for j, k in enumerate(gestures):
-                vals = [
-                    c.costs[k]
-                    for c in self.commands
-                    if c.gesture == e and k in c.costs and math.isfinite(c.costs[k])
-                ]
-                if vals:
-                    out[i, j] = float(np.mean(vals))
-        return out
-
-    def fig4(self) -> dict[str, dict[int, float]]:
-        """Mean J of the right gesture by the number of its stored examples."""
-        out: dict[str, dict[int, list[float]]] = {}
-        for c in self.commands:
-            if c.expected is None or c.expected not in c.costs:
-                continue
-            j = c.costs[c.expected]
-            if math.isfinite(j):
-                out.setdefault(c.gesture, {}).setdefault(c.examples_before, []).append(j)
-        return {g: {k: float(np.mean(v)) for k, v in sorted(d.items())} for g, d in out.items()}
-
-    def everyday_false_positives_per_hour(self) -> float | None:
-        fp = sum(c.outcome == "fp" for c in self.commands if c.expected is None)
-        if self.everyday_seconds <= 0:
-            return None
-        return fp / (self.everyday_seconds / 3600.0)
-
-
-class _Session:
-    """One user's world and loop."""
-
-    def __init__(self, scenario: Scenario, user: SimUser, index: int, events_log) -> None:
-        from ..sim.world import World
-
-        sc = scenario
-        self.sc, self.user, self.index = sc, user, index
-        seed = sc.seed * 100_003 + index
-        self.rng = np.random.default_rng(np.random.SeedSequence([sc.seed, index, 6]))
-        w = sc["world"]
-        self.world = World(seed=seed, physics_hz=w["physics_hz"])
-        self.robot = self.world.add_turtlebot()
-        u = sc["users"]
-        yaw = math.pi + math.radians(u["heading_deg"])
-        self.human = self.world.add_humanoid(user.height, x=u["distance"], y=u["lateral"], yaw=yaw)
-        self.home = (u["distance"], u["lateral"], yaw)
-        for b in range(sc["bystanders"]["count"]):
-            self._bystander(b)
-        t = sc["tracker"]
-        config = TrackerConfig(
-            calibration_delay=t["calibration_delay"],
-            noise=DepthNoise(enabled=t["noise"]),
-            rotation_loss=t["rotation_loss"],
-            occlusion=w["render"],
-        )
-        camera = CameraSpec(width=w["camera_width"], height=w["camera_height"])
-        self.tracker = self.world.add_tracker(self.robot, config, camera, render=w["render"])
-        r = sc["recognizer"]
-        self.recognizer = Recognizer(
-            band=None if r["band"] < 0 else r["band"],
-            max_examples=r["max_examples"],
-            rule=r["rule"],
-            rule_params=r["rule_params"],
-            features=r["features"],
-            exact_costs=True,
-            clock=lambda: self.world.time,
-        )
-        p = sc["protocol"]
-        self.behaviour_of = {g: p["behaviour_of"].get(g, g) for g in p["teach"]}
-        self.answer: str | None = None
-        # the robot's loop, as on the robot: the tracker is its source, the simulated base
-        # its driver; it notices a lost user from frames stopping, runs behaviours under
-        # the watchdog and the path guard, and re-centres its user after each one
-        self.loop = InteractionLoop(
-            self.recognizer,
-            self.robot,
-            ask=lambda options: self.answer,
-            behaviours=sorted(set(self.behaviour_of.values())),
-            config=LoopConfig(
-                behaviours=w["behaviours"], controller=ControllerConfig(features=r["features"])
-            ),
-            log=events_log,
-        )
-        self.controller = self.loop.controller
-        self.events: list[Event] = []
-        self._glitch = None
-        self.lost = 0  # times the loop noticed this user's frames stop
-        self.reacquired = 0  # times their frames came back after that
-        self.collisions = 0
-        self._lost_pending = False
-        self.record: list | None = None  # a list: every frame handed to the loop is added
-
-    @property
-    def path_stops(self) -> int:
-        """Behaviours the path guard stopped."""
-        return self.loop.path_stops
-
-    def _bystander(self, b: int) -> None:
-        sc = self.sc["bystanders"]
-        rng = np.random.default_rng(np.random.SeedSequence([self.sc.seed, self.index, 7, b]))
-        h = float(rng.uniform(1.5, 1.9))
-        person = self.world.add_humanoid(h, x=sc["distance"], y=-1.0 + 2.0 * b, yaw=math.pi / 2)
-        speed, span, phase = float(rng.uniform(0.3, 0.6)), 1.6, float(rng.uniform(0, 6.28))
-        x0 = sc["distance"]
-
-        def walk(t: float) -> dict:
-            s = math.sin(speed * t / span * 2 + phase)
-            y = span * s
-            heading = math.pi / 2 if math.cos(speed * t / span * 2 + phase) > 0 else -math.pi / 2
-            swing = 0.4 * math.sin(4.0 * t)
-            return {
-                "base": (x0, y, heading),
-                "left_hip_flexion": max(swing, -0.5),
-                "right_hip_flexion": max(-swing, -0.5),
-                "left_shoulder_flexion": -0.5 * swing,
-                "right_shoulder_flexion": 0.5 * swing,
-            }
-
-        person.script = walk
-
-    # -- the loop -------------------------------------------------------------------------
-    def _step(self, seconds: float) -> list[Event]:
-        """Advance the world at the tracker's 30 Hz, handing the robot's loop every frame
-        the tracker reported (bystanders' too) at each tick."""
-        out: list[Event] = []
-        end = self.world.time + seconds
-        while self.world.time < end - 1e-9:
-            if not self.loop.busy:
-                self._sway()
-            self.world.run(1.0 / 30.0)
-            self.collisions += bool(self.world.people_touching(self.robot))
-            frames = []
-            for f in self.tracker.poll():
-                if self.tracker.owner(f.user_id) is self.human:
-                    if self._lost_pending:
-                        self.reacquired += 1
-                        self._lost_pending = False
-                    f = self._glitched(f)
-                frames.append(f)
-            if self.record is not None:
-                self.record += frames
-            out += self.loop.step(self.world.time, frames)
-            for uid in self.loop.lost_in_step:  # measured against the simulator's truth
-                if self.tracker.owner(uid) is self.human:
-                    self.lost += 1
-                    self._lost_pending = True
-        self.events += out
-        return out
-
-    def _sway(self) -> None:
-        """While users act, the robot sways (scenario keys ``world.sway_*``): its heading
-        ± ``sway_deg`` and a drive back and forth at up to ``sway_speed``, one cycle per
-        ``sway_period`` s — so recognition happens while the robot turns and drives."""
-        w = self.sc["world"]
-        if w["sway_deg"] <= 0 and w["sway_speed"] <= 0:
-            return
-        phase = 2.0 * math.pi * self.world.time / w["sway_period"]
-        rate = 2.0 * math.pi / w["sway_period"]
-        omega = math.radians(w["sway_deg"]) * rate * math.cos(phase)
-        self.robot.command(w["sway_speed"] * math.sin(phase), omega)
-
-    def _glitched(self, f):
-        """The frame with the current take's tracking glitch applied, if it falls in it."""
-        if self._glitch is None:
-            return f
-        start, g = self._glitch
-        from ..sim.session import apply_glitch
-
-        return apply_glitch([f], g, start)[0]
-
-    def wait_tracked(self, limit: float = 20.0) -> bool:
-        """The person waits (up to ``limit`` s) until the robot has them in view — what a
-        person sees by the robot facing them; the simulator reads it from the tracker."""
-        waited = 0.0
-        while self.tracker.state_of(self.human).state != "tracked" and waited < limit:
-            self._step(0.2)
-            waited += 0.2
-        return self.tracker.state_of(self.human).state == "tracked"
-
-    def act(self, pose: str | None, gesture: str, training: bool) -> list[Event]:
-        """Hold ``pose`` (T-pose or attention; None: just stand at rest), then perform
-        ``gesture``; returns the events until the loop is idle again (the controller
-        waiting, any behaviour and the re-centring after it over)."""
-        self._glitch = None
-        self.wait_tracked()
-        hold = 1.5 + float(self.rng.exponential(0.3))
-        steps = [("pose", pose, hold)] if pose else [("pose", "idle", hold)]
-        perf = sequence(self.user, [*steps, ("gesture", gesture, training)], self.rng)
-        start = self.world.time
-        self._glitch = None if perf.glitch is None else (start, perf.glitch)
-        self.human.script = perf.script(start, self.human.pose())
-        events = self._step(perf.duration)
-        self.human.script = None
-        extra = waited = 0.0
-        # the person waits up to 4 s for the robot to decide, and for any behaviour
-        while not self.loop.idle and extra < 4.0 and waited < _LONGEST_BEHAVIOUR:
-            events += self._step(0.2)
-            waited += 0.2
-            extra += 0.0 if self.loop.busy else 0.2
-        self._glitch = None
-        return events
-
-
-def _outcome(
-    events: list[Event], expected: str | None
-) -> tuple[str, str | None, float | None, dict[str, float], str | None]:
-    rec = [e for e in events if e.kind in ("recognised", "rejected")]
-    if rec:
-        e = rec[-1]
-        costs = e.costs or {}
-        if e.kind == "recognised":
-            ok = expected is not None and e.label == expected
-            return ("tp" if ok else "fp"), e.label, e.cost, costs, None
-        return ("fn" if expected is not None else "tn"), None, e.cost, costs, "rejected"
-    why = next(
-        (
-            e.reason or e.kind
-            for e in reversed(events)
-            if e.kind in ("refused", "timeout", "user_lost")
-        ),
-        "no recording",
-    )
-    return ("fn" if expected is not None else "tn"), None, None, {}, why
-
-
-def _run_user(scenario: Scenario, user: SimUser, u: int, record: list | None = None) -> dict:
-    """One user's whole session (runs in a worker process); returns plain values.
-    ``record``: a list that receives every frame handed to the robot's loop."""
-    import io
-
-    log = io.StringIO()
-    sc = scenario
-    p = sc["protocol"]
-    s = _Session(sc, user, u, log)
-    s.record = record
-    log.write(json.dumps({"kind": "user", "user": u + 1, "height": user.height}) + "\n")
-    taught = []
-    for g in p["teach"]:
-        s.answer = s.behaviour_of[g]
-        # a person sees whether the robot asked for the behaviour; if it did not (the
-        # demonstration was refused or never recorded), they demonstrate again
-        for _ in range(p["teach_attempts"]):
-            ev = s.act("t_pose", g, training=True)
-            if any(e.kind == "labelled" for e in ev):
-                taught.append(g)
-                break
-    order = [g for g in p["teach"] for _ in range(p["commands_each"])]
-    if p["order"] == "shuffled":
-        s.rng.shuffle(order)
-    everyday = [str(s.rng.choice(p["everyday"])) for _ in range(p["everyday_each"])]
-    actions = [(g, s.behaviour_of[g]) for g in order] + [(g, None) for g in everyday]
-    commands, everyday_s = [], 0.0
-    for k, (g, expected) in enumerate(actions, start=1):
-        before = len(s.recognizer.examples(expected)) if expected in s.recognizer else 0
-        t0 = s.world.time
-        armed = expected is not None or p["everyday_armed"]
-        ev = s.act("attention" if armed else None, g, training=False)
-        if expected is None:
-            everyday_s += s.world.time - t0
-        outcome, label, cost, costs, why = _outcome(ev, expected)
-        commands.append(
-            CommandResult(
-                u + 1, k, g, expected, outcome, label, cost, costs, before, s.world.time, why
-            )
-        )
-    out = {
-        "commands": commands,
-        "taught": taught,
-        "lost": s.lost,
-        "reacquired": s.reacquired,
-        "collisions": s.collisions,
-        "path_stops": s.path_stops,
-        "everyday_seconds": everyday_s,
-        "simulated": s.world.time,
-        "log": log.getvalue(),
-    }
-    s.world.close()
-    return out
 
 
 def run_study(
@@ -369,31 +40,13 @@ def run_study(
     process may use). Users are independent (each has its own world and seeds), so the
     result does not depend on how many run at once. If ``out_dir`` is given, the event
     log goes to ``out_dir/events.jsonl`` (in user order)."""
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
     sc = scenario
     users = Population(sc["users"]["preset"], sc.seed, dict(sc["users"]["overrides"])).draw(
         sc["users"]["count"]
     )
     result = StudyResult(sc.name, sc.seed, len(users))
-    workers = min(workers or available_workers(), len(users))
-    outs: list[dict | None] = [None] * len(users)
-    if workers <= 1:
-        for u, user in enumerate(users):
-            outs[u] = _run_user(sc, user, u)
-            if progress:
-                progress(u + 1, len(users))
-    else:
-        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-        with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
-            futures = {pool.submit(_run_user, sc, user, u): u for u, user in enumerate(users)}
-            from concurrent.futures import as_completed
-
-            for done, fut in enumerate(as_completed(futures), start=1):
-                outs[futures[fut]] = fut.result()
-                if progress:
-                    progress(done, len(users))
+    tasks = [(run_user, (sc, user, u)) for u, user in enumerate(users)]
+    outs = pool_map(tasks, workers or available_workers(), progress)
     for u, out in enumerate(outs):
         assert out is not None
         result.commands += out["commands"]

@@ -27,35 +27,31 @@ with the chosen values; the sweep isolates what the recogniser decides.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
 import sys
 import time
-from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field
-from multiprocessing import get_context
+from collections.abc import Iterable
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .users_table import STAGE_DISTANCE_M
+from ..sim.takes import Take
+from .outcomes import outcome
+from .pool import pool_map
+from .takesets import TakeSet, merge_takesets, record_takes
 
-__all__ = ["Variant", "evaluate", "main_sweep", "parse_rule", "record_takes", "run_sweep"]
-
-#: A take: (stamps (T,), positions (T, 15, 3), confidence (15,), (segment start, end)).
-Take = tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, float]]
-_CACHE_VERSION = 3  # 2: the arm no longer flips at its joint limits; 3: users.distance
+__all__ = ["Variant", "evaluate", "main_sweep", "parse_rule", "run_sweep"]
 
 
 @dataclass(frozen=True)
 class Variant:
     """One cell of the grid: how the recogniser is set up, and whose takes it sees."""
 
-    band: int
+    band: int | None  # Sakoe-Chiba R; None: no band
     features: str
     rule: str
     rule_params: tuple[tuple[str, float], ...]
@@ -66,23 +62,8 @@ class Variant:
     def config(self) -> str:
         """The recogniser's part, as one label (``R=10 body margin:ratio=0.9``)."""
         params = ",".join(f"{k}={v:g}" for k, v in self.rule_params)
-        return f"R={self.band} {self.features} {self.rule}{':' + params if params else ''}"
-
-
-@dataclass
-class TakeSet:
-    """The recorded takes of one population and seed: per user, per motion, a list."""
-
-    preset: str
-    seed: int
-    teach: list[str]
-    negatives: list[str]
-    takes: dict[tuple[int, str], list[Take]] = field(default_factory=dict)
-    lost: int = 0  # takes the tracker lost (left out)
-
-    @property
-    def users(self) -> list[int]:
-        return sorted({u for u, _ in self.takes})
+        band = "none" if self.band is None else self.band
+        return f"R={band} {self.features} {self.rule}{':' + params if params else ''}"
 
 
 def parse_rule(text: str) -> tuple[str, dict[str, float]]:
@@ -103,113 +84,11 @@ def parse_rule(text: str) -> tuple[str, dict[str, float]]:
     return name.strip(), params
 
 
-# -- recording --------------------------------------------------------------------------------
-def _cache_key(spec: dict) -> str:
-    text = json.dumps({**spec, "version": _CACHE_VERSION}, sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def record_takes(preset: str, seed: int, users: int, teach: Sequence[str],
-                 commands_each: int, negatives: Sequence[str], negatives_each: int,
-                 cache: str | os.PathLike[str] | None = None,
-                 user: int | None = None,
-                 distance: float = STAGE_DISTANCE_M) -> TakeSet:  # fmt: skip
-    """Record a population's takes through the simulated tracker (see the module docstring):
-    all ``users``, or only user index ``user`` of them (each user's takes are the same
-    either way, so a population can be recorded in parallel and merged), each standing
-    ``distance`` m before the robot.
-
-    Deterministic for its arguments; with ``cache`` (a folder) an earlier recording with
-    the same arguments is read back instead.
-    """
-    spec = {"preset": preset, "seed": seed, "users": users, "teach": list(teach),
-            "commands_each": commands_each, "negatives": list(negatives),
-            "negatives_each": negatives_each, "user": user,
-            "distance": float(distance)}  # fmt: skip
-    path = None
-    if cache is not None:
-        who = "all" if user is None else f"u{user}"
-        path = Path(cache) / f"takes-{preset}-{seed}-{who}-{_cache_key(spec)}.npz"
-        if path.exists():
-            try:
-                return _load(path, spec)
-            except (OSError, ValueError, KeyError):
-                pass  # a damaged cache file is recorded again (and replaced)
-    from ..sim.session import watch
-    from .users_table import user_stages
-
-    out = TakeSet(preset, seed, list(teach), list(negatives))
-    plan = [(g, commands_each + 1) for g in teach] + [(g, negatives_each) for g in negatives]
-    only = None if user is None else {user}
-    stages = user_stages(preset, users, seed, False, 12, only, distance)
-    for u, person, rng, (world, human, tracker) in stages:
-        with world:
-            for g, count in plan:
-                for k in range(count):
-                    training = g in teach and k == 0
-                    act = person.perform(g, rng, training=training)
-                    take = watch(world, human, tracker, act)
-                    if take.features is None:
-                        out.lost += 1
-                        continue
-                    a, b = take.segment
-                    mine = [f for f in take.frames if a - 0.2 <= f.stamp <= b + 0.2]
-                    stamps = np.array([f.stamp for f in mine])
-                    pos = np.stack([f.positions for f in mine])
-                    out.takes.setdefault((u, g), []).append(
-                        (stamps, pos, np.asarray(mine[0].confidence), (a, b)))  # fmt: skip
-    if path is not None:
-        _save(path, spec, out)
-    return out
-
-
-def _save(path: Path, spec: dict, ts: TakeSet) -> None:
-    arrays: dict[str, np.ndarray] = {"spec": np.array(json.dumps(spec)),
-                                     "lost": np.array(ts.lost)}  # fmt: skip
-    for (u, g), takes in ts.takes.items():
-        for k, (stamps, pos, conf, seg) in enumerate(takes):
-            key = f"{u}/{g}/{k}"
-            arrays[key + "/t"], arrays[key + "/p"] = stamps, pos
-            arrays[key + "/c"], arrays[key + "/s"] = conf, np.array(seg)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez_compressed(tmp, **arrays)
-    os.replace(tmp, path)
-
-
-def _merge(*parts: TakeSet) -> TakeSet:
-    """One population's TakeSet from its users' parts."""
-    first = parts[0]
-    out = TakeSet(first.preset, first.seed, first.teach, first.negatives)
-    for part in parts:
-        out.takes.update(part.takes)
-        out.lost += part.lost
-    return out
-
-
-def _load(path: Path, spec: dict) -> TakeSet:
-    with np.load(path, allow_pickle=False) as z:
-        if json.loads(str(z["spec"])) != spec:
-            raise ValueError("a cache file for other takes")
-        ts = TakeSet(spec["preset"], spec["seed"], spec["teach"], spec["negatives"],
-                     lost=int(z["lost"]))  # fmt: skip
-        parts = {tuple(k.split("/")[:3]) for k in z.files if k.count("/") == 3}
-        for u, g, k in sorted(parts, key=lambda p: (int(p[0]), p[1], int(p[2]))):
-            key = f"{u}/{g}/{k}"
-            a, b = (float(x) for x in z[key + "/s"])
-            take = (z[key + "/t"], z[key + "/p"], z[key + "/c"], (a, b))
-            ts.takes.setdefault((int(u), g), []).append(take)
-    return ts
-
-
 # -- evaluation -------------------------------------------------------------------------------
 def _features(take: Take, name: str) -> np.ndarray:
     from ..sensing.features import features
-    from ..sensing.skeleton import SkeletonFrame
 
-    stamps, pos, conf, (a, b) = take
-    frames = [SkeletonFrame(float(t), 1, p, conf) for t, p in zip(stamps, pos, strict=True)]
-    return features(frames, name, a, b)
+    return features(take.frames, name, *take.segment)
 
 
 def evaluate(ts: TakeSet, v: Variant, max_examples: int = 5) -> dict[str, Any]:
@@ -220,7 +99,7 @@ def evaluate(ts: TakeSet, v: Variant, max_examples: int = 5) -> dict[str, Any]:
     confusions: dict[str, int] = {}
     start = time.perf_counter()
     for u in ts.users:
-        rec = Recognizer(band=None if v.band < 0 else v.band, max_examples=max_examples,
+        rec = Recognizer(band=v.band, max_examples=max_examples,
                          rule=v.rule, rule_params=dict(v.rule_params), features=v.features,
                          clock=lambda: 0.0)  # fmt: skip
         stream: list[tuple[str, bool, Take]] = []
@@ -236,60 +115,38 @@ def evaluate(ts: TakeSet, v: Variant, max_examples: int = 5) -> dict[str, Any]:
         for i in rng.permutation(len(stream)):
             g, taught, take = stream[i]
             r = rec.recognize(_features(take, v.features))
+            result = outcome(g if taught else None, r.label if r.accepted else None)
             if taught:
                 counts["commands"] += 1
-                if r.accepted and r.label == g:
-                    counts["tp"] += 1
-                elif r.accepted:
-                    counts["fp"] += 1
-                    confusions[f"{g}->{r.label}"] = confusions.get(f"{g}->{r.label}", 0) + 1
-                else:
-                    counts["fn"] += 1
+                counts[result] += 1
             else:
                 counts["negatives"] += 1
-                if r.accepted:
-                    counts["negatives_fp"] += 1
-                    key = f"{g}->{r.label}"
-                    confusions[key] = confusions.get(key, 0) + 1
+                counts["negatives_fp"] += result == "fp"
+            if result == "fp":
+                key = f"{g}->{r.label}"
+                confusions[key] = confusions.get(key, 0) + 1
     return {**asdict(v), "config": v.config, **counts, "confusions": confusions,
             "seconds": time.perf_counter() - start}  # fmt: skip
 
 
 # -- running ----------------------------------------------------------------------------------
-def _pool_map(tasks: list[tuple[Callable, tuple]], workers: int, say) -> list[Any]:
-    """Run ``fn(*args)`` for each task on a spawn process pool; results in task order."""
-    if workers <= 1:
-        out = []
-        for k, (fn, args) in enumerate(tasks):
-            out.append(fn(*args))
-            say(f"  [{k + 1}/{len(tasks)}]")
-        return out
-    results: list[Any] = [None] * len(tasks)
-    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-        futures = {pool.submit(fn, *args): k for k, (fn, args) in enumerate(tasks)}
-        for done, fut in enumerate(as_completed(futures), start=1):
-            results[futures[fut]] = fut.result()
-            say(f"  [{done}/{len(tasks)}]")
-    return results
-
-
-def run_sweep(scenario, bands: Iterable[int], feature_sets: Iterable[str],
+def run_sweep(scenario, bands: Iterable[int | None], feature_sets: Iterable[str],
               rules: Iterable[str], presets: Iterable[str], seeds: Iterable[int],
               workers: int | None = None, ray: str | None = None,
               cache: str | os.PathLike[str] | None = None, users: int | None = None,
               out=None) -> dict[str, Any]:  # fmt: skip
     """Run the grid (see the module docstring) for a loaded scenario; returns the table."""
-    from ..sensing.features import FEATURE_SETS
+    from ..sensing.features import feature_set
 
     say = (lambda text: print(text, file=out, flush=True)) if out is not None else (lambda t: None)
     p, r = scenario["protocol"], scenario["recognizer"]
     n_users = users or scenario["users"]["count"]
     feature_sets = list(feature_sets)
     for fs in feature_sets:
-        if fs not in FEATURE_SETS:
-            raise ValueError(f"unknown feature set {fs!r}; known: {', '.join(FEATURE_SETS)}")
+        feature_set(fs)
     parsed = [parse_rule(text) for text in rules]
-    grid = [Variant(int(b), fs, name, tuple(sorted(params.items())), preset, int(seed))
+    grid = [Variant(None if b is None else int(b), fs, name, tuple(sorted(params.items())),
+                    preset, int(seed))
             for preset in presets for seed in seeds for b in bands for fs in feature_sets
             for name, params in parsed]  # fmt: skip
     populations = sorted({(v.preset, v.seed) for v in grid})
@@ -304,17 +161,21 @@ def run_sweep(scenario, bands: Iterable[int], feature_sets: Iterable[str],
         f"({len(populations)} populations × {len(grid) // max(len(populations), 1)} "
         f"recogniser set-ups), {n_users} users each, "
         f"{'Ray ' + ray if ray else f'{workers} local processes'}")  # fmt: skip
+
+    def tick(done: int, total: int) -> None:
+        say(f"  [{done}/{total}]")
+
     if ray:
         results, takesets = _run_ray(ray, record_args, grid, populations, n_users,
                                      r["max_examples"], say)  # fmt: skip
     else:
         say("recording the takes through the simulated tracker")
-        parts = _pool_map([(record_takes, a) for a in record_args], workers, say)
-        takesets = {pop: _merge(*parts[k * n_users : (k + 1) * n_users])
+        parts = pool_map([(record_takes, a) for a in record_args], workers, tick)
+        takesets = {pop: merge_takesets(*parts[k * n_users : (k + 1) * n_users])
                     for k, pop in enumerate(populations)}  # fmt: skip
         say("replaying them through every variant")
-        results = _pool_map([(evaluate, (takesets[(v.preset, v.seed)], v, r["max_examples"]))
-                             for v in grid], workers, say)  # fmt: skip
+        results = pool_map([(evaluate, (takesets[(v.preset, v.seed)], v, r["max_examples"]))
+                            for v in grid], workers, tick)  # fmt: skip
     table = _table(results)
     report = {"scenario": scenario.name, "users": n_users,
               "lost_takes": {f"{k[0]}/{k[1]}": ts.lost for k, ts in takesets.items()},
@@ -336,7 +197,7 @@ def _run_ray(address: str, record_args, grid, populations, n_users, max_examples
         started = True
     try:
         say(f"  Ray: {ray.cluster_resources().get('CPU', 0):g} CPUs")
-        rec, merge, ev = ray.remote(record_takes), ray.remote(_merge), ray.remote(evaluate)
+        rec, merge, ev = ray.remote(record_takes), ray.remote(merge_takesets), ray.remote(evaluate)
         part_refs = [rec.remote(*args) for args in record_args]
         # each part a top-level argument: Ray resolves those (not refs inside a list)
         refs = {pop: merge.remote(*part_refs[k * n_users : (k + 1) * n_users])
@@ -407,12 +268,12 @@ def _summary(what: str, row: dict) -> str:
 
 def main_sweep(args) -> int:
     """CLI glue: ``gesturebot sweep``."""
-    from .scenario import load_scenario
+    from .scenario import load_scenario, parse_band
 
     scenario = load_scenario(args.scenario)
     report = run_sweep(
         scenario,
-        bands=[int(b) for b in args.band.split(",")],
+        bands=[parse_band(b) for b in args.band.split(",")],
         feature_sets=args.features.split(","),
         rules=args.rule,
         presets=args.preset.split(",") if args.preset else [scenario["users"]["preset"]],

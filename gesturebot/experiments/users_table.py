@@ -1,6 +1,7 @@
 """``gesturebot users-table``: the paper's Table II, measured on simulated users.
 
-For each user of a population: a world with the robot and that user 3.6 m ahead; once the
+For each user of a population: a world with the robot and that user 3.9 m ahead
+(:data:`~gesturebot.sim.users.STANDING_DISTANCE_M`); once the
 tracker has calibrated, the user performs each of the paper's four gestures once (the
 training takes, taught to the recogniser), then each gesture ``probes`` more times. Every
 probe is compared with every training template: J = DTW / threshold (R = 10), as in the
@@ -11,7 +12,6 @@ diagonal is intra-class, the rest inter-class. The paper's Table II, for referen
 
 from __future__ import annotations
 
-import math
 import sys
 from dataclasses import dataclass, field
 
@@ -21,12 +21,11 @@ from ..paper import PAPER_TABLE_II
 from ..recognition import dtw_distance
 from ..recognition.thresholds import threshold
 from ..sim.gestures import PAPER_GESTURES
+from ..sim.users import STANDING_DISTANCE_M
+from .outcomes import mean_cost_table
 
 __all__ = ["PAPER_TABLE_II", "CostTable", "cost_table", "gesture_takes", "main_users_table",
            "user_stages"]  # fmt: skip
-
-#: Where a staged user stands before the robot unless told otherwise, m.
-STAGE_DISTANCE_M = 3.6
 
 
 @dataclass
@@ -47,7 +46,7 @@ class CostTable:
 
 
 def user_stages(preset: str, users: int, seed: int, render: bool, stream: int, only=None,
-                distance: float = STAGE_DISTANCE_M):  # fmt: skip
+                distance: float = STANDING_DISTANCE_M):  # fmt: skip
     """Per user of ``preset``: (index, user, rng, (world, human, tracker)) — the user
     ``distance`` m before the robot, at rest, the tracker calibrated. The caller closes the
     world. ``only``: the indexes to stage (default all); each user's stage is the same
@@ -73,11 +72,12 @@ def user_stages(preset: str, users: int, seed: int, render: bool, stream: int, o
 def cost_table(preset: str = "novice", users: int = 10, seed: int = 0, probes: int = 4,
                render: bool = True, band: int = 10, progress=None) -> CostTable:  # fmt: skip
     """Measure the table for ``users`` users of ``preset`` (see the module docstring)."""
-    from ..sim.session import watch
+    from ..sim.takes import watch
 
     samples: dict[tuple[str, str], list[float]] = {
         (e, k): [] for e in PAPER_GESTURES for k in PAPER_GESTURES
     }
+    measured: list[tuple[str, dict[str, float]]] = []
     lost = 0
     for u, user, rng, (world, human, tracker) in user_stages(preset, users, seed, render, 5):
         with world:
@@ -94,26 +94,27 @@ def cost_table(preset: str = "novice", users: int = 10, seed: int = 0, probes: i
                     if take.features is None:
                         lost += 1
                         continue
-                    for known, tmpl in templates.items():
-                        j = dtw_distance(take.features, tmpl, band) / threshold(tmpl)
-                        samples[(name, known)].append(float(j))
+                    costs = {known: float(dtw_distance(take.features, tmpl, band) / threshold(tmpl))
+                             for known, tmpl in templates.items()}  # fmt: skip
+                    measured.append((name, costs))
+                    for known, j in costs.items():
+                        samples[(name, known)].append(j)
         if progress:
             progress(f"user {u + 1}/{users} done")
-    mean = np.array([[np.mean(samples[(e, k)]) if samples[(e, k)] else math.nan
-                      for k in PAPER_GESTURES] for e in PAPER_GESTURES])  # fmt: skip
-    return CostTable(mean, samples, lost)
+    return CostTable(mean_cost_table(measured, PAPER_GESTURES), samples, lost)
 
 
 def gesture_takes(gestures, preset: str = "novice", users: int = 3, executions: int = 3,
                   seed: int = 0, render: bool = False, progress=None) -> dict:  # fmt: skip
     """Features (N, 6) of simulated users performing ``gestures`` through the tracker.
 
-    Each of ``users`` users of ``preset`` stands 3.6 m before the robot and performs every
-    gesture ``executions`` times (the first as a training take, the others as commands).
+    Each of ``users`` users of ``preset`` stands ``STANDING_DISTANCE_M`` before the robot
+    and performs every gesture ``executions`` times (the first as a training take, the
+    others as commands).
     Returns ``{(user, gesture): [features, ...]}``; takes the tracker lost are left out.
     Deterministic for a seed.
     """
-    from ..sim.session import watch
+    from ..sim.takes import watch
 
     out: dict[tuple[int, str], list[np.ndarray]] = {}
     for u, user, rng, (world, human, tracker) in user_stages(preset, users, seed, render, 9):

@@ -30,7 +30,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import TextIO
 
-from ..sensing.features import DEFAULT_FEATURES, FEATURE_SETS, features
+from ..sensing.features import DEFAULT_FEATURES, feature_set, features
 from ..sensing.skeleton import SkeletonFrame
 from .poses import PoseThresholds, detect_pose
 
@@ -54,9 +54,7 @@ class ControllerConfig:
     features: str = DEFAULT_FEATURES
 
     def __post_init__(self) -> None:
-        if self.features not in FEATURE_SETS:
-            raise ValueError(f"unknown feature set {self.features!r}; known: "
-                             f"{', '.join(FEATURE_SETS)}")  # fmt: skip
+        feature_set(self.features)
 
 
 @dataclass(frozen=True)
@@ -65,7 +63,8 @@ class Event:
     command_started, recording_started, recorded, refused, labelled, recognised,
     rejected, behaviour_started, behaviour_finished, behaviour_cancelled, user_lost,
     timeout, error, and ``recentred`` (from :class:`~gesturebot.interaction.loop.InteractionLoop`:
-    the turn back to the user after a behaviour; ``angle`` in radians, CCW +)."""
+    the turn back to the user after a behaviour; ``angle`` in radians, CCW +; ``distance``:
+    the drive back to the distance the user commanded from, m, forward +)."""
 
     kind: str
     time: float
@@ -78,6 +77,7 @@ class Event:
     reason: str | None = None
     learned: bool | None = None
     angle: float | None = None
+    distance: float | None = None
 
     def to_json(self) -> str:
         d = {k: v for k, v in asdict(self).items() if v is not None}

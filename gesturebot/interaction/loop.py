@@ -31,8 +31,10 @@ and stops the base when it must:
 path guard stops it), the loop waits up to ``recentre_wait`` s for a frame of its user that
 arrived at least ``recentre_settle`` s after the base stopped, then turns in place to put
 that user in the middle of the camera's view (:func:`~gesturebot.interaction.behaviours.face_user`,
-under the path guard and the odometry check) and reports a ``recentred`` event (``angle``:
-the turn, radians; or a ``reason`` when nobody was seen) before the behaviour's
+under the path guard and the odometry check), drives straight toward (or away from) them
+if they stand outside ``recentre_range`` (1.5–4.0 m: where a Kinect tracks skeletons), and
+reports a ``recentred`` event (``angle``: the turn, radians; ``distance``: the drive, m; or
+a ``reason`` when nobody was seen) before the behaviour's
 ``behaviour_finished`` / ``behaviour_cancelled``. The controller stays in "behaving" until
 then, so nobody can start a command during the turn. Its user is the one who commanded the
 behaviour if the tracker still reports them, else the nearest person it reports (a tracker
@@ -61,7 +63,7 @@ from typing import TextIO
 
 from ..sensing.skeleton import JOINT_INDEX, SkeletonFrame
 from .base import BaseDriver
-from .behaviours import BEHAVIOURS, Behaviour, face_user, make
+from .behaviours import BEHAVIOURS, Behaviour, Drive, face_user, make
 from .controller import ControllerConfig, Event, InteractionController
 
 __all__ = ["InteractionLoop", "LoopConfig", "path_blocked"]
@@ -93,7 +95,11 @@ class LoopConfig:
     moves). ``recentre``: turn back to face the user after a behaviour (see the module
     docstring); ``recentre_wait``: how long to wait for them to be seen again;
     ``recentre_settle``: only frames that arrived this long after the base stopped count
-    (older ones were taken while it moved), and the turn is followed by this long at rest.
+    (older ones were taken while it moved), and each move is followed by this long at rest;
+    ``recentre_range`` (near, far) m: facing them, if they stand farther than ``far`` (or
+    nearer than ``near``) drive straight toward (away from) them to 0.1 m inside it — by at
+    most ``recentre_drive`` m (0: never drive). The default, 1.5–4.0 m, is where a Kinect
+    tracks skeletons (beyond 4 m the pose detectors start to miss).
     """
 
     control_period: float = 0.1
@@ -108,6 +114,8 @@ class LoopConfig:
     recentre: bool = True
     recentre_wait: float = 8.0
     recentre_settle: float = 0.3
+    recentre_range: tuple[float, float] = (1.5, 4.0)
+    recentre_drive: float = 1.0
     controller: ControllerConfig = field(default_factory=ControllerConfig)
 
     def __post_init__(self) -> None:
@@ -116,9 +124,14 @@ class LoopConfig:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ValueError(f"LoopConfig.{name} must be a positive number, got {value!r}")
-        s = self.recentre_settle
-        if not (isinstance(s, int | float) and math.isfinite(s) and s >= 0):
-            raise ValueError(f"LoopConfig.recentre_settle must be ≥ 0 seconds, got {s!r}")
+        for name in ("recentre_settle", "recentre_drive"):
+            s = getattr(self, name)
+            if not (isinstance(s, int | float) and math.isfinite(s) and s >= 0):
+                raise ValueError(f"LoopConfig.{name} must be a number ≥ 0, got {s!r}")
+        near, far = self.recentre_range
+        if not (math.isfinite(near) and math.isfinite(far) and 0.2 < near < far - 0.2):
+            raise ValueError("LoopConfig.recentre_range must be (near, far) m with "
+                             f"0.2 < near < far - 0.2, got {self.recentre_range!r}")  # fmt: skip
 
 
 def path_blocked(torsos: Iterable[tuple[int, float, float]], v: float,
@@ -150,9 +163,11 @@ class _Recentring:
     reason: str | None
     since: float  # arrival time from which frames count (the base stopped, plus settle)
     deadline: float  # give up waiting for the user then
-    turn: Behaviour | None = None
+    phase: str = "wait"  # wait -> turn -> rest -> drive -> rest -> done
+    move: Behaviour | None = None  # the turn, then the drive
     angle: float | None = None
-    rest_until: float | None = None  # after the turn, at rest until then
+    driven: float | None = None
+    rest_until: float = 0.0
 
 
 class InteractionLoop:
@@ -367,52 +382,76 @@ class InteractionLoop:
             fresh, key=lambda u: math.hypot(*fresh[u]))  # fmt: skip
         return uid, *fresh[uid]
 
+    def _distance_of(self, uid: int | None, since: float) -> float | None:
+        """Distance (m, camera to torso, in the floor plane) of user ``uid`` from a frame
+        that arrived at ``since`` or later; None if there is none."""
+        seen = self._torsos.get(uid) if uid is not None else None
+        if seen is None or seen[0] < since:
+            return None
+        return math.hypot(seen[1], seen[2])
+
     def _recentre(self, now: float) -> list[Event]:
-        """One tick of the re-centring after a behaviour (see the module docstring)."""
+        """One tick of the re-centring after a behaviour (see the module docstring): wait to
+        see the user, turn to face them, rest, drive them back into ``recentre_range`` if
+        they stand outside it, rest, report."""
         r = self._recentring
         assert r is not None
+        cfg = self.config
         t = self.tracker_time(now)
-        if r.turn is None and r.rest_until is None:  # waiting to see the user again
+        if r.phase == "wait":
             if now + 1e-9 < r.since:
                 return []
             whom = self._face_whom(r.since)
             if whom is None:
                 if now < r.deadline:
                     return []
-                why = f"nobody seen for {self.config.recentre_wait:g} s: not turned"
+                why = f"nobody seen for {cfg.recentre_wait:g} s: not turned"
                 return self._recentred(now, Event("recentred", t, self._commander, label=r.label,
                                                   reason=why))  # fmt: skip
             uid, x, y = whom
-            r.turn = face_user((x, y, 0.0))
-            r.angle = math.atan2(y, x)
+            r.phase, r.move, r.angle = "turn", face_user((x, y, 0.0)), math.atan2(y, x)
             self._commander = uid
             self._next_control = now
-        if r.turn is not None:
+        if r.phase in ("turn", "drive"):
             has = getattr(self.driver, "has_odometry", None)
             if has is not None and not has():
                 return self._cancel(now, "odometry lost")
             blocked = self._in_the_path(now)
-            if blocked is not None:  # stop turning; the behaviour itself is over
+            if blocked is not None:  # stop moving; the behaviour itself is over
                 self._halt()
-                r.turn = None
                 return self._recentred(now, Event("recentred", t, self._commander, label=r.label,
-                                                  reason=f"turn stopped: {blocked}"))  # fmt: skip
+                                                  angle=r.angle,
+                                                  reason=f"stopped: {blocked}"))  # fmt: skip
             if now + 1e-9 < self._next_control:
                 return []
-            self._next_control = max(self._next_control + self.config.control_period, now)
+            self._next_control = max(self._next_control + cfg.control_period, now)
             try:
-                going = r.turn.step(self.driver)
+                going = r.move is not None and r.move.step(self.driver)
             except Exception as exc:
                 return self._cancel(now, f"{type(exc).__name__}: {exc}")
             if going:
                 return []
-            r.turn = None
-            r.rest_until = now + self.config.recentre_settle
-            self.recentred += 1
-        if now + 1e-9 < (r.rest_until or now):
+            if r.phase == "turn":
+                self.recentred += 1
+            r.phase = "rest" if r.phase == "turn" else "rested"
+            r.rest_until = now + cfg.recentre_settle
+        if r.phase in ("rest", "rested") and now + 1e-9 < r.rest_until:
             return []
+        if r.phase == "rest":  # facing them: into the range where the sensor tracks best
+            seen = self._distance_of(self._commander, r.rest_until - 1e-9)
+            near, far = cfg.recentre_range
+            gap = 0.0
+            if seen is not None and seen > far:  # drive in to 0.1 m inside the range
+                gap = seen - (far - 0.1)
+            elif seen is not None and seen < near:
+                gap = seen - (near + 0.1)
+            if gap != 0.0 and cfg.recentre_drive > 0:
+                r.driven = max(-cfg.recentre_drive, min(cfg.recentre_drive, gap))
+                r.phase, r.move = "drive", Behaviour("recentre", [Drive(r.driven, max_speed=0.2)])
+                self._next_control = now
+                return []
         return self._recentred(now, Event("recentred", t, self._commander, label=r.label,
-                                          angle=r.angle))  # fmt: skip
+                                          angle=r.angle, distance=r.driven))  # fmt: skip
 
     def _recentred(self, now: float, event: Event) -> list[Event]:
         r = self._recentring

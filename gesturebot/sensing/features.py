@@ -68,6 +68,7 @@ __all__ = [
     "GLITCH_TOLERANCE_M",
     "body_frames",
     "drop_glitches",
+    "feature_set",
     "features",
     "hands_minus_torso",
 ]
@@ -86,6 +87,17 @@ FEATURE_SETS: dict[str, tuple[tuple[str, ...], bool]] = {
                     "right_knee", "left_foot", "right_foot"), True),
     "body_velocity": (("left_hand", "right_hand"), True),
 }  # fmt: skip
+
+
+def feature_set(name: str) -> str:
+    """``name`` if it is a feature set of :data:`FEATURE_SETS`; ValueError naming the known
+    ones otherwise. The one check of a feature-set name (the controller, scenarios, sweeps
+    and :func:`features` call it; the recogniser only keeps the name)."""
+    if not isinstance(name, str) or name not in FEATURE_SETS:
+        raise ValueError(f"unknown feature set {name!r}; known: {', '.join(FEATURE_SETS)}")
+    return name
+
+
 #: Feature sets that append the displacement over this many samples (central differences).
 _VELOCITY = {"body_velocity": 3.0}
 #: The feature set of the paper's mode.
@@ -185,8 +197,7 @@ def features(
     """Features (N, 3·J) of feature set ``name`` (:data:`FEATURE_SETS`), m, at ``rate_hz``
     from ``start`` to ``end`` — as :func:`hands_minus_torso` for ``"paper"`` (bit for bit),
     with its checks; unknown names raise KeyError listing the known ones."""
-    if name not in FEATURE_SETS:
-        raise KeyError(f"unknown feature set {name!r}; known: {', '.join(FEATURE_SETS)}")
+    feature_set(name)
     if name == "paper":
         return hands_minus_torso(frames, start, end, rate_hz)
     joints, _ = FEATURE_SETS[name]

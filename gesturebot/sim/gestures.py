@@ -27,11 +27,11 @@ import numpy as np
 
 from ..paper import PAPER_GESTURES
 
-__all__ = ["CONFUSABLE", "EVERYDAY", "GESTURES", "PAPER_GESTURES", "POSES", "Gesture", "gesture"]
+__all__ = ["CONFUSABLE", "EVERYDAY", "GESTURES", "PAPER_GESTURES", "POSES", "HandPath", "gesture"]
 
 
 @dataclass(frozen=True)
-class Gesture:
+class HandPath:
     """A named hand path. ``paths(phase, fluid)`` maps phases (T,) in [0, 1] to a dict
     with the moving hands' positions (T, 3) ("left" and/or "right"), body frame, metres
     from the torso point of a 1.75 m adult; a hand not in the dict rests at the side.
@@ -101,50 +101,50 @@ _LOW = (0.32, -0.20, -0.12)
 _HIGH = (0.14, -0.17, 0.34)
 
 _LIST = [
-    Gesture("move_right", 2.4, _right([_SIDE, _CENTRE, _SIDE]),
+    HandPath("move_right", 2.4, _right([_SIDE, _CENTRE, _SIDE]),
             "right hand out to the side, in toward the centre line, back out (paper #1)"),
-    Gesture("move_left", 2.4, _left([_SIDE, _CENTRE, _SIDE]),
+    HandPath("move_left", 2.4, _left([_SIDE, _CENTRE, _SIDE]),
             "the same with the left hand (paper #2)"),
-    Gesture("turn_back_and_forth", 3.0, _both(_repeat(_LOW, _HIGH, 2)),
+    HandPath("turn_back_and_forth", 3.0, _both(_repeat(_LOW, _HIGH, 2)),
             "both forearms rotate up at the elbows toward the face, twice (paper #3)"),
-    Gesture("rotate_in_circle", 2.6,
+    HandPath("rotate_in_circle", 2.6,
             lambda ph, fluid: {"right": _circle((0.45, -0.25, 0.25), 0.22, ph)},
             "the right hand draws a circle in the air (paper #4)"),
-    Gesture("wave", 2.0, _right([(0.15, -0.25, 0.45), (0.15, -0.45, 0.45)] * 3
+    HandPath("wave", 2.0, _right([(0.15, -0.25, 0.45), (0.15, -0.45, 0.45)] * 3
                                 + [(0.15, -0.25, 0.45)]),
             "right hand raised beside the head, waving side to side three times"),
-    Gesture("beckon", 2.0, _right(_repeat((0.45, -0.12, 0.0), (0.22, -0.12, 0.08), 3)),
+    HandPath("beckon", 2.0, _right(_repeat((0.45, -0.12, 0.0), (0.22, -0.12, 0.08), 3)),
             "right hand in front, curling toward the body three times"),
-    Gesture("push", 2.2, _both(_repeat((0.18, -0.15, 0.15), (0.55, -0.15, 0.15), 2)),
+    HandPath("push", 2.2, _both(_repeat((0.18, -0.15, 0.15), (0.55, -0.15, 0.15), 2)),
             "both hands push forward from the chest, twice"),
-    Gesture("stop_palm", 1.6, _hold((0.55, -0.2, 0.25)),
+    HandPath("stop_palm", 1.6, _hold((0.55, -0.2, 0.25)),
             "right arm held out forward at shoulder height"),
-    Gesture("swipe_left", 1.4, _right([(0.35, -0.45, 0.05), (0.35, 0.25, 0.05)]),
+    HandPath("swipe_left", 1.4, _right([(0.35, -0.45, 0.05), (0.35, 0.25, 0.05)]),
             "right hand sweeps across the chest to the left"),
-    Gesture("swipe_right", 1.4, _right([(0.35, 0.25, 0.05), (0.35, -0.45, 0.05)]),
+    HandPath("swipe_right", 1.4, _right([(0.35, 0.25, 0.05), (0.35, -0.45, 0.05)]),
             "right hand sweeps across the chest to the right"),
-    Gesture("swipe_up", 1.4, _right([(0.35, -0.2, -0.2), (0.3, -0.2, 0.55)]),
+    HandPath("swipe_up", 1.4, _right([(0.35, -0.2, -0.2), (0.3, -0.2, 0.55)]),
             "right hand sweeps up from the belly to above the head"),
-    Gesture("swipe_down", 1.4, _right([(0.3, -0.2, 0.55), (0.35, -0.2, -0.2)]),
+    HandPath("swipe_down", 1.4, _right([(0.3, -0.2, 0.55), (0.35, -0.2, -0.2)]),
             "right hand sweeps down from above the head to the belly"),
-    Gesture("two_handed_circle", 2.8,
+    HandPath("two_handed_circle", 2.8,
             lambda ph, fluid: {"right": (r := _circle((0.4, -0.25, 0.15), 0.2, ph)),
                                "left": _mirror(r)},
             "both hands draw mirrored circles"),
-    Gesture("clap", 2.0, _both(_repeat((0.35, -0.25, 0.05), (0.38, -0.04, 0.05), 3)),
+    HandPath("clap", 2.0, _both(_repeat((0.35, -0.25, 0.05), (0.38, -0.04, 0.05), 3)),
             "the hands meet in front of the chest three times"),
-    Gesture("point", 1.6, _hold((0.6, -0.4, 0.25)),
+    HandPath("point", 1.6, _hold((0.6, -0.4, 0.25)),
             "right arm points ahead and to the right at shoulder height"),
-    Gesture("small_circle", 2.0,
+    HandPath("small_circle", 2.0,
             lambda ph, fluid: {"right": _circle((0.45, -0.2, 0.35), 0.1, ph)},
             "a small circle, higher: confusable with rotate_in_circle"),
-    Gesture("high_move_right", 2.4, _right([(0.15, -0.55, 0.2), (0.4, -0.05, 0.2),
+    HandPath("high_move_right", 2.4, _right([(0.15, -0.55, 0.2), (0.4, -0.05, 0.2),
                                             (0.15, -0.55, 0.2)]),
             "move_right at shoulder height: confusable with move_right"),
 ]  # fmt: skip
 
 #: Every gesture by name.
-GESTURES: dict[str, Gesture] = {g.name: g for g in _LIST}
+GESTURES: dict[str, HandPath] = {g.name: g for g in _LIST}
 
 #: Pairs made to be confused: same hand, similar path, different size or height.
 CONFUSABLE: tuple[tuple[str, str], ...] = (
@@ -156,19 +156,19 @@ CONFUSABLE: tuple[tuple[str, str], ...] = (
 
 #: Everyday motions that are not gestures (for counting false positives): a user
 #: scratching the head, stretching, checking a watch, folding the arms, hands on hips.
-EVERYDAY: dict[str, Gesture] = {g.name: g for g in [
-    Gesture("scratch_head", 2.0, _right(_repeat((0.05, -0.12, 0.62), (0.0, -0.08, 0.58), 3)),
+EVERYDAY: dict[str, HandPath] = {g.name: g for g in [
+    HandPath("scratch_head", 2.0, _right(_repeat((0.05, -0.12, 0.62), (0.0, -0.08, 0.58), 3)),
             "the right hand scratches the top of the head"),
-    Gesture("stretch", 2.5, lambda ph, fluid: {"right": keyframes(
+    HandPath("stretch", 2.5, lambda ph, fluid: {"right": keyframes(
         [(0.1, -0.3, 0.3), (0.0, -0.25, 0.85), (0.1, -0.3, 0.3)], ph, fluid),
         "left": _mirror(keyframes([(0.1, -0.3, 0.3), (0.0, -0.25, 0.85), (0.1, -0.3, 0.3)],
                                   ph, fluid))}, "both arms stretch up over the head"),
-    Gesture("check_watch", 2.0, _left([(0.3, -0.05, 0.0), (0.3, -0.05, 0.02)]),
+    HandPath("check_watch", 2.0, _left([(0.3, -0.05, 0.0), (0.3, -0.05, 0.02)]),
             "the left forearm comes up in front to read a watch"),
-    Gesture("fold_arms", 2.5, lambda ph, fluid: {"right": np.repeat(
+    HandPath("fold_arms", 2.5, lambda ph, fluid: {"right": np.repeat(
         np.array([[0.22, 0.08, 0.05]]), len(ph), 0), "left": np.repeat(
         np.array([[0.25, -0.08, 0.02]]), len(ph), 0)}, "the arms are folded across the chest"),
-    Gesture("hands_on_hips", 2.0, lambda ph, fluid: {"right": np.repeat(
+    HandPath("hands_on_hips", 2.0, lambda ph, fluid: {"right": np.repeat(
         np.array([[0.0, -0.28, -0.2]]), len(ph), 0), "left": np.repeat(
         np.array([[0.0, 0.28, -0.2]]), len(ph), 0)}, "hands on the hips"),
 ]}  # fmt: skip
@@ -183,7 +183,7 @@ POSES: dict[str, dict[str, float]] = {
 }  # fmt: skip
 
 
-def gesture(name: str) -> Gesture:
+def gesture(name: str) -> HandPath:
     """The gesture called ``name``; unknown names raise KeyError listing the known ones."""
     found = GESTURES.get(name) or EVERYDAY.get(name)
     if found is None:

@@ -20,6 +20,9 @@ from ..sensing.skeleton import BONES, JOINT_INDEX, SkeletonFrame
 from .camera import CameraSpec
 
 __all__ = ["BONES", "colorize_depth", "draw_skeleton", "line_plot", "scene_picture", "write_png"]
+#: m: where the person of the gesture strip stands (a framing for the figure, closer than
+#: the standing distance of the studies so that the arms read at 160 px)
+_STRIP_X = 3.6
 
 
 def write_png(path: str | Path, rgb: np.ndarray) -> Path:
@@ -180,7 +183,7 @@ def gesture_pictures(strip_path: str | Path, plot_path: str | Path, seed: int = 
     rows, panels = [], []
     with World(seed=seed) as world:
         robot = world.add_turtlebot()
-        human = world.add_humanoid(user.height, x=3.6, y=0.0)
+        human = world.add_humanoid(user.height, x=_STRIP_X, y=0.0)
         tracker = world.add_tracker(robot, TrackerConfig(calibration_delay=0.5))
         world.run(1.0)
         for name in PAPER_GESTURES:
@@ -195,7 +198,7 @@ def gesture_pictures(strip_path: str | Path, plot_path: str | Path, seed: int = 
             for m in moments:
                 world.run(max(0.0, m - world.time))
                 frames += tracker.poll()
-                tiles.append(world.render_view(eye=(1.9, 0.0, 1.25), target=(3.6, 0.0, 1.05),
+                tiles.append(world.render_view(eye=(1.9, 0.0, 1.25), target=(_STRIP_X, 0.0, 1.05),
                                                width=160, height=200, fov_deg=55.0))  # fmt: skip
             world.run(max(0.0, start + perf.duration - world.time))
             human.script = None

@@ -42,8 +42,12 @@ from .gestures import POSES, gesture
 from .humanoid import ANGLE_LIMITS, ANGLES, BodyProportions
 from .kinematics import arm_ik, torso_offset
 
-__all__ = ["PRESETS", "Glitch", "Performance", "Population", "SimUser", "sequence"]
+__all__ = ["PRESETS", "STANDING_DISTANCE_M", "Glitch", "Performance", "Population", "SimUser",
+           "sequence"]  # fmt: skip
 
+#: Where a simulated user stands before the robot, m (camera to torso): every study, env,
+#: take and table uses it unless told otherwise (scenarios: ``users.distance``).
+STANDING_DISTANCE_M = 3.9
 POSE_HZ = 30.0
 _ADULT = 1.75
 
