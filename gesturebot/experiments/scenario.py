@@ -119,6 +119,20 @@ SCHEMA: dict[str, dict[str, tuple]] = {
             "the everyday motions to draw from (or gestures that are not taught)",
         ),
     },
+    "loop": {
+        "watch_turning": (
+            bool,
+            False,
+            None,
+            "watch behaviours that turn away from the user (the robot's --watch-turning)",
+        ),
+        "recentre": (
+            bool,
+            True,
+            None,
+            "turn back to the user after a behaviour (--no-recentre: false)",
+        ),
+    },
     "bystanders": {
         "count": (int, 0, lambda v: 0 <= v <= 5, "people walking about in view"),
         "distance": (float, 2.8, lambda v: 0.8 <= v <= 4.4, "m from the robot"),

@@ -81,7 +81,10 @@ class UserSession:
             ask=lambda options: self.answer,
             behaviours=sorted(set(self.behaviour_of.values())),
             config=LoopConfig(
-                behaviours=w["behaviours"], controller=ControllerConfig(features=r["features"])
+                behaviours=w["behaviours"],
+                watch_turning=sc["loop"]["watch_turning"],
+                recentre=sc["loop"]["recentre"],
+                controller=ControllerConfig(features=r["features"]),
             ),
             log=events_log,
         )
