@@ -733,3 +733,32 @@ def test_an_operator_can_start_a_behaviour_and_it_runs_under_the_same_guards():
         loop.step(t, [_skeleton(stamp=t)])  # someone in view, far off the path
     assert not loop.busy and not base.moving
     assert abs(base.odometry().theta) < math.radians(3)  # +45°, −90°, +45°: back where it was
+
+
+def test_after_a_behaviour_a_user_beyond_the_sensors_range_is_driven_back_into_it(take):
+    """The user stepped back to about 4.5 m while the robot behaved (beyond the 4 m where a
+    Kinect tracks skeletons): facing them again, the loop drives straight toward them to
+    0.1 m inside the range; a user within the range is not driven to."""
+    first = _play(InteractionLoop(Recognizer(), CommandedBase(lambda v, w: None, Clock()),
+                                  ask=lambda options: GESTURE), Clock(), take)  # fmt: skip
+    started = next(t for t, e in first if e.kind == "behaviour_started")
+    back = []
+    for f in take:
+        if f.stamp >= started + 1.0:
+            f = SkeletonFrame(f.stamp, f.user_id, f.positions + np.array([0.6, 0.0, 0.0]),
+                              f.confidence)  # fmt: skip
+        back.append(f)
+    _, base, events = _run_to_rest(back, LoopConfig())
+    recentred = next(e for _, e in events if e.kind == "recentred")
+    torso = back[-1].positions[JOINT_INDEX["torso"]]
+    far = LoopConfig().recentre_range[1]
+    assert math.hypot(torso[0], torso[1]) > far  # the premise: they stand out of range
+    assert recentred.distance == pytest.approx(math.hypot(torso[0], torso[1]) - (far - 0.1),
+                                               abs=0.05)  # fmt: skip
+    _, base_in, events_in = _run_to_rest(take, LoopConfig())
+    assert next(e for _, e in events_in if e.kind == "recentred").distance is None
+    moved = math.hypot(base.odometry().x - base_in.odometry().x,
+                       base.odometry().y - base_in.odometry().y)  # fmt: skip
+    assert moved == pytest.approx(recentred.distance, abs=0.03)
+    with pytest.raises(ValueError, match="recentre_range"):
+        LoopConfig(recentre_range=(3.0, 2.0))

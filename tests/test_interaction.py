@@ -520,7 +520,9 @@ def test_a_simulated_behaviour_stops_for_a_person_in_its_path(in_the_way):
     from gesturebot.experiments.session import UserSession as _Session
     from gesturebot.interaction.behaviours import BEHAVIOURS, Drive
 
-    sc = load_scenario(ROOT / "scenarios" / "paper_study.yaml")
+    # without the re-centring after it, which would turn and drive toward the injected
+    # person (they stand nearer than the 1.5 m the loop keeps people at)
+    sc = load_scenario(ROOT / "scenarios" / "paper_study.yaml", overrides=["loop.recentre=false"])
     register("test_forward", lambda: Behaviour("test_forward", [Drive(1.0)]))
     try:
         session = _Session(sc, SimUser(), 0, None)
