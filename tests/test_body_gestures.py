@@ -28,7 +28,7 @@ from gesturebot.sim.gestures import EVERYDAY, GESTURES, POSES, is_gesture
 from gesturebot.sim.humanoid import ANGLE_LIMITS, ANGLES
 from gesturebot.sim.kinematics import arm_fk
 from gesturebot.sim.mocap import clips
-from gesturebot.sim.users import Population, SimUser, sequence
+from gesturebot.sim.users import PRESETS, Population, SimUser, sequence
 
 ROOT = Path(__file__).resolve().parents[1]
 STILL = SimUser(pause_before_idle=0.0)  # the nominal gesture, no hold at its end
@@ -53,11 +53,12 @@ def _digest(h, perf) -> None:
     h.update(bytes([perf.wide, perf.base is None]))
 
 
-def arm_fingerprint() -> str:
-    """Three novices perform every pose, gesture and everyday motion in one sequence, then
-    each gesture and motion alone as a training take, from seeded generators."""
+def arm_fingerprint(preset: str = "novice") -> str:
+    """Three users of ``preset`` perform every pose, gesture and everyday motion in one
+    sequence, then each gesture and motion alone as a training take, from seeded
+    generators."""
     h = hashlib.sha256()
-    for i, user in enumerate(Population("novice", seed=0).draw(3)):
+    for i, user in enumerate(Population(preset, seed=0).draw(3)):
         rng = np.random.default_rng(100 + i)
         steps = [("pose", p, 0.5) for p in POSES]
         for k, name in enumerate([*GESTURES, *EVERYDAY]):
@@ -69,13 +70,36 @@ def arm_fingerprint() -> str:
     return h.hexdigest()
 
 
-#: measured before whole-body gestures were added (2026-12-17); every figure of the project
-#: depends on these motions
+#: measured before whole-body gestures were added (2026-12-17), with the novices of then
+#: (:data:`NOVICE_2026_12_17`); the experts' with the same code
 ARM_FINGERPRINT = "3107a829272116ad2c177ee4b010139db2f770e748696e2d8944b433fc9c663e"
+EXPERT_FINGERPRINT = "7ad6ba064ce997e2b505776330504372e6162edbed0eb038871f830b5ea2b794"
+#: measured 2026-12-18 with the novices fitted to the paper (docs/users.md)
+NOVICE_FINGERPRINT = "76b412e1f082d276610674cc0a0324682df97ea3eee818f4cd6ae36118c97982"
+
+#: the novice preset until 2026-12-17 (before the traits of people ill at ease)
+NOVICE_2026_12_17 = {
+    "height": ("normal", 1.72, 0.09, 1.5, 2.0), "tempo": ("uniform", 0.7, 1.3),
+    "tempo_spread": ("fixed", 0.10), "tempo_variation": ("uniform", 0.15, 0.35),
+    "amplitude": ("uniform", 0.85, 1.15), "amplitude_spread": ("fixed", 0.10),
+    "offset": ("offset", 0.03), "offset_spread": ("fixed", 0.03),
+    "jitter": ("uniform", 0.02, 0.04), "tremor": ("fixed", 0.003),
+    "fluid": ("bernoulli", 0.8), "hesitation": ("fixed", 0.3),
+    "pause_before_idle": ("fixed", 0.4), "pose_sloppiness": ("fixed", 0.08),
+    "wide_probability": ("fixed", 0.02), "glitch_probability": ("fixed", 0.05),
+}  # fmt: skip
 
 
-def test_the_arm_gestures_poses_and_everyday_motions_are_performed_as_before():
-    assert arm_fingerprint() == ARM_FINGERPRINT
+def test_users_without_the_newer_traits_perform_bit_for_bit_as_before(monkeypatch):
+    """Traits at their defaults draw nothing: the experts, and the novices of 2026-12-17,
+    move exactly as they did before the traits of people ill at ease were added."""
+    assert arm_fingerprint("expert") == EXPERT_FINGERPRINT
+    monkeypatch.setitem(PRESETS, "novice", NOVICE_2026_12_17)
+    assert arm_fingerprint("novice") == ARM_FINGERPRINT
+
+
+def test_the_novices_perform_as_when_they_were_fitted():
+    assert arm_fingerprint("novice") == NOVICE_FINGERPRINT
 
 
 # -- the vocabulary ---------------------------------------------------------------------------
@@ -399,3 +423,14 @@ def test_the_strips_are_written(tmp_path):
     assert path.name == "jumping_jacks.png" and img.shape == (80, 5 * 60 + 4 * 4, 3)
     tiles = [img[:, k * 64 : k * 64 + 60].astype(int) for k in range(5)]
     assert np.abs(tiles[0] - tiles[1]).sum() > 0  # the person moved between two moments
+
+
+def test_a_turn_or_a_step_cut_short_still_ends_where_the_whole_one_does():
+    """A person who cuts a spin short still turns back to face the robot (a spin left
+    part-way would leave every later act performed facing away)."""
+    rng = np.random.default_rng
+    for name in ("spin", "side_step"):
+        whole = SimUser().perform(name, rng(0)).base[-1]
+        for seed in range(6):
+            cut = SimUser(extent_spread=0.5).perform(name, rng(seed)).base[-1]
+            np.testing.assert_allclose(cut, whole, atol=1e-6, err_msg=name)

@@ -73,7 +73,9 @@ def test_a_novice_s_lowest_attention_poses_still_arm_the_robot():
     from gesturebot.sim.kinematics import arm_fk, arm_lengths, shoulder_offset
     from gesturebot.sim.users import Population
 
-    user = Population("novice", 0, {"height": 1.75}).draw(1)[0]
+    # (the sloppiness alone: since 2026-12-18 novices also hold the pose low on purpose,
+    # attention_drop, and those holds are meant to be missed now and then)
+    user = Population("novice", 0, {"height": 1.75, "attention_drop": 0.0}).draw(1)[0]
     rng = np.random.default_rng(0)
     poses = [user.pose("attention", rng) for _ in range(2000)]
     body = user.body

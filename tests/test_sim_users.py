@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -395,10 +396,123 @@ def test_a_half_gesture_is_the_first_half_of_the_gestures_path_then_rest():
             assert mine.keys() == whole.keys()
             for hand in mine:
                 np.testing.assert_allclose(mine[hand], whole[hand])
-    user = Population("novice", seed=2).draw(1)[0]
+    # (a novice whose path does not drift out of its plane, nor is cut short or overdone:
+    # those differ between the half and the whole path by design)
+    user = replace(Population("novice", seed=2).draw(1)[0], plane_drift=0.0, extent_spread=0.0)
     full = user.perform("move_right", np.random.default_rng(0))
     broken = user.perform("half_move_right", np.random.default_rng(0))
     assert broken.duration < full.duration
     for name in ("right_shoulder_abduction", "right_elbow_flexion"):  # back at rest, as
         assert broken.angles[name][-1] == pytest.approx(full.angles[name][-1], abs=0.03)
-        assert broken.angles[name].max() < full.angles[name].max() + 1e-9  # not as far
+    # not as far toward the centre line: the arm comes forward less
+    assert (
+        broken.angles["right_shoulder_flexion"].max() < full.angles["right_shoulder_flexion"].max()
+    )
+
+
+# -- the paper's novices: the traits of people ill at ease (§V.C) ------------------------------
+def _right_hand(perf: object, body: BodyProportions) -> np.ndarray:
+    """(T, 3) the right hand, relative to the shoulder, m (the arm's own frame)."""
+    _, hand = arm_fk(body, "right", *(perf.angles[f"right_{n}"] for n in
+                     ("shoulder_flexion", "shoulder_abduction", "shoulder_rotation",
+                      "elbow_flexion")))  # fmt: skip
+    return hand
+
+
+def test_a_pause_inside_a_gesture_holds_the_hand_then_goes_on_along_the_same_path():
+    body = BodyProportions.from_height(1.75)
+    plain = SimUser().perform("move_right", np.random.default_rng(0))
+    paused = SimUser(pause_probability=1.0, pause_length=1.0).perform(
+        "move_right", np.random.default_rng(0)
+    )
+    assert paused.duration > plain.duration + 0.1
+    a, b = _right_hand(plain, body), _right_hand(paused, body)
+    speed = np.linalg.norm(np.diff(b, axis=0), axis=1) * 30.0
+    t0, t1 = paused.segment
+    inside = (paused.times[1:] > t0 + 0.6) & (paused.times[1:] < t1 - 0.6)
+    still = np.convolve(speed[inside] < 1e-6, np.ones(6), "valid").max()
+    assert still >= 6  # held still for at least 0.2 s in the middle of the gesture
+    # the same places are visited: every paused hand position lies on the plain path
+    gap = np.min(np.linalg.norm(b[:, None] - a[None], axis=2), axis=1)
+    assert gap.max() < 0.02
+
+
+def test_gestures_cut_short_or_overdone_vary_how_far_the_hand_goes():
+    body = BodyProportions.from_height(1.75)
+
+    def lengths(user, name, n=16):  # the right hand's path length, m
+        rng = np.random.default_rng(5)
+        return [np.linalg.norm(np.diff(_right_hand(user.perform(name, rng), body), axis=0),
+                               axis=1).sum() for _ in range(n)]  # fmt: skip
+
+    for name in ("move_right", "rotate_in_circle"):
+        steady = lengths(SimUser(), name)
+        varied = lengths(SimUser(extent_spread=0.3), name)
+        assert np.ptp(steady) < 1e-2 * steady[0]  # (only the frames sampled differ)
+        assert min(varied) < 0.95 * steady[0] < 1.1 * steady[0] < max(varied), name
+
+
+def test_an_arm_that_drifts_from_its_plane_leaves_the_plane_of_the_circle():
+    body = BodyProportions.from_height(1.75)
+
+    def depth_spread(user):  # the circle is drawn in a frontal plane: x (forward) is constant
+        perf = user.perform("rotate_in_circle", np.random.default_rng(2))
+        t0, t1 = perf.segment
+        inside = (perf.times > t0 + 0.6) & (perf.times < t1 - 0.6)
+        return np.ptp(_right_hand(perf, body)[inside, 0])
+
+    assert depth_spread(SimUser(plane_drift=0.4)) > depth_spread(SimUser()) + 0.03
+
+
+def test_hands_out_of_step_break_the_mirror_symmetry_of_a_two_handed_gesture():
+    body = BodyProportions.from_height(1.75)
+
+    def asymmetry(user):
+        perf = user.perform("turn_back_and_forth", np.random.default_rng(1))
+        right = _right_hand(perf, body)
+        _, left = arm_fk(body, "left", *(perf.angles[f"left_{n}"] for n in
+                         ("shoulder_flexion", "shoulder_abduction", "shoulder_rotation",
+                          "elbow_flexion")))  # fmt: skip
+        return np.abs(right[:, 2] - left[:, 2]).max()  # the heights of the two hands
+
+    assert asymmetry(SimUser()) < 1e-6
+    assert asymmetry(SimUser(hand_lag=0.1)) > 0.02
+
+
+def test_a_sloppy_rest_comes_down_beside_the_rest_then_settles_into_it():
+    body = BodyProportions.from_height(1.75)
+    neat = SimUser().perform("move_right", np.random.default_rng(3))
+    sloppy = SimUser(rest_sloppiness=0.1).perform("move_right", np.random.default_rng(3))
+    assert sloppy.segment[1] > neat.segment[1] + 0.5  # the hands settle for longer
+    for name in sloppy.angles:  # and end in the same idle pose
+        assert sloppy.angles[name][-1] == pytest.approx(neat.angles[name][-1], abs=1e-6)
+    hand = _right_hand(sloppy, body)
+    end = np.searchsorted(sloppy.times, sloppy.segment[1] - 0.8 / 1.0)
+    assert np.linalg.norm(hand[end] - hand[-1]) > 0.02
+
+
+def test_the_attention_pose_is_held_lower_and_more_briefly_by_uneasy_users():
+    rng = np.random.default_rng(0)
+    high = SimUser().pose("attention", rng)["left_shoulder_abduction"]
+    low = [SimUser(attention_drop=0.3).pose("attention", rng)["left_shoulder_abduction"]
+           for _ in range(40)]  # fmt: skip
+    assert max(low) <= high + 1e-12 and np.mean(low) < high - 0.1
+    holds = [SimUser(attention_hold=0.8).hold("attention", rng) for _ in range(40)]
+    assert min(holds) >= 0.8 and np.mean(holds) < 1.5
+    assert min(SimUser(attention_hold=0.8).hold("t_pose", rng) for _ in range(20)) >= 1.5
+
+
+def test_a_careful_demonstration_is_slower_than_the_commands_after_it():
+    user = SimUser(teach_tempo=0.7)
+    taught = user.perform("move_right", np.random.default_rng(0), training=True)
+    command = user.perform("move_right", np.random.default_rng(0))
+    span = lambda p: p.segment[1] - p.segment[0]  # noqa: E731
+    assert span(taught) > 1.3 * span(command)
+
+
+@pytest.mark.parametrize("trait, value", [("pause_probability", 1.5), ("extent_spread", -0.1),
+                                          ("plane_drift", math.nan), ("attention_hold", -1.0),
+                                          ("teach_tempo", 0.0), ("hand_lag", 1.0)])  # fmt: skip
+def test_the_new_traits_are_checked(trait, value):
+    with pytest.raises(ValueError, match=trait):
+        SimUser(**{trait: value})

@@ -305,7 +305,7 @@ class GestureBotEnv(gym.Env):
     def _perform(self, pose: str, gesture: str, training: bool) -> None:
         from ..sim.users import sequence
 
-        hold = 1.5 + float(self._rng.exponential(0.3))
+        hold = self.user.hold(pose, self._rng)
         perf = sequence(
             self.user, [("pose", pose, hold), ("gesture", gesture, training)], self._rng
         )

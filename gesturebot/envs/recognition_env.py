@@ -149,7 +149,7 @@ class _Robot:
         while self.tracker.state_of(self.human).state != "tracked" and waited < 20.0:
             events += self.run(0.2)
             waited += 0.2
-        hold = 1.5 + float(self.rng.exponential(0.3))
+        hold = self.user.hold(pose, self.rng)
         perf = sequence(self.user, [("pose", pose, hold), ("gesture", name, training)], self.rng)
         start = self.world.time
         self._glitch = None if perf.glitch is None else (start, perf.glitch)

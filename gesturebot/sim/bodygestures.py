@@ -33,14 +33,17 @@ pose, blend into the gesture's first frame (0.45 s / tempo, eased, in joint spac
 gesture, a hold, the blend back to the idle pose and rest again, so the robot's pose
 detectors see rest, the gesture, rest. The user's traits apply as for the arm gestures
 (``tempo``, ``tempo_spread``, ``tempo_variation`` — a non-uniform time warp of the phase —,
-``hesitation``, ``pause_before_idle``, ``wide_probability``, ``glitch_probability``);
+``hesitation``, ``pause_before_idle``, ``wide_probability`` — at most :data:`WIDE_BODY`
+× wider —, ``glitch_probability``, ``teach_tempo``, ``pause_probability`` and
+``pause_length``, ``extent_spread`` — cut short only);
 ``amplitude`` and ``amplitude_spread`` scale every angle's deviation from the idle pose
 (clipped to :data:`~gesturebot.sim.humanoid.ANGLE_LIMITS`; a base's path on the ground
 scales too and blends in and out with the angles, a turn does neither); ``jitter`` becomes
 a slow angle noise (:data:`JITTER_RAD_PER_M`), faded in and out with the movement;
 ``fluid`` eases keyframed gestures (motion capture is played as captured); the idle pose
-is the user's own (``pose_sloppiness``); ``offset``, ``offset_spread`` and ``tremor`` (the
-hand paths' metres) are not used.
+is the user's own (``pose_sloppiness``); ``offset``, ``offset_spread``, ``tremor``,
+``lift``, ``plane_drift``, ``hand_lag`` and ``rest_sloppiness`` (the hand paths' metres)
+are not used.
 
 Not reproduced: the root's height (a jump shows as the knees, hips and arms; a duck bends
 the knees and hips, which lifts the feet instead of lowering the body), the trunk's lean
@@ -60,10 +63,14 @@ from .gestures import POSES, keyframes
 from .humanoid import ANGLE_LIMITS, ANGLES, BodyProportions
 from .kinematics import arm_fk, arm_ik, shoulder_offset
 from .mocap import load_clip
-from .users import POSE_HZ, Glitch, Performance, SimUser, time_warp
+from .users import POSE_HZ, Glitch, Performance, SimUser, path_phase
 
 __all__ = ["BLEND_S", "BODY_GESTURES", "JITTER_RAD_PER_M", "BodyGesture", "ClipWindow",
            "Composed", "body_gesture", "mirror_angles", "mirror_base", "perform_body"]  # fmt: skip
+
+#: how much wider a "much wider" execution of a whole-body gesture is, at most (× the
+#: deviation of every angle from rest; the arm gestures' paths take ``wide_factor`` itself)
+WIDE_BODY = 1.15
 
 #: s at tempo 1: the blend from the idle pose into a gesture and back (as the arm
 #: gestures' approach and return).
@@ -417,24 +424,34 @@ def perform_body(user: SimUser, name: str, rng: np.random.Generator, *, training
     g = body_gesture(name)
     # per execution, drawn in the order the arm gestures draw them
     tempo = user.tempo * math.exp(rng.normal(0.0, user.tempo_spread))
+    if training:
+        tempo *= user.teach_tempo
     amp = user.amplitude * amplitude * math.exp(rng.normal(0.0, user.amplitude_spread))
     wide = bool(rng.random() < user.wide_probability)
     if wide:
-        amp *= user.wide_factor
+        amp *= min(user.wide_factor, WIDE_BODY)
     hesitation = float(rng.exponential(user.hesitation)) if user.hesitation > 0 else 0.0
     hold = float(rng.exponential(user.pause_before_idle)) if user.pause_before_idle else 0.0
+    pause = user.draw_pause(rng)
+    # cut short: the motion stops early; never overdone (since 2026-12-18: the captured
+    # motion is already at full stretch, and scaling its angles further whips the hands
+    # faster than a person can move them — so a wide execution is at most WIDE_BODY ×)
+    extent = min(user.draw_extent(rng), 1.0)
     move = g.duration / tempo
     blend = BLEND_S / tempo
     t_start = _LEAD + hesitation
     t_path = t_start + blend
-    t_hold = t_path + move
+    t_hold = t_path + move + pause[1]
     t_ret = t_hold + hold
     t_end = t_ret + blend
     times = np.arange(0.0, t_end + _TAIL + 1e-9, 1.0 / POSE_HZ)
-    phase = time_warp(np.clip((times - t_path) / move, 0.0, 1.0), user.tempo_variation, rng)
+    whole = path_phase(times, t_path, move, pause, user.tempo_variation, rng)
+    phase = whole * extent
     idle = user.pose("idle", rng)
     rest = np.array([idle[n] for n in ANGLES])
     own, base = g.motion(phase, user.body, user.fluid)
+    if base is not None and extent < 1.0:  # a turn or a step cut short is still finished:
+        base = g.motion(whole, user.body, user.fluid)[1]  # the person ends facing the robot
     table = np.repeat(rest[None], len(times), axis=0)
     for n, v in own.items():
         table[:, ANGLES.index(n)] = v

@@ -69,8 +69,8 @@ def _mirror(p: np.ndarray) -> np.ndarray:
 def _circle(centre, radius: float, phase: np.ndarray, turns: float = 1.0,
             start: float = 0.0) -> np.ndarray:  # fmt: skip
     """A circle in the frontal (y–z) plane, clockwise as the performer sees it, from the
-    bottom."""
-    th = 2 * np.pi * (turns * np.clip(phase, 0.0, 1.0) + start)
+    bottom; a phase beyond 1 (an overdone circle, up to 1.5) goes on around."""
+    th = 2 * np.pi * (turns * np.clip(phase, 0.0, 1.5) + start)
     c = np.asarray(centre, dtype=np.float64)
     return c + radius * np.stack([np.zeros_like(th), -np.sin(th), -np.cos(th)], axis=1)
 

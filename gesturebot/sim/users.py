@@ -24,11 +24,33 @@ trait                        meaning
 ``pose_sloppiness``          σ of the static poses' angles, rad
 ``wide_probability``         chance an execution is performed much wider (× ``wide_factor``)
 ``glitch_probability``       chance the tracker glitches during the training take
+``pause_probability``        chance an execution stops part-way for a moment (then goes on)
+``pause_length``             mean length of that pause, s (exponential)
+``extent_spread``            per-execution log-normal spread of how far the path is taken:
+                             below 1 the gesture is cut short (the hand turns back early),
+                             above 1 it is overdone (the excursion goes further)
+``plane_drift``              σ of the angles (rad, about the vertical and the lateral axis)
+                             by which the path drifts out of its plane along an execution
+``rest_sloppiness``          σ of where the hands first come to rest after a gesture, m
+                             (forward, outward and up from the true rest), before they
+                             settle to it
+``attention_drop``           σ by which the attention pose's raised arm is held lower, rad
+                             (half-normal, on the shoulder's abduction)
+``attention_hold``           how long the attention pose is held at least, s (plus an
+                             exponential 0.3 s); the robot needs 1 s of it
+``hand_lag``                 σ of how far (fraction of the path) the left hand runs behind
+                             or ahead of the right in a two-handed gesture
+``lift``                     how high the hands rise: heights above the torso centre are
+                             scaled by it (1: as demonstrated; below 1 the hands are kept
+                             low, as by someone ill at ease)
+``teach_tempo``              the training take's tempo relative to the user's own (below 1:
+                             demonstrated carefully, more slowly than later commands)
 ===========================  ==============================================================
 
 Presets (:data:`PRESETS`): ``ideal`` (the nominal gesture, nothing random), ``expert``,
-``novice`` (the paper's volunteers; calibrated so that the intra- and inter-class costs of
-the paper's gestures come close to its Table II, see docs/users.md), ``nervous``.
+``novice`` (the paper's volunteers, ill at ease before a robot; fitted so that the paper's
+method on ``scenarios/paper_study.yaml`` gives the paper's Table I and Table II, see
+docs/users.md), ``nervous`` (every trait harder).
 """
 
 from __future__ import annotations
@@ -43,7 +65,7 @@ from .humanoid import ANGLE_LIMITS, ANGLES, BodyProportions
 from .kinematics import arm_ik, torso_offset
 
 __all__ = ["PRESETS", "STANDING_DISTANCE_M", "Glitch", "Performance", "Population", "SimUser",
-           "sequence", "time_warp"]  # fmt: skip
+           "path_phase", "sequence", "time_warp"]  # fmt: skip
 
 #: Where a simulated user stands before the robot, m (camera to torso): every study, env,
 #: take and table uses it unless told otherwise (scenarios: ``users.distance``).
@@ -129,6 +151,16 @@ class SimUser:
     wide_probability: float = 0.0
     wide_factor: float = 1.6
     glitch_probability: float = 0.0
+    pause_probability: float = 0.0
+    pause_length: float = 0.4
+    extent_spread: float = 0.0
+    plane_drift: float = 0.0
+    rest_sloppiness: float = 0.0
+    attention_drop: float = 0.0
+    attention_hold: float = 1.5
+    teach_tempo: float = 1.0
+    hand_lag: float = 0.0
+    lift: float = 1.0
 
     def __post_init__(self) -> None:
         BodyProportions.from_height(self.height)  # validates the height
@@ -139,7 +171,11 @@ class SimUser:
             "tremor_hz": (0.5, 20.0), "hesitation": (0.0, 10.0),
             "pause_before_idle": (0.0, 10.0), "pose_sloppiness": (0.0, 1.0),
             "wide_probability": (0.0, 1.0), "wide_factor": (1.0, 3.0),
-            "glitch_probability": (0.0, 1.0),
+            "glitch_probability": (0.0, 1.0), "pause_probability": (0.0, 1.0),
+            "pause_length": (0.0, 5.0), "extent_spread": (0.0, 0.5), "plane_drift": (0.0, 0.8),
+            "rest_sloppiness": (0.0, 0.3), "attention_drop": (0.0, 1.0),
+            "attention_hold": (0.0, 10.0), "teach_tempo": (0.3, 3.0), "hand_lag": (0.0, 0.3),
+            "lift": (0.3, 1.5),
         }  # fmt: skip
         for name, (lo, hi) in checks.items():
             value = getattr(self, name)
@@ -162,10 +198,31 @@ class SimUser:
             raise KeyError(f"unknown pose {name!r}; known: {', '.join(POSES)}")
         angles = dict.fromkeys(ANGLES, 0.0) | POSES[name]
         noise = rng.standard_normal(len(ANGLES)) * self.pose_sloppiness
+        if name == "attention" and self.attention_drop > 0:  # the raised arm held lower
+            angles["left_shoulder_abduction"] -= abs(float(rng.normal(0.0, self.attention_drop)))
         for (n, v), e in zip(angles.items(), noise, strict=True):
             lo, hi = ANGLE_LIMITS[n]
             angles[n] = float(min(max(v + e, lo), hi))
         return angles
+
+    def hold(self, name: str, rng: np.random.Generator) -> float:
+        """How long (s) this user holds the static pose ``name`` before a gesture: the
+        attention pose ``attention_hold``, any other 1.5 s, plus an exponential 0.3 s."""
+        least = self.attention_hold if name == "attention" else 1.5
+        return least + float(rng.exponential(0.3))
+
+    def draw_pause(self, rng: np.random.Generator) -> tuple[float, float]:
+        """This execution's inner pause: (where along the path 0–1, length s), or (0, 0).
+        Draws nothing when ``pause_probability`` is 0 (users without it replay as before)."""
+        if self.pause_probability > 0 and rng.random() < self.pause_probability:
+            return float(rng.uniform(0.25, 0.75)), float(rng.exponential(self.pause_length))
+        return 0.0, 0.0
+
+    def draw_extent(self, rng: np.random.Generator) -> float:
+        """How far this execution takes the path (1: as demonstrated; 0.6–1.5)."""
+        if self.extent_spread <= 0:
+            return 1.0
+        return float(np.clip(math.exp(rng.normal(0.0, self.extent_spread)), 0.6, 1.5))
 
     # -- gestures -----------------------------------------------------------------------------
     def perform(self, name: str, rng: np.random.Generator, *, training: bool = False,
@@ -186,6 +243,8 @@ class SimUser:
         scale = self.height / _ADULT
         # per execution: tempo, size, place, and the rare "much wider" execution
         tempo = self.tempo * math.exp(rng.normal(0.0, self.tempo_spread))
+        if training:
+            tempo *= self.teach_tempo
         amp = self.amplitude * amplitude * math.exp(rng.normal(0.0, self.amplitude_spread))
         wide = bool(rng.random() < self.wide_probability)
         if wide:
@@ -193,34 +252,61 @@ class SimUser:
         shift = np.asarray(self.offset) + rng.normal(0.0, self.offset_spread, 3)
         hesitation = float(rng.exponential(self.hesitation)) if self.hesitation > 0 else 0.0
         hold = float(rng.exponential(self.pause_before_idle)) if self.pause_before_idle else 0.0
+        pause = self.draw_pause(rng)
+        extent = self.draw_extent(rng)
+        drift = rng.normal(0.0, self.plane_drift, 2) if self.plane_drift > 0 else None
         move = g.duration / tempo
         approach = 0.45 / tempo
         ret = 0.45 / tempo
+        settle = 0.8 / tempo if self.rest_sloppiness > 0 else 0.0
         lead, tail = 0.3, 1.5  # idle before and after: the recorder needs its idle second
         t_start = lead + hesitation
         t_path = t_start + approach
-        t_hold = t_path + move
+        t_hold = t_path + move + pause[1]
         t_ret = t_hold + hold
-        t_end = t_ret + ret
+        t_end = t_ret + ret + settle
         total = t_end + tail
         times = np.arange(0.0, total + 1e-9, 1.0 / POSE_HZ)
         # the phase along the path, with speed varying inside the execution
-        phase = time_warp(np.clip((times - t_path) / move, 0.0, 1.0), self.tempo_variation, rng)
-        paths = g.paths(phase, self.fluid)
+        phase = path_phase(times, t_path, move, pause, self.tempo_variation, rng)
+        # cut short: the path ends early; overdone: a circle goes on around (keyframed
+        # paths stop at their end, and their excursion is made larger below)
+        paths = g.paths(phase * extent, self.fluid)
+        if len(paths) == 2 and self.hand_lag > 0:  # the hands out of step
+            lag = float(rng.normal(0.0, self.hand_lag))
+            late = np.clip(phase - lag, 0.0, 1.0) * extent
+            paths["left"] = g.paths(late, self.fluid)["left"]
         torso = torso_offset(body)
         idle = self.pose("idle", rng)
+        sloppy = (np.abs(rng.normal(0.0, self.rest_sloppiness, 3))
+                  if self.rest_sloppiness > 0 else np.zeros(3))  # fmt: skip
         angles = dict(idle)
         # slow deviation (jitter) and tremor, the same for both hands' frames of a take
         slow = _smooth_noise(rng, times, 0.7, self.jitter)
         tremor = self.tremor * np.sin(2 * np.pi * self.tremor_hz * times
                                       + rng.uniform(0, 2 * np.pi, (3, 1))).T  # fmt: skip
         for side, path in paths.items():
+            if extent > 1.0:  # overdone: the excursion from the start goes further
+                path = path[:1] + (path - path[:1]) * extent
+            if drift is not None:  # the path leaves its plane progressively
+                path = _drift(path, phase, drift)
+            if self.lift != 1.0:  # the hands kept low (or raised higher)
+                up = np.where(path[:, 2] > 0, path[:, 2] * self.lift, path[:, 2])
+                path = np.column_stack([path[:, :2], up])
             centre = path.mean(axis=0)
             p = (centre + (path - centre) * amp) * scale + shift
-            # approach from and return to the resting hand, eased, in target space
+            # approach from and return to the resting hand, eased, in target space; a
+            # sloppy rest first comes down beside it (forward, outward, up), then settles
             rest = _rest_hand(body, side, idle)
+            near = rest + sloppy * (1.0, -1.0 if side == "right" else 1.0, 1.0)
             p_in = _blend(rest, p[0], (times - t_start) / approach)
-            p_out = _blend(p[-1], rest, (times - t_ret) / ret)
+            p_out = _blend(p[-1], near, (times - t_ret) / ret)
+            if settle:
+                p_out = np.where(
+                    (times > t_ret + ret)[:, None],
+                    _blend(near, rest, (times - t_ret - ret) / settle),
+                    p_out,
+                )
             target = np.where((times < t_path)[:, None], p_in,
                               np.where((times > t_ret)[:, None], p_out, p))  # fmt: skip
             moving = (times > t_start) & (times < t_end)
@@ -236,6 +322,35 @@ class SimUser:
             glitch = Glitch(hand, t_path + rng.uniform(0.1, 0.6) * move, rng.uniform(0.3, 0.8),
                             tuple(rng.normal(0.0, 0.25, 3)))  # fmt: skip
         return Performance(name, times, out, (t_start, t_end), glitch, wide)
+
+
+def path_phase(
+    times: np.ndarray,
+    t_path: float,
+    move: float,
+    pause: tuple[float, float],
+    variation: float,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """The phase (T,) in [0, 1] along a gesture's path at ``times`` (s): 0 until
+    ``t_path``, then across ``move`` s, stopping ``pause[1]`` s at the fraction ``pause[0]``
+    of the way, then :func:`time_warp` by ``variation`` (drawn from ``rng``)."""
+    tau = np.asarray(times, dtype=np.float64) - t_path
+    at, length = pause
+    if length > 0:
+        tau = np.where(tau < at * move, tau, np.maximum(at * move, tau - length))
+    return time_warp(np.clip(tau / move, 0.0, 1.0), variation, rng)
+
+
+def _drift(path: np.ndarray, phase: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """``path`` (T, 3) turned about its first point by ``phase`` × (yaw, pitch) rad: about
+    the vertical, then about the lateral axis — the arm leaves the plane it started in."""
+    yaw, pitch = phase * angles[0], phase * angles[1]
+    d = path - path[:1]
+    cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
+    x, y = cy * d[:, 0] - sy * d[:, 1], sy * d[:, 0] + cy * d[:, 1]
+    x, z = cp * x + sp * d[:, 2], -sp * x + cp * d[:, 2]
+    return path[:1] + np.column_stack([x, y, z])
 
 
 def time_warp(phase: np.ndarray, variation: float, rng: np.random.Generator) -> np.ndarray:
@@ -292,22 +407,37 @@ PRESETS: dict[str, dict[str, tuple]] = {
         "tremor": ("fixed", 0.002),
         "pause_before_idle": ("fixed", 0.2),
     },
+    # the paper's volunteers (§V.C: ill at ease before a robot), fitted so that the paper's
+    # method on scenarios/paper_study.yaml lands on its Table I and Table II (docs/users.md:
+    # the fit, its figures and the command that remeasures them)
     "novice": {
         "height": ("normal", 1.72, 0.09, 1.5, 2.0),
-        "tempo": ("uniform", 0.7, 1.3),
+        "tempo": ("uniform", 0.95, 1.25),
         "tempo_spread": ("fixed", 0.10),
         "tempo_variation": ("uniform", 0.15, 0.35),
-        "amplitude": ("uniform", 0.85, 1.15),
+        "amplitude": ("uniform", 0.9, 1.1),
         "amplitude_spread": ("fixed", 0.10),
-        "offset": ("offset", 0.03),
+        # hands kept low and near the body: 6 cm nearer, 12 cm lower, and what rises above
+        # the chest raised only 75–95 % as high as demonstrated
+        "offset": ("offset", 0.02, (-0.06, 0.0, -0.12)),
+        "lift": ("uniform", 0.75, 0.95),
         "offset_spread": ("fixed", 0.03),
-        "jitter": ("uniform", 0.02, 0.04),
+        "jitter": ("uniform", 0.03, 0.045),
         "tremor": ("fixed", 0.003),
         "fluid": ("bernoulli", 0.8),
         "hesitation": ("fixed", 0.3),
+        "pause_probability": ("fixed", 0.25),
+        "pause_length": ("fixed", 0.5),
+        "extent_spread": ("fixed", 0.12),
+        "plane_drift": ("fixed", 0.2),
+        "hand_lag": ("fixed", 0.08),
         "pause_before_idle": ("fixed", 0.4),
+        "rest_sloppiness": ("fixed", 0.04),
         "pose_sloppiness": ("fixed", 0.08),
-        "wide_probability": ("fixed", 0.02),
+        "attention_drop": ("fixed", 0.15),
+        "attention_hold": ("uniform", 0.8, 1.4),
+        "teach_tempo": ("uniform", 0.65, 1.0),
+        "wide_probability": ("fixed", 0.05),
         "glitch_probability": ("fixed", 0.05),
     },
     "nervous": {
@@ -317,15 +447,25 @@ PRESETS: dict[str, dict[str, tuple]] = {
         "tempo_variation": ("uniform", 0.3, 0.5),
         "amplitude": ("uniform", 0.7, 1.0),
         "amplitude_spread": ("fixed", 0.15),
-        "offset": ("offset", 0.04),
+        "offset": ("offset", 0.04, (-0.06, 0.0, -0.12)),
+        "lift": ("uniform", 0.5, 0.8),
         "offset_spread": ("fixed", 0.05),
         "jitter": ("uniform", 0.03, 0.05),
         "tremor": ("fixed", 0.008),
         "tremor_hz": ("fixed", 6.0),
         "fluid": ("bernoulli", 0.3),
         "hesitation": ("fixed", 0.8),
+        "pause_probability": ("fixed", 0.35),
+        "pause_length": ("fixed", 0.6),
+        "extent_spread": ("fixed", 0.18),
+        "plane_drift": ("fixed", 0.3),
+        "hand_lag": ("fixed", 0.12),
         "pause_before_idle": ("fixed", 0.6),
+        "rest_sloppiness": ("fixed", 0.06),
         "pose_sloppiness": ("fixed", 0.15),
+        "attention_drop": ("fixed", 0.25),
+        "attention_hold": ("uniform", 0.7, 1.4),
+        "teach_tempo": ("uniform", 0.6, 1.0),
         "wide_probability": ("fixed", 0.05),
         "glitch_probability": ("fixed", 0.1),
     },
@@ -370,8 +510,9 @@ class Population:
                 values[trait] = float(np.clip(rng.normal(spec[1], spec[2]), spec[3], spec[4]))
             elif kind == "bernoulli":
                 values[trait] = bool(rng.random() < spec[1])
-            elif kind == "offset":
-                values[trait] = tuple(float(v) for v in rng.normal(0.0, spec[1], 3))
+            elif kind == "offset":  # ("offset", σ[, (mean forward, lateral, up)]) m
+                mean = spec[2] if len(spec) > 2 else (0.0, 0.0, 0.0)
+                values[trait] = tuple(float(v) for v in rng.normal(mean, spec[1], 3))
         return replace(SimUser(**values), **self.overrides)
 
 
