@@ -69,7 +69,8 @@ def test_the_table_has_a_row_per_set_up_that_adds_up_best_first(local):
         assert row["tp"] + row["fp"] + row["fn"] == row["commands"]
         assert row["negatives"] == 2 * 2  # users × everyday motions each
         assert row["demonstrations"] >= 2 * 3
-    keys = [(r["fp"], -r["tp_rate"], r["negatives_fp_rate"]) for r in table]
+        assert row["fp_all"] == row["fp"] + row["negatives_fp"]  # the one column
+    keys = [(r["fp_all"], -r["tp_rate"], r["fp"]) for r in table]
     assert keys == sorted(keys)
     text = format_table(report)
     assert text.count("\n") == 1 + len(table) and "| 1 |" in text

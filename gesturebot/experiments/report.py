@@ -32,17 +32,22 @@ def report_dict(result: StudyResult, gestures: list[str], wall: float | None = N
     off = t2[~np.eye(len(t2), dtype=bool)]
     per_user = {}
     for c in result.commands:
+        d = per_user.setdefault(c.user, {"commands": 0, "tp": 0, "fp": 0, "fn": 0,
+                                         "negatives": 0, "fp_all": 0})  # fmt: skip
+        d["fp_all"] += c.outcome == "fp"
         if c.expected is None:
+            d["negatives"] += 1
             continue
-        d = per_user.setdefault(c.user, {"commands": 0, "tp": 0, "fp": 0, "fn": 0})
         d["commands"] += 1
         d[c.outcome] += 1
-    everyday = [c for c in result.commands if c.expected is None]
+    everyday = [c for c in result.commands if c.expected is None and c.reason != "bystander"]
     return {
         "scenario": result.scenario,
         "seed": result.seed,
         "users": result.users,
         "table_i": {"ours": rates, "paper": PAPER_TABLE_I},
+        # the one false-positive column: every behaviour run that nobody asked for
+        "negatives": result.negatives(),
         "table_ii": {
             "gestures": gestures,
             "ours": _nan_to_none(t2.tolist()),
@@ -101,6 +106,14 @@ def report_markdown(rep: dict) -> str:
     ]
     for key in ("true_positive", "false_negative", "false_positive"):
         lines.append(f"| {key.replace('_', ' ')} | {_pct(o[key])} | {_pct(t1['paper'][key])} |")
+    neg = rep.get("negatives")
+    if neg:
+        lines += [
+            f"| negatives (everyday motions, half and untaught gestures; bystanders' "
+            f"commands) | {neg['everyday']}; {neg['bystander']} | 0 |",
+            f"| **false positives, negatives included** (behaviours nobody asked for) | "
+            f"**{neg['false_positives']}** | 0 |",
+        ]
     t2 = rep["table_ii"]
     g = t2["gestures"]
     lines += [
@@ -145,18 +158,27 @@ def report_markdown(rep: dict) -> str:
         "",
         "## Per user",
         "",
-        "| user | commands | true positives | false negatives | false positives |",
-        "| --- | --- | --- | --- | --- |",
+        "| user | commands | true positives | false negatives | negatives | false positives "
+        "(negatives included) |",
+        "| --- | --- | --- | --- | --- | --- |",
     ]
     for u, d in rep["per_user"].items():
-        lines.append(f"| {u} | {d['commands']} | {d['tp']} | {d['fn']} | {d['fp']} |")
+        lines.append(f"| {u} | {d['commands']} | {d['tp']} | {d['fn']} | "
+                     f"{d.get('negatives', 0)} | {d.get('fp_all', d['fp'])} |")  # fmt: skip
     ev = rep["everyday"]
     if ev["motions"]:
         fph = ev["false_positives_per_hour"]
         lines += [
             "",
-            f"Everyday (non-gesture) motions: {ev['motions']}, false positives "
-            f"{ev['false_positives']} ({fph:.1f} per hour of such motion).",
+            f"Everyday (non-gesture) motions: {ev['motions']}, acted on "
+            f"{ev['false_positives']}"
+            + (f" ({fph:.1f} per hour of such motion)." if fph is not None else "."),
+        ]
+    if neg and neg["bystander"]:
+        lines += [
+            "",
+            f"Bystanders' commands (attention pose, then a gesture): {neg['bystander']}, "
+            f"acted on {neg['bystander_accepted']}.",
         ]
     tr = rep["tracking"]
     lines += [

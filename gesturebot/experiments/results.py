@@ -70,8 +70,24 @@ class StudyResult:
                 out.setdefault(c.gesture, {}).setdefault(c.examples_before, []).append(j)
         return {g: {k: float(np.mean(v)) for k, v in sorted(d.items())} for g, d in out.items()}
 
+    def negatives(self) -> dict[str, int]:
+        """The acts that ask for nothing — everyday motions, half and untaught gestures
+        (``everyday``) and bystanders' commands (``bystander``) — and how many of them the
+        robot acted on; ``false_positives`` is the one count of every behaviour run that
+        nobody asked for: commands answered with the wrong behaviour, negatives included."""
+        everyday = [c for c in self.commands if c.expected is None and c.reason != "bystander"]
+        bystander = [c for c in self.commands if c.expected is None and c.reason == "bystander"]
+        return {
+            "everyday": len(everyday),
+            "everyday_accepted": sum(c.outcome == "fp" for c in everyday),
+            "bystander": len(bystander),
+            "bystander_accepted": sum(c.outcome == "fp" for c in bystander),
+            "false_positives": sum(c.outcome == "fp" for c in self.commands),
+        }
+
     def everyday_false_positives_per_hour(self) -> float | None:
-        fp = sum(c.outcome == "fp" for c in self.commands if c.expected is None)
+        fp = sum(c.outcome == "fp" for c in self.commands
+                 if c.expected is None and c.reason != "bystander")  # fmt: skip
         if self.everyday_seconds <= 0:
             return None
         return fp / (self.everyday_seconds / 3600.0)

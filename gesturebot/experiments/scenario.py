@@ -155,6 +155,26 @@ SCHEMA: dict[str, dict[str, tuple]] = {
     "bystanders": {
         "count": (int, 0, lambda v: 0 <= v <= 5, "people walking about in view"),
         "distance": (float, 2.8, lambda v: 0.8 <= v <= 4.4, "m from the robot"),
+        "acts": (
+            int,
+            0,
+            lambda v: 0 <= v <= 200,
+            "times per user a bystander stops, faces the robot, raises the attention pose "
+            "and performs a gesture (negatives: a behaviour run for them is a false positive)",
+        ),
+        "gestures": (
+            list,
+            [],
+            None,
+            "what bystanders perform (default: the gestures the user teaches — the hardest)",
+        ),
+        "with_user": (
+            bool,
+            False,
+            None,
+            "bystanders act at the same time as one of the user's commands (a second user "
+            "gesturing), instead of while the user stands at rest",
+        ),
     },
 }
 
@@ -316,6 +336,15 @@ def _check_names(name: str, values: dict) -> None:
                 f"(half_<gesture>) or a gesture that is not taught; known motions: "
                 f"{', '.join(EVERYDAY)}"
             )
+    by = values["bystanders"]
+    for g in by["gestures"]:
+        if g not in known and g not in EVERYDAY and g not in HALF_GESTURES:
+            raise ScenarioError(
+                f"{name}: bystanders.gestures: unknown gesture or motion {g!r}; known: "
+                f"{', '.join([*known, *EVERYDAY])}"
+            )
+    if by["acts"] and not by["count"]:
+        raise ScenarioError(f"{name}: bystanders.acts needs a bystander (bystanders.count ≥ 1)")
     for g in p["teach"]:
         b = p["behaviour_of"].get(g, g)
         if b not in BEHAVIOURS and values["world"]["behaviours"]:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -86,6 +87,7 @@ class UserSession:
         yaw = math.pi + math.radians(u["heading_deg"])
         self.human = self.world.add_humanoid(user.height, x=u["distance"], y=u["lateral"], yaw=yaw)
         self.home = (u["distance"], u["lateral"], yaw)
+        self.bystanders: list[dict] = []
         for b in range(sc["bystanders"]["count"]):
             self._bystander(b)
         t = sc["tracker"]
@@ -129,14 +131,24 @@ class UserSession:
         return self.loop.path_stops
 
     def _bystander(self, b: int) -> None:
+        """A person walking back and forth across the view ``bystanders.distance`` m away;
+        :meth:`bystander_act` stops them for a command of their own."""
+        from ..sim.users import Population
+
         sc = self.sc["bystanders"]
         rng = np.random.default_rng(np.random.SeedSequence([self.sc.seed, self.index, 7, b]))
         h = float(rng.uniform(1.5, 1.9))
         person = self.world.add_humanoid(h, x=sc["distance"], y=-1.0 + 2.0 * b, yaw=math.pi / 2)
         speed, span, phase = float(rng.uniform(0.3, 0.6)), 1.6, float(rng.uniform(0, 6.28))
         x0 = sc["distance"]
+        # the bystander's own way of gesturing: one person of the scenario's population
+        # (drawn from their own seed, so the user's draws are not disturbed)
+        preset = self.sc["users"]["preset"]
+        who = Population(preset, seed=self.sc.seed * 1000 + self.index * 10 + b + 1).draw(1)[0]
+        by = {"human": person, "rng": rng, "paused": 0.0, "user": replace(who, height=h)}
 
         def walk(t: float) -> dict:
+            t = t - by["paused"]  # the walk goes on from where an act stopped it
             s = math.sin(speed * t / span * 2 + phase)
             y = span * s
             heading = math.pi / 2 if math.cos(speed * t / span * 2 + phase) > 0 else -math.pi / 2
@@ -149,7 +161,56 @@ class UserSession:
                 "right_shoulder_flexion": 0.5 * swing,
             }
 
+        by["walk"] = walk
         person.script = walk
+        self.bystanders.append(by)
+
+    def bystander_act(self, gesture: str, user_act: tuple | None = None) -> tuple[list, list]:
+        """The first bystander stops where they are, turns to the robot, holds the attention
+        pose and performs ``gesture``, then walks on. ``user_act``: (pose, gesture,
+        training, expected) of the user's :meth:`act` made at the same time (a second
+        person gesturing); otherwise the user stands at rest meanwhile. Returns (the
+        user's events, the bystander's events): the loop's events split by whose
+        interaction they belong to (events of no one go with the user's)."""
+        by = self.bystanders[0]
+        person, who = by["human"], by["user"]
+        t0 = self.world.time
+        first = len(self.ticks)
+        x, y, _ = by["walk"](t0)["base"]
+        facing = math.atan2(-y, -x)  # toward the robot's start
+        perf = sequence(who, [("pose", "attention", who.hold("attention", by["rng"])),
+                              ("gesture", gesture, False)], by["rng"])  # fmt: skip
+        play = perf.script(t0, (x, y, facing))
+
+        def acting(t: float) -> dict:
+            angles = play(t)
+            angles.setdefault("base", (x, y, facing))
+            return angles
+
+        person.script = acting
+        events = self.act(*user_act) if user_act is not None else self._step(perf.duration)
+        rest = t0 + perf.duration - self.world.time
+        if rest > 0:
+            events += self._step(rest)
+        waited = 0.0  # the robot decides, and runs any behaviour it was given
+        while not self.loop.idle and waited < _LONGEST_BEHAVIOUR:
+            events += self._step(0.2)
+            waited += 0.2
+        by["paused"] += self.world.time - t0
+        person.script = by["walk"]
+
+        if self.record is not None:
+            self.acts.append({"pose": "attention", "gesture": gesture, "training": False,
+                              "expected": None, "answer": None, "ticks": [first, len(self.ticks)],
+                              "segment": [t0 + perf.segment[0], t0 + perf.segment[1]],
+                              "bystander": True})  # fmt: skip
+        return self.own(events), [e for e in events if e.user is not None
+                                  and self.tracker.owner(e.user) is not self.human]  # fmt: skip
+
+    def own(self, events: list[Event]) -> list[Event]:
+        """The events of ``events`` that are the user's (or nobody's in particular): what
+        the user's act is scored on (a sweep's replay splits events the same way)."""
+        return [e for e in events if e.user is None or self.tracker.owner(e.user) is self.human]
 
     # -- the loop -------------------------------------------------------------------------
     def _step(self, seconds: float) -> list[Event]:
@@ -222,7 +283,7 @@ class UserSession:
         self._glitch = None
         first_tick = len(self.ticks)
         self.wait_tracked()
-        hold = 1.5 + float(self.rng.exponential(0.3))
+        hold = self.user.hold(pose or "idle", self.rng)
         steps = [("pose", pose, hold)] if pose else [("pose", "idle", hold)]
         perf = sequence(self.user, [*steps, ("gesture", gesture, training)], self.rng)
         start = self.world.time
@@ -317,17 +378,46 @@ def run_user(scenario: Scenario, user: SimUser, u: int, record: list | None = No
         # a person sees whether the robot asked for the behaviour; if it did not (the
         # demonstration was refused or never recorded), they demonstrate again
         for _ in range(p["teach_attempts"]):
-            ev = s.act("t_pose", g, training=True, expected=s.behaviour_of[g])
+            ev = s.own(s.act("t_pose", g, training=True, expected=s.behaviour_of[g]))
             if any(e.kind == "labelled" for e in ev):
                 taught.append(g)
                 break
     actions = plan_actions(p, s.behaviour_of, s.rng)
+    by = sc["bystanders"]
+    # the bystanders' acts: where among the user's acts (their own generator, so the
+    # user's draws are those of the same scenario without them) and what they perform
+    brng = np.random.default_rng(np.random.SeedSequence([sc.seed, u, 8]))
+    slots = [k for k, (_, e) in enumerate(actions) if e is not None] if by["with_user"] else []
+    if not by["acts"]:
+        where = np.zeros(0, dtype=int)
+    elif by["with_user"]:  # each alongside a different command
+        where = brng.choice(slots, min(by["acts"], len(slots)), replace=False)
+    else:  # before the k-th act (len(actions): after the last)
+        where = brng.integers(0, len(actions) + 1, by["acts"])
+    pool = list(by["gestures"] or p["teach"])
+    plan = {int(k): [] for k in where}
+    for k in sorted(int(k) for k in where):
+        plan[k].append(pool[int(brng.integers(len(pool)))])
     commands, everyday_s = [], 0.0
+
+    def bystander(k: int, g: str, events: list[Event]) -> None:
+        outcome_, label, cost, costs, _why = score_events(events, None)
+        commands.append(CommandResult(u + 1, k, f"bystander {g}", None, outcome_, label, cost,
+                                      costs, 0, s.world.time, "bystander"))  # fmt: skip
+
     for k, (g, expected) in enumerate(actions, start=1):
+        alongside = plan.get(k - 1, []) if by["with_user"] else []
+        for bg in [] if by["with_user"] else plan.get(k - 1, []):
+            bystander(k, bg, s.bystander_act(bg)[1])
         before = len(s.recognizer.examples(expected)) if expected in s.recognizer else 0
         t0 = s.world.time
         armed = expected is not None or p["everyday_armed"]
-        ev = s.act("attention" if armed else None, g, training=False, expected=expected)
+        act = ("attention" if armed else None, g, False, expected)
+        theirs = None
+        if alongside:  # a second person gestures at the same time as this command
+            ev, theirs = s.bystander_act(alongside[0], act)
+        else:
+            ev = s.own(s.act(*act))
         if expected is None:
             everyday_s += s.world.time - t0
         outcome, label, cost, costs, why = score_events(ev, expected)
@@ -336,6 +426,10 @@ def run_user(scenario: Scenario, user: SimUser, u: int, record: list | None = No
                 u + 1, k, g, expected, outcome, label, cost, costs, before, s.world.time, why
             )
         )
+        if theirs is not None:  # (after the user's: the order their acts are recorded in)
+            bystander(k, alongside[0], theirs)
+    for bg in [] if by["with_user"] else plan.get(len(actions), []):
+        bystander(len(actions) + 1, bg, s.bystander_act(bg)[1])
     out = {
         "commands": commands,
         "taught": taught,

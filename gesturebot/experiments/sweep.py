@@ -26,7 +26,8 @@ detectors and the recorder cost.
 Recording is one task per user and replaying one task per user (every variant in turn), on
 a local process pool by default or on a Ray cluster (``--ray ADDRESS``; ``--ray local``
 starts a local Ray instance). One table (Markdown and JSON) ranks the variants: the fewest
-false positives first, then the most true positives, then the fewest accepted negatives.
+false positives — in one column, negatives included: every behaviour that would run that
+nobody asked for — first, then the most true positives, then the fewest accepted negatives.
 Sessions can be cached between sweeps (``--cache DIR``: numpy ``.npz`` files, no pickle).
 """
 
@@ -282,19 +283,20 @@ def _table(results: list[dict]) -> list[dict]:
         for k in _COUNTS:
             row[k] += c[k]
     for row in rows.values():
+        row["fp_all"] = row["fp"] + row["negatives_fp"]  # the one false-positive column
         row["tp_rate"] = row["tp"] / row["commands"] if row["commands"] else math.nan
         row["negatives_fp_rate"] = (row["negatives_fp"] / row["negatives"]
                                     if row["negatives"] else math.nan)  # fmt: skip
     # the robot's cut first; the scripted diagnostic's rows after them, ranked alike
-    return sorted(rows.values(), key=lambda r: (r["cut"] != "detectors", r["fp"], -r["tp_rate"],
-                                                r["negatives_fp_rate"], r["config"]))  # fmt: skip
+    return sorted(rows.values(), key=lambda r: (r["cut"] != "detectors", r["fp_all"],
+                                                -r["tp_rate"], r["fp"], r["config"]))  # fmt: skip
 
 
 def format_table(report: dict) -> str:
     """The table as Markdown."""
     lines = ["| rank | R | features | rule | cut | preset | seeds | commands | true positives | "
-             "false positives | negatives accepted |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+             "false positives, negatives included | of which commands | negatives accepted |",
+             "|" + " --- |" * 12]  # fmt: skip
     for k, row in enumerate(report["table"], start=1):
         params = ",".join(f"{a}={b:g}" for a, b in row["rule_params"].items())
         rule = row["rule"] + (f" ({params})" if params else "")
@@ -305,7 +307,8 @@ def format_table(report: dict) -> str:
         lines.append(f"| {k} | {row['band']} | {row['features']} | {rule} | {row['cut']} | "
                      f"{row['preset']} | "
                      f"{','.join(map(str, row['seeds']))} | {row['commands']} | "
-                     f"{100 * row['tp_rate']:.1f} % | {row['fp']} | {neg} |")  # fmt: skip
+                     f"{100 * row['tp_rate']:.1f} % | **{row['fp_all']}** | {row['fp']} | "
+                     f"{neg} |")  # fmt: skip
     return "\n".join(lines)
 
 
@@ -321,7 +324,8 @@ def _is_papers_method(row: dict) -> bool:
 
 def _summary(what: str, row: dict) -> str:
     return (f"{what}: {row['config']} ({row['preset']}): {100 * row['tp_rate']:.1f} % true "
-            f"positives, {row['fp']} false positives over {row['commands']} commands")  # fmt: skip
+            f"positives over {row['commands']} commands, {row.get('fp_all', row['fp'])} false "
+            f"positives (negatives included; {row['fp']} of them commands)")  # fmt: skip
 
 
 def main_sweep(args) -> int:

@@ -52,7 +52,8 @@ class Act:
     behaviour it means (a demonstration: the one it teaches), None for an everyday motion;
     ``answer``: what the person answers if the robot asks for a behaviour; ``ticks``: the
     loop ticks of the act, [first, end); ``segment``: (start, end) s of the motion the
-    person actually performed, on the session's clock.
+    person actually performed, on the session's clock; ``bystander``: the act is a
+    bystander's command (a negative; it may overlap one of the user's acts).
     """
 
     pose: str | None
@@ -62,10 +63,13 @@ class Act:
     answer: str | None
     ticks: tuple[int, int]
     segment: tuple[float, float]
+    bystander: bool = False
 
     @property
     def kind(self) -> str:
-        """``"teach"``, ``"command"`` or ``"everyday"``."""
+        """``"teach"``, ``"command"``, ``"everyday"`` or ``"bystander"``."""
+        if self.bystander:
+            return "bystander"
         return "teach" if self.training else ("command" if self.expected else "everyday")
 
 
@@ -99,7 +103,8 @@ class SessionTake:
         frames = Take("session", self.frames).arrays() if self.frames else {}
         acts = [{"pose": a.pose, "gesture": a.gesture, "training": a.training,
                  "expected": a.expected, "answer": a.answer, "ticks": list(a.ticks),
-                 "segment": list(a.segment)} for a in self.acts]  # fmt: skip
+                 "segment": list(a.segment), "bystander": a.bystander}
+                for a in self.acts]  # fmt: skip
         head = {"preset": self.preset, "seed": self.seed, "user": self.user, "acts": acts}
         return {**{f"frame_{k}": v for k, v in frames.items()}, "mine": self.mine,
                 "ticks": self.ticks, "tick_frames": self.tick_frames,
@@ -115,7 +120,8 @@ class SessionTake:
             frames = []
         acts = [Act(a["pose"], a["gesture"], bool(a["training"]), a["expected"], a["answer"],
                     (int(a["ticks"][0]), int(a["ticks"][1])),
-                    (float(a["segment"][0]), float(a["segment"][1])))
+                    (float(a["segment"][0]), float(a["segment"][1])),
+                    bool(a.get("bystander", False)))
                 for a in head["acts"]]  # fmt: skip
         take = cls(head["preset"], int(head["seed"]), int(head["user"]), frames,
                    np.asarray(arrays["mine"], dtype=bool),
@@ -176,7 +182,8 @@ def record_session(scenario, user: int, cache: str | os.PathLike[str] | None = N
     frames: list[SkeletonFrame] = []
     out = run_user(scenario, person, user, record=frames)
     acts = [Act(a["pose"], a["gesture"], a["training"], a["expected"], a["answer"],
-                tuple(a["ticks"]), tuple(a["segment"])) for a in out["acts"]]  # fmt: skip
+                tuple(a["ticks"]), tuple(a["segment"]), bool(a.get("bystander", False)))
+            for a in out["acts"]]  # fmt: skip
     take = SessionTake(u["preset"], scenario.seed, user, frames,
                        np.array(out["mine"], dtype=bool), np.array(out["ticks"], dtype=np.float64),
                        np.array(out["tick_frames"], dtype=np.int64), acts)  # fmt: skip
@@ -240,24 +247,32 @@ def replay_session(scenario, take: SessionTake, **settings) -> list[dict]:
     answer: list[str | None] = [None]
     base = CommandedBase(lambda v, w: None, lambda: now[0])
     loop = scenario_loop(scenario, recognizer, base, lambda options: answer[0])
-    bounds = sorted((a.ticks[0], k) for k, a in enumerate(take.acts))
-    starts = {first: k for first, k in bounds}
-    results: list[dict] = []
-    current: int | None = None
-    events: list = []
+    # whose interaction each event belongs to: the tracker ids of the user's own frames
+    users = {f.user_id for f, m in zip(take.frames, take.mine.tolist(), strict=True) if m}
+    events: list[list] = [[] for _ in take.acts]
+    starts: dict[int, list[int]] = {}
+    for k, a in enumerate(take.acts):
+        starts.setdefault(a.ticks[0], []).append(k)
+    live: list[int] = []
     for tick, (t, frames) in enumerate(take.steps()):
-        if tick in starts:
-            if current is not None:
-                results.append(_result(take.acts[current], events, current))
-            current, events = starts[tick], []
-            answer[0] = take.acts[current].answer
+        for k in starts.get(tick, []):
+            live.append(k)
+            if not take.acts[k].bystander:
+                answer[0] = take.acts[k].answer
         now[0] = t
         out = loop.step(t, frames)
-        if current is not None and tick < take.acts[current].ticks[1]:
-            events += out
-    if current is not None:
-        results.append(_result(take.acts[current], events, current))
-    return results
+        live = [k for k in live if tick < take.acts[k].ticks[1]]
+        for k in live:
+            events[k] += person_events(out, users, take.acts[k].bystander)
+    return [_result(a, events[k], k) for k, a in enumerate(take.acts)]
+
+
+def person_events(events: list, users: set[int], bystander: bool) -> list:
+    """The events of ``events`` that belong to the user (tracker ids ``users``; events of
+    nobody in particular too) or, with ``bystander``, to anyone else."""
+    if bystander:
+        return [e for e in events if e.user is not None and e.user not in users]
+    return [e for e in events if e.user is None or e.user in users]
 
 
 def scripted_session(scenario, take: SessionTake, **settings) -> list[dict]:
@@ -277,6 +292,8 @@ def scripted_session(scenario, take: SessionTake, **settings) -> list[dict]:
     gesture_of = {b: g for g, b in meaning.items()}
     results = []
     for k, act in enumerate(take.acts):
+        if act.bystander:  # the diagnostic follows the user's own motion only
+            continue
         a, b = act.segment
         window = np.flatnonzero((stamps >= a - 0.2) & (stamps <= b + 0.2))
         try:
