@@ -422,21 +422,13 @@ def perform_body(user: SimUser, name: str, rng: np.random.Generator, *, training
     is set when the gesture moves the person (relative to where they stand); a glitch can
     hit the ``training`` take's hand."""
     g = body_gesture(name)
-    # per execution, drawn in the order the arm gestures draw them
-    tempo = user.tempo * math.exp(rng.normal(0.0, user.tempo_spread))
-    if training:
-        tempo *= user.teach_tempo
-    amp = user.amplitude * amplitude * math.exp(rng.normal(0.0, user.amplitude_spread))
-    wide = bool(rng.random() < user.wide_probability)
-    if wide:
-        amp *= min(user.wide_factor, WIDE_BODY)
-    hesitation = float(rng.exponential(user.hesitation)) if user.hesitation > 0 else 0.0
-    hold = float(rng.exponential(user.pause_before_idle)) if user.pause_before_idle else 0.0
-    pause = user.draw_pause(rng)
-    # cut short: the motion stops early; never overdone (since 2026-12-18: the captured
-    # motion is already at full stretch, and scaling its angles further whips the hands
-    # faster than a person can move them — so a wide execution is at most WIDE_BODY ×)
-    extent = min(user.draw_extent(rng), 1.0)
+    # per execution, drawn in the order the arm gestures draw them (no offset here). Cut
+    # short, the motion stops early; never overdone (since 2026-12-18: the captured motion
+    # is already at full stretch, and scaling its angles further whips the hands faster
+    # than a person can move them — so a wide execution is at most WIDE_BODY ×)
+    tempo, amp, wide = user.draw_size(rng, training, amplitude, min(user.wide_factor, WIDE_BODY))
+    hesitation, hold, pause, extent = user.draw_timing(rng)
+    extent = min(extent, 1.0)
     move = g.duration / tempo
     blend = BLEND_S / tempo
     t_start = _LEAD + hesitation

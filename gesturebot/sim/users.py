@@ -211,6 +211,25 @@ class SimUser:
         least = self.attention_hold if name == "attention" else 1.5
         return least + float(rng.exponential(0.3))
 
+    def draw_size(
+        self, rng: np.random.Generator, training: bool, amplitude: float, wide_factor: float
+    ) -> tuple[float, float, bool]:
+        """This execution's tempo, amplitude and whether it is the rare "much wider" one
+        (× ``wide_factor``): the first draws of every execution, arm or whole-body."""
+        tempo = self.tempo * math.exp(rng.normal(0.0, self.tempo_spread))
+        if training:
+            tempo *= self.teach_tempo
+        amp = self.amplitude * amplitude * math.exp(rng.normal(0.0, self.amplitude_spread))
+        wide = bool(rng.random() < self.wide_probability)
+        return tempo, amp * wide_factor if wide else amp, wide
+
+    def draw_timing(self, rng: np.random.Generator) -> tuple[float, float, tuple, float]:
+        """This execution's hesitation before moving (s), hold before the rest (s), inner
+        pause (:meth:`draw_pause`) and extent (:meth:`draw_extent`), in that order."""
+        hesitation = float(rng.exponential(self.hesitation)) if self.hesitation > 0 else 0.0
+        hold = float(rng.exponential(self.pause_before_idle)) if self.pause_before_idle else 0.0
+        return hesitation, hold, self.draw_pause(rng), self.draw_extent(rng)
+
     def draw_pause(self, rng: np.random.Generator) -> tuple[float, float]:
         """This execution's inner pause: (where along the path 0–1, length s), or (0, 0).
         Draws nothing when ``pause_probability`` is 0 (users without it replay as before)."""
@@ -242,18 +261,9 @@ class SimUser:
         body = self.body
         scale = self.height / _ADULT
         # per execution: tempo, size, place, and the rare "much wider" execution
-        tempo = self.tempo * math.exp(rng.normal(0.0, self.tempo_spread))
-        if training:
-            tempo *= self.teach_tempo
-        amp = self.amplitude * amplitude * math.exp(rng.normal(0.0, self.amplitude_spread))
-        wide = bool(rng.random() < self.wide_probability)
-        if wide:
-            amp *= self.wide_factor
+        tempo, amp, wide = self.draw_size(rng, training, amplitude, self.wide_factor)
         shift = np.asarray(self.offset) + rng.normal(0.0, self.offset_spread, 3)
-        hesitation = float(rng.exponential(self.hesitation)) if self.hesitation > 0 else 0.0
-        hold = float(rng.exponential(self.pause_before_idle)) if self.pause_before_idle else 0.0
-        pause = self.draw_pause(rng)
-        extent = self.draw_extent(rng)
+        hesitation, hold, pause, extent = self.draw_timing(rng)
         drift = rng.normal(0.0, self.plane_drift, 2) if self.plane_drift > 0 else None
         move = g.duration / tempo
         approach = 0.45 / tempo
