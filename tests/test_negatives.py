@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from gesturebot.experiments.report import report_dict, report_markdown
@@ -44,9 +45,19 @@ def alone():
 
 def test_a_bystanders_command_is_a_negative_and_counted_when_the_robot_runs_it(alone):
     _, result = alone
-    theirs = [c for c in result.commands if c.reason == "bystander"]
+    theirs = [c for c in result.commands if c.bystander]
     assert len(theirs) == 3 and all(c.expected is None for c in theirs)
-    assert all(c.gesture == "bystander rotate_in_circle" for c in theirs)
+    assert all(c.gesture == "rotate_in_circle" for c in theirs)
+    # a bystander's costs are not the user's Table II
+    assert result.table_ii(["rotate_in_circle"])[0, 0] == pytest.approx(
+        np.mean(
+            [
+                c.costs["rotate_in_circle"]
+                for c in result.commands
+                if c.expected == "rotate_in_circle" and "rotate_in_circle" in c.costs
+            ]
+        )
+    )
     # the paper's robot serves whoever raises the attention pose: a bystander performing a
     # taught gesture is served (and that is a behaviour nobody asked for)
     assert any(c.outcome == "fp" and c.label == "rotate_in_circle" for c in theirs)
@@ -73,7 +84,7 @@ def test_the_report_has_one_false_positive_column_with_the_negatives_in_it(alone
 
 def test_a_second_person_gesturing_with_the_user_is_kept_apart_from_the_users_command():
     _, result = _session(True)
-    theirs = [c for c in result.commands if c.reason == "bystander"]
+    theirs = [c for c in result.commands if c.bystander]
     mine = [c for c in result.commands if c.expected is not None]
     assert len(theirs) == 3 and len(mine) == 4
     # each act is scored on its own person's events: the base serves one person at a
@@ -109,7 +120,7 @@ def test_a_sweeps_replay_scores_bystanders_as_the_study_does(with_user):
     study = run_user(pop, Population("ideal", sc.seed).draw(1)[0], 0)["commands"]
     replayed = [r for r in replay_session(pop, take) if r["kind"] != "teach"]
     assert [(r["kind"] == "bystander", r["outcome"], r["label"]) for r in replayed] == [
-        (c.reason == "bystander", c.outcome, c.label) for c in study
+        (c.bystander, c.outcome, c.label) for c in study
     ]
     assert sum(a.bystander for a in take.acts) == 3
     row = evaluate(pop, take, Variant(10, "paper", "paper", (), "ideal", sc.seed))

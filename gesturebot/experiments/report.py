@@ -40,7 +40,7 @@ def report_dict(result: StudyResult, gestures: list[str], wall: float | None = N
             continue
         d["commands"] += 1
         d[c.outcome] += 1
-    everyday = [c for c in result.commands if c.expected is None and c.reason != "bystander"]
+    everyday = [c for c in result.commands if c.everyday]
     return {
         "scenario": result.scenario,
         "seed": result.seed,

@@ -27,7 +27,13 @@ class CommandResult:
     costs: dict[str, float]
     examples_before: int  # stored examples of the expected gesture before the command
     time: float
-    reason: str | None = None
+    reason: str | None = None  # why nothing ran (None: a behaviour ran)
+    bystander: bool = False  # a bystander's command: a negative, whoever it meant
+
+    @property
+    def everyday(self) -> bool:
+        """The user's own negative: an everyday motion, a half or never-taught gesture."""
+        return self.expected is None and not self.bystander
 
 
 @dataclass
@@ -57,7 +63,8 @@ class StudyResult:
 
     def table_ii(self, gestures: list[str]) -> np.ndarray:
         """Mean J by executed gesture (rows) and known gesture (columns), (G, G)."""
-        return mean_cost_table(((c.gesture, c.costs) for c in self.commands), gestures)
+        return mean_cost_table(((c.gesture, c.costs) for c in self.commands if not c.bystander),
+                               gestures)  # fmt: skip
 
     def fig4(self) -> dict[str, dict[int, float]]:
         """Mean J of the right gesture by the number of its stored examples."""
@@ -75,8 +82,8 @@ class StudyResult:
         (``everyday``) and bystanders' commands (``bystander``) — and how many of them the
         robot acted on; ``false_positives`` is the one count of every behaviour run that
         nobody asked for: commands answered with the wrong behaviour, negatives included."""
-        everyday = [c for c in self.commands if c.expected is None and c.reason != "bystander"]
-        bystander = [c for c in self.commands if c.expected is None and c.reason == "bystander"]
+        everyday = [c for c in self.commands if c.everyday]
+        bystander = [c for c in self.commands if c.bystander]
         return {
             "everyday": len(everyday),
             "everyday_accepted": sum(c.outcome == "fp" for c in everyday),
@@ -86,8 +93,7 @@ class StudyResult:
         }
 
     def everyday_false_positives_per_hour(self) -> float | None:
-        fp = sum(c.outcome == "fp" for c in self.commands
-                 if c.expected is None and c.reason != "bystander")  # fmt: skip
+        fp = sum(c.outcome == "fp" for c in self.commands if c.everyday)
         if self.everyday_seconds <= 0:
             return None
         return fp / (self.everyday_seconds / 3600.0)

@@ -88,6 +88,7 @@ class UserSession:
         self.human = self.world.add_humanoid(user.height, x=u["distance"], y=u["lateral"], yaw=yaw)
         self.home = (u["distance"], u["lateral"], yaw)
         self.bystanders: list[dict] = []
+        self._own_ids: set[int] = set()  # the tracker ids the user has had
         for b in range(sc["bystanders"]["count"]):
             self._bystander(b)
         t = sc["tracker"]
@@ -204,13 +205,12 @@ class UserSession:
                               "expected": None, "answer": None, "ticks": [first, len(self.ticks)],
                               "segment": [t0 + perf.segment[0], t0 + perf.segment[1]],
                               "bystander": True})  # fmt: skip
-        return self.own(events), [e for e in events if e.user is not None
-                                  and self.tracker.owner(e.user) is not self.human]  # fmt: skip
+        return self.own(events), person_events(events, self._own_ids, bystander=True)
 
     def own(self, events: list[Event]) -> list[Event]:
         """The events of ``events`` that are the user's (or nobody's in particular): what
         the user's act is scored on (a sweep's replay splits events the same way)."""
-        return [e for e in events if e.user is None or self.tracker.owner(e.user) is self.human]
+        return person_events(events, self._own_ids, bystander=False)
 
     # -- the loop -------------------------------------------------------------------------
     def _step(self, seconds: float) -> list[Event]:
@@ -226,6 +226,7 @@ class UserSession:
             frames = []
             for f in self.tracker.poll():
                 if self.tracker.owner(f.user_id) is self.human:
+                    self._own_ids.add(f.user_id)
                     if self._lost_pending:
                         self.reacquired += 1
                         self._lost_pending = False
@@ -305,6 +306,15 @@ class UserSession:
                               "ticks": [first_tick, len(self.ticks)],
                               "segment": segment})  # fmt: skip
         return events
+
+
+def person_events(events: list[Event], users: set[int], bystander: bool) -> list[Event]:
+    """The events of ``events`` that belong to the user (tracker ids ``users``; events of
+    nobody in particular too) or, with ``bystander``, to anyone else: how the study and a
+    sweep's replay both split a scene with several people."""
+    if bystander:
+        return [e for e in events if e.user is not None and e.user not in users]
+    return [e for e in events if e.user is None or e.user in users]
 
 
 def score_events(
@@ -401,9 +411,9 @@ def run_user(scenario: Scenario, user: SimUser, u: int, record: list | None = No
     commands, everyday_s = [], 0.0
 
     def bystander(k: int, g: str, events: list[Event]) -> None:
-        outcome_, label, cost, costs, _why = score_events(events, None)
-        commands.append(CommandResult(u + 1, k, f"bystander {g}", None, outcome_, label, cost,
-                                      costs, 0, s.world.time, "bystander"))  # fmt: skip
+        outcome_, label, cost, costs, why = score_events(events, None)
+        commands.append(CommandResult(u + 1, k, g, None, outcome_, label, cost, costs, 0,
+                                      s.world.time, why, bystander=True))  # fmt: skip
 
     for k, (g, expected) in enumerate(actions, start=1):
         alongside = plan.get(k - 1, []) if by["with_user"] else []

@@ -240,7 +240,7 @@ def replay_session(scenario, take: SessionTake, **settings) -> list[dict]:
     "gesture", "expected", "outcome" ("tp", "fp", "fn" or "tn"), "label", "cost",
     "learned", "why"}``."""
     from ..interaction.base import CommandedBase
-    from .session import scenario_loop, scenario_recognizer
+    from .session import person_events, scenario_loop, scenario_recognizer
 
     now = [0.0]
     recognizer = scenario_recognizer(scenario, clock=lambda: now[0], **settings)
@@ -265,14 +265,6 @@ def replay_session(scenario, take: SessionTake, **settings) -> list[dict]:
         for k in live:
             events[k] += person_events(out, users, take.acts[k].bystander)
     return [_result(a, events[k], k) for k, a in enumerate(take.acts)]
-
-
-def person_events(events: list, users: set[int], bystander: bool) -> list:
-    """The events of ``events`` that belong to the user (tracker ids ``users``; events of
-    nobody in particular too) or, with ``bystander``, to anyone else."""
-    if bystander:
-        return [e for e in events if e.user is not None and e.user not in users]
-    return [e for e in events if e.user is None or e.user in users]
 
 
 def scripted_session(scenario, take: SessionTake, **settings) -> list[dict]:
