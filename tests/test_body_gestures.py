@@ -70,12 +70,14 @@ def arm_fingerprint(preset: str = "novice") -> str:
     return h.hexdigest()
 
 
-#: measured before whole-body gestures were added (2026-12-17), with the novices of then
-#: (:data:`NOVICE_2026_12_17`); the experts' with the same code
-ARM_FINGERPRINT = "3107a829272116ad2c177ee4b010139db2f770e748696e2d8944b433fc9c663e"
-EXPERT_FINGERPRINT = "7ad6ba064ce997e2b505776330504372e6162edbed0eb038871f830b5ea2b794"
-#: measured 2026-12-18 with the novices fitted to the paper (docs/users.md)
-NOVICE_FINGERPRINT = "76b412e1f082d276610674cc0a0324682df97ea3eee818f4cd6ae36118c97982"
+#: measured with the novices of 2026-12-17 (:data:`NOVICE_2026_12_17`) and the experts, at
+#: 50501d6 with only the circle's new place and start (2026-12-18): the code before the
+#: circle traits (``circle_start``, ``circle_aspect``) were added. (Before the circle moved,
+#: and before whole-body gestures were added: 3107a829… and 7ad6ba06….)
+ARM_FINGERPRINT = "fec5745224af991dca1e356469ecc3cca6e8cf88093490a323f5d2e330445458"
+EXPERT_FINGERPRINT = "092efe3c7ff3a4c1ec3bdaa7ddf1be2d0dee05657d9135a8d0c5b8d4c82820dd"
+#: measured 2026-12-18 with the novices fitted to the paper (docs/users.md), circle traits included
+NOVICE_FINGERPRINT = "4bf3ca8ab07d61c3cf90b347925758c157fd6c11f53410969e332552063de814"
 
 #: the novice preset until 2026-12-17 (before the traits of people ill at ease)
 NOVICE_2026_12_17 = {

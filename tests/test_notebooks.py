@@ -84,8 +84,8 @@ def test_03_reduced_study_has_no_false_positive(tmp_path, monkeypatch):
     assert r["true_positive"] >= 0.8
     # the structure of the paper's Table II: every gesture's own cost is under the threshold
     # and under every cross-class cost (the paper: 0.61 at most against 1.04 at least; the
-    # fitted novices' nearest pair, move_right against the circle, is 0.98 on average —
-    # 0.84 for the notebook's two users — so a cross-class mean may dip under 1)
+    # fitted novices' nearest pair, move_right and the circle, is 1.02–1.13 at seeds 0–2 —
+    # docs/users.md — so a cross-class mean of the notebook's two users may dip under 1)
     assert r["intra_max"] < 1.0 and r["intra_max"] < r["inter_min"]
     assert r["fig4_last"] < r["fig4_first"]
 

@@ -510,9 +510,64 @@ def test_a_careful_demonstration_is_slower_than_the_commands_after_it():
     assert span(taught) > 1.3 * span(command)
 
 
-@pytest.mark.parametrize("trait, value", [("pause_probability", 1.5), ("extent_spread", -0.1),
-                                          ("plane_drift", math.nan), ("attention_hold", -1.0),
-                                          ("teach_tempo", 0.0), ("hand_lag", 1.0)])  # fmt: skip
+def _circle_points(user: SimUser, name: str = "rotate_in_circle", seed: int = 4) -> np.ndarray:
+    """The right hand (arm frame, m) while it draws the circle (the approach and return cut)."""
+    body = BodyProportions.from_height(user.height)
+    perf = user.perform(name, np.random.default_rng(seed))
+    t0, t1 = perf.segment
+    inside = (perf.times > t0 + 1.0) & (perf.times < t1 - 1.2)
+    return _right_hand(perf, body)[inside]
+
+
+def test_a_circle_started_elsewhere_is_the_same_circle_and_an_elliptic_one_is_not_round():
+    round_ = _circle_points(SimUser())
+    turned = _circle_points(SimUser(circle_start=0.6))
+    # the turned circle lies on the round one (the arm's IK reaches the same points) ...
+    gap = np.min(np.linalg.norm(turned[:, None] - round_[None], axis=2), axis=1)
+    assert gap.max() < 0.02
+
+    # ... but starts elsewhere: where the hand meets the circle has moved
+    def start(user, seed):  # the hand as the path begins (the approach takes 0.45 s)
+        perf = user.perform("rotate_in_circle", np.random.default_rng(seed))
+        k = np.searchsorted(perf.times, perf.segment[0] + 0.45)
+        return _right_hand(perf, BodyProportions.from_height(1.75))[k]
+
+    moved = [np.linalg.norm(start(SimUser(circle_start=0.6), s) - start(SimUser(), s))
+             for s in range(8)]  # fmt: skip
+    assert max(moved) > 0.08  # 0.6 rad on a 0.22 m circle: 0.13 m at one σ
+    wide = _circle_points(SimUser(circle_aspect=0.3), seed=1)  # (a draw of e^a > 1.1)
+    ratio = lambda p: np.ptp(p[:, 1]) / np.ptp(p[:, 2])  # noqa: E731  width / height
+    assert abs(ratio(wide) - ratio(round_)) > 0.1
+
+
+def test_circle_traits_leave_every_open_path_as_it_was_and_draw_nothing_for_it():
+    plain, shaped = SimUser(), SimUser(circle_start=0.5, circle_aspect=0.2)
+    for name in ("move_right", "turn_back_and_forth", "wave"):
+        a, b = np.random.default_rng(9), np.random.default_rng(9)
+        pa, pb = plain.perform(name, a), shaped.perform(name, b)
+        for joint in pa.angles:
+            np.testing.assert_array_equal(pa.angles[joint], pb.angles[joint])
+        assert a.random() == b.random()  # the stream left where it was
+
+
+def test_two_handed_circles_stay_mirror_images_when_turned():
+    body = BodyProportions.from_height(1.75)
+    perf = SimUser(circle_start=0.5, circle_aspect=0.2).perform(
+        "two_handed_circle", np.random.default_rng(3)
+    )
+    right = _right_hand(perf, body)
+    _, left = arm_fk(body, "left", *(perf.angles[f"left_{n}"] for n in
+                     ("shoulder_flexion", "shoulder_abduction", "shoulder_rotation",
+                      "elbow_flexion")))  # fmt: skip
+    np.testing.assert_allclose(left[:, 2], right[:, 2], atol=1e-6)  # same heights
+    np.testing.assert_allclose(left[:, 1], -right[:, 1], atol=1e-6)  # mirrored across
+
+
+@pytest.mark.parametrize("trait, value", [
+    ("pause_probability", 1.5), ("extent_spread", -0.1), ("plane_drift", math.nan),
+    ("attention_hold", -1.0), ("teach_tempo", 0.0), ("hand_lag", 1.0),
+    ("circle_start", -0.1), ("circle_aspect", 0.9),
+])  # fmt: skip
 def test_the_new_traits_are_checked(trait, value):
     with pytest.raises(ValueError, match=trait):
         SimUser(**{trait: value})

@@ -46,6 +46,7 @@ class HandPath:
     duration: float  # nominal seconds, the path alone (the approach and return are added)
     paths: Callable[[np.ndarray, bool], dict[str, np.ndarray]]
     description: str
+    closed: bool = False  # the path comes back to its start (a circle): it can start anywhere
 
 
 def _ease(u: np.ndarray, fluid: bool) -> np.ndarray:
@@ -69,7 +70,8 @@ def _mirror(p: np.ndarray) -> np.ndarray:
 def _circle(centre, radius: float, phase: np.ndarray, turns: float = 1.0,
             start: float = 0.0) -> np.ndarray:  # fmt: skip
     """A circle in the frontal (y–z) plane, clockwise as the performer sees it, from the
-    bottom; a phase beyond 1 (an overdone circle, up to 1.5) goes on around."""
+    bottom (``start`` 0; −0.25: from its inner side, nearest the centre line; a fraction
+    of a turn); a phase beyond 1 (an overdone circle, up to 1.5) goes on around."""
     th = 2 * np.pi * (turns * np.clip(phase, 0.0, 1.5) + start)
     c = np.asarray(centre, dtype=np.float64)
     return c + radius * np.stack([np.zeros_like(th), -np.sin(th), -np.cos(th)], axis=1)
@@ -112,9 +114,9 @@ _LIST = [
             "the same with the left hand (paper #2)"),
     HandPath("turn_back_and_forth", 3.0, _both(_repeat(_LOW, _HIGH, 2)),
             "both forearms rotate up at the elbows toward the face, twice (paper #3)"),
-    HandPath("rotate_in_circle", 2.6,
-            lambda ph, fluid: {"right": _circle((0.45, -0.25, 0.25), 0.22, ph)},
-            "the right hand draws a circle in the air (paper #4)"),
+    HandPath("rotate_in_circle", 2.6,  # begun at its inner side (2026-12-18; at the bottom before)
+            lambda ph, fluid: {"right": _circle((0.38, -0.25, 0.25), 0.22, ph, start=-0.25)},
+            "the right hand draws a circle in the air (paper #4)", closed=True),
     HandPath("wave", 2.0, _right([(0.15, -0.25, 0.45), (0.15, -0.45, 0.45)] * 3
                                 + [(0.15, -0.25, 0.45)]),
             "right hand raised beside the head, waving side to side three times"),
@@ -135,14 +137,14 @@ _LIST = [
     HandPath("two_handed_circle", 2.8,
             lambda ph, fluid: {"right": (r := _circle((0.4, -0.25, 0.15), 0.2, ph)),
                                "left": _mirror(r)},
-            "both hands draw mirrored circles"),
+            "both hands draw mirrored circles", closed=True),
     HandPath("clap", 2.0, _both(_repeat((0.35, -0.25, 0.05), (0.38, -0.04, 0.05), 3)),
             "the hands meet in front of the chest three times"),
     HandPath("point", 1.6, _hold((0.6, -0.4, 0.25)),
             "right arm points ahead and to the right at shoulder height"),
     HandPath("small_circle", 2.0,
             lambda ph, fluid: {"right": _circle((0.45, -0.2, 0.35), 0.1, ph)},
-            "a small circle, higher: confusable with rotate_in_circle"),
+            "a small circle, higher: confusable with rotate_in_circle", closed=True),
     HandPath("high_move_right", 2.4, _right([(0.15, -0.55, 0.2), (0.4, -0.05, 0.2),
                                             (0.15, -0.55, 0.2)]),
             "move_right at shoulder height: confusable with move_right"),

@@ -45,6 +45,10 @@ trait                        meaning
                              low, as by someone ill at ease)
 ``teach_tempo``              the training take's tempo relative to the user's own (below 1:
                              demonstrated carefully, more slowly than later commands)
+``circle_start``             σ of where a drawn circle (a closed path) starts, rad about its
+                             centre: the whole circle turned in its plane
+``circle_aspect``            per-execution log-normal spread of a drawn circle's roundness:
+                             its width × e^a, its height × e^−a (an ellipse, area kept)
 ===========================  ==============================================================
 
 Presets (:data:`PRESETS`): ``ideal`` (the nominal gesture, nothing random), ``expert``,
@@ -161,6 +165,8 @@ class SimUser:
     teach_tempo: float = 1.0
     hand_lag: float = 0.0
     lift: float = 1.0
+    circle_start: float = 0.0
+    circle_aspect: float = 0.0
 
     def __post_init__(self) -> None:
         BodyProportions.from_height(self.height)  # validates the height
@@ -175,7 +181,7 @@ class SimUser:
             "pause_length": (0.0, 5.0), "extent_spread": (0.0, 0.5), "plane_drift": (0.0, 0.8),
             "rest_sloppiness": (0.0, 0.3), "attention_drop": (0.0, 1.0),
             "attention_hold": (0.0, 10.0), "teach_tempo": (0.3, 3.0), "hand_lag": (0.0, 0.3),
-            "lift": (0.3, 1.5),
+            "lift": (0.3, 1.5), "circle_start": (0.0, 1.0), "circle_aspect": (0.0, 0.5),
         }  # fmt: skip
         for name, (lo, hi) in checks.items():
             value = getattr(self, name)
@@ -243,6 +249,13 @@ class SimUser:
             return 1.0
         return float(np.clip(math.exp(rng.normal(0.0, self.extent_spread)), 0.6, 1.5))
 
+    def draw_circle(self, rng: np.random.Generator) -> tuple[float, float] | None:
+        """This execution's (start angle rad, log aspect) for a closed path, or None (and
+        nothing drawn) when ``circle_start`` and ``circle_aspect`` are both 0."""
+        if self.circle_start <= 0 and self.circle_aspect <= 0:
+            return None
+        return float(rng.normal(0.0, self.circle_start)), float(rng.normal(0.0, self.circle_aspect))
+
     # -- gestures -----------------------------------------------------------------------------
     def perform(self, name: str, rng: np.random.Generator, *, training: bool = False,
                 amplitude: float = 1.0) -> Performance:  # fmt: skip
@@ -265,6 +278,7 @@ class SimUser:
         shift = np.asarray(self.offset) + rng.normal(0.0, self.offset_spread, 3)
         hesitation, hold, pause, extent = self.draw_timing(rng)
         drift = rng.normal(0.0, self.plane_drift, 2) if self.plane_drift > 0 else None
+        reshape = self.draw_circle(rng) if g.closed else None
         move = g.duration / tempo
         approach = 0.45 / tempo
         ret = 0.45 / tempo
@@ -298,6 +312,9 @@ class SimUser:
         for side, path in paths.items():
             if extent > 1.0:  # overdone: the excursion from the start goes further
                 path = path[:1] + (path - path[:1]) * extent
+            if reshape is not None:  # a circle started elsewhere, drawn as an ellipse
+                centre = g.paths(np.linspace(0.0, 1.0, 65)[:-1], True)[side].mean(axis=0)
+                path = _reshape(path, centre, *reshape, mirrored=side == "left")
             if drift is not None:  # the path leaves its plane progressively
                 path = _drift(path, phase, drift)
             if self.lift != 1.0:  # the hands kept low (or raised higher)
@@ -361,6 +378,20 @@ def _drift(path: np.ndarray, phase: np.ndarray, angles: np.ndarray) -> np.ndarra
     x, y = cy * d[:, 0] - sy * d[:, 1], sy * d[:, 0] + cy * d[:, 1]
     x, z = cp * x + sp * d[:, 2], -sp * x + cp * d[:, 2]
     return path[:1] + np.column_stack([x, y, z])
+
+
+def _reshape(
+    path: np.ndarray, centre: np.ndarray, angle: float, aspect: float, mirrored: bool = False
+) -> np.ndarray:
+    """``path`` (T, 3) of a closed gesture turned by ``angle`` rad about ``centre`` in the
+    frontal (y–z) plane — the same circle, started elsewhere along it — then stretched
+    × e^``aspect`` across and × e^−``aspect`` up and down about ``centre``. ``mirrored``: the
+    left hand of a two-handed gesture, turned the other way (the mirror image)."""
+    a = -angle if mirrored else angle
+    d = path - centre
+    y = np.cos(a) * d[:, 1] - np.sin(a) * d[:, 2]
+    z = np.sin(a) * d[:, 1] + np.cos(a) * d[:, 2]
+    return centre + np.column_stack([d[:, 0], y * math.exp(aspect), z * math.exp(-aspect)])
 
 
 def time_warp(phase: np.ndarray, variation: float, rng: np.random.Generator) -> np.ndarray:
@@ -449,6 +480,9 @@ PRESETS: dict[str, dict[str, tuple]] = {
         "teach_tempo": ("uniform", 0.65, 1.0),
         "wide_probability": ("fixed", 0.05),
         "glitch_probability": ("fixed", 0.05),
+        # a circle begun anywhere near its start and drawn more or less round
+        "circle_start": ("fixed", 0.5),
+        "circle_aspect": ("fixed", 0.2),
     },
     "nervous": {
         "height": ("normal", 1.70, 0.09, 1.5, 2.0),
@@ -478,6 +512,8 @@ PRESETS: dict[str, dict[str, tuple]] = {
         "teach_tempo": ("uniform", 0.6, 1.0),
         "wide_probability": ("fixed", 0.05),
         "glitch_probability": ("fixed", 0.1),
+        "circle_start": ("fixed", 0.7),
+        "circle_aspect": ("fixed", 0.25),
     },
 }
 
