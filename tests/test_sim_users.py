@@ -510,10 +510,10 @@ def test_a_careful_demonstration_is_slower_than_the_commands_after_it():
     assert span(taught) > 1.3 * span(command)
 
 
-def _circle_points(user: SimUser, name: str = "rotate_in_circle", seed: int = 4) -> np.ndarray:
+def _circle_points(user: SimUser, seed: int = 4) -> np.ndarray:
     """The right hand (arm frame, m) while it draws the circle (the approach and return cut)."""
     body = BodyProportions.from_height(user.height)
-    perf = user.perform(name, np.random.default_rng(seed))
+    perf = user.perform("rotate_in_circle", np.random.default_rng(seed))
     t0, t1 = perf.segment
     inside = (perf.times > t0 + 1.0) & (perf.times < t1 - 1.2)
     return _right_hand(perf, body)[inside]

@@ -279,6 +279,8 @@ class SimUser:
         hesitation, hold, pause, extent = self.draw_timing(rng)
         drift = rng.normal(0.0, self.plane_drift, 2) if self.plane_drift > 0 else None
         reshape = self.draw_circle(rng) if g.closed else None
+        if reshape is not None:  # each hand's circle centre: its path's mean over one turn
+            ring = g.paths(np.linspace(0.0, 1.0, 64, endpoint=False), True)
         move = g.duration / tempo
         approach = 0.45 / tempo
         ret = 0.45 / tempo
@@ -313,7 +315,7 @@ class SimUser:
             if extent > 1.0:  # overdone: the excursion from the start goes further
                 path = path[:1] + (path - path[:1]) * extent
             if reshape is not None:  # a circle started elsewhere, drawn as an ellipse
-                centre = g.paths(np.linspace(0.0, 1.0, 65)[:-1], True)[side].mean(axis=0)
+                centre = ring[side].mean(axis=0)
                 path = _reshape(path, centre, *reshape, mirrored=side == "left")
             if drift is not None:  # the path leaves its plane progressively
                 path = _drift(path, phase, drift)
