@@ -392,9 +392,46 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--workers", type=int, help="local processes (default: all cores)")
     sweep.add_argument("--ray", help="run on Ray: a cluster address, or 'local'")
     sweep.add_argument("--cache", help="keep recorded sessions here and reuse them")
+    sweep.add_argument("--config", action="append",
+                       help="another named configuration beside paper, recommended and "
+                       "jackknife (always shown): NAME or LABEL:setting=value;…")  # fmt: skip
+    sweep.add_argument("--no-named", action="store_true",
+                       help="without the three named configurations (the grid and --config "
+                       "only)")  # fmt: skip
     sweep.add_argument("--out", help="folder for sweep.md and sweep.json")
     sweep.set_defaults(func=_sweep)
+
+    ev = sub.add_parser(
+        "evaluate",
+        help="recognisers on recorded takes of people (a folder, or a scenario's simulated "
+        "people): one-shot, stream with and without learning, the paper's protocol",
+    )
+    what = ev.add_mutually_exclusive_group(required=True)
+    what.add_argument("folder", nargs="?", help="a folder of takes (docs/recordings.md)")
+    what.add_argument("--scenario", help="evaluate a scenario's simulated people instead")
+    ev.add_argument("--preset", help="with --scenario: population presets, e.g. novice,expert")
+    ev.add_argument("--seeds", help="with --scenario: seeds, e.g. 0,1 (default: the scenario's)")
+    ev.add_argument("--cache", help="with --scenario: keep recorded sessions here")
+    ev.add_argument("--workers", type=int, default=1, help="with --scenario: processes")
+    ev.add_argument("--config", action="append",
+                    help="another configuration beside paper, recommended and jackknife: a "
+                    "name, or label:setting=value;setting=value (e.g. "
+                    "'bv:features=body_velocity;rule=calibrated:factor=1,ratio=0.9')")  # fmt: skip
+    ev.add_argument("--protocol", help="protocols, e.g. one-shot,stream (default: all three: "
+                    "one-shot, stream, paper)")  # fmt: skip
+    ev.add_argument("--seed", type=int, default=0, help="seed of the stream's order")
+    ev.add_argument("--strict", action="store_true",
+                    help="refuse to evaluate when any file is damaged or unlabelled")  # fmt: skip
+    ev.add_argument("--out", default="runs/evaluate", help="folder for report.md, report.json "
+                    "and the figures")  # fmt: skip
+    ev.set_defaults(func=_evaluate)
     return parser
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from .experiments.evaluate import main_evaluate
+
+    return main_evaluate(args)
 
 
 def _sweep(args: argparse.Namespace) -> int:

@@ -65,12 +65,16 @@ def test_every_feature_set_has_three_values_per_joint():
     frames = _stream()
     for name, (joints, _) in FEATURE_SETS.items():
         f = features(frames, name)
-        per_joint = 6 if name == "body_velocity" else 3  # position and displacement
-        assert f.shape == (len(hands_minus_torso(frames)), per_joint * len(joints)), name
+        # position and displacement; body_motion: the hands' positions, every joint's motion
+        dims = {"body_velocity": 6 * len(joints), "body_motion": 6 + 3 * len(joints)}
+        assert f.shape == (len(hands_minus_torso(frames)), dims.get(name, 3 * len(joints))), name
         assert np.all(np.isfinite(f))
     f = features(frames, "body_velocity")
     np.testing.assert_allclose(f[:, :6], features(frames, "body"))
     np.testing.assert_allclose(f[1:-1, 6:], 3 * (f[2:, :6] - f[:-2, :6]) / 2)
+    m, every = features(frames, "body_motion"), features(frames, "jackknife")
+    np.testing.assert_allclose(m[:, :6], features(frames, "body"))
+    np.testing.assert_allclose(m[1:-1, 6:], 3 * (every[2:] - every[:-2]) / 2)
 
 
 @settings(max_examples=30, deadline=None)

@@ -51,22 +51,24 @@ def _settings(*argv: str, command: str = "live", param=None) -> dict:
 
 
 def test_the_named_configurations_are_the_papers_defaults_and_the_sweeps_choice():
-    assert set(CONFIGURATIONS) == {"paper", "recommended"}
+    assert set(CONFIGURATIONS) == {"paper", "recommended", "jackknife"}
     assert configuration("paper") == Recognizer().settings()
     rec = configuration("recommended")
     assert rec == Recognizer(**RECOMMENDED).settings()
-    assert (rec["band"], rec["features"], rec["rule"]) == (10, "body_velocity", "calibrated")
-    assert rec["rule_params"]["factor"] == 1.0 and rec["rule_params"]["ratio"] == 0.9
+    # the sweep's choice since 2026-12-18: the paper's method, learning balanced
+    assert rec == {**configuration("paper"), "count_correction": 0.2}
     assert set(rec) == set(SETTING_NAMES) == set(Recognizer().settings())
+    peer = configuration("jackknife")
+    assert (peer["features"], peer["rule"], peer["max_examples"]) == ("jackknife", "jackknife", 1)
 
 
 def test_a_configuration_is_a_fresh_copy_each_time():
     first = configuration("recommended")
-    first["rule_params"]["ratio"] = 0.1
+    first["rule_params"]["bound"] = 0.1
     first["band"] = 3
-    assert configuration("recommended")["rule_params"]["ratio"] == 0.9
+    assert configuration("recommended")["rule_params"]["bound"] == 1.0
     assert configuration("recommended")["band"] == 10
-    assert RECOMMENDED["rule_params"]["ratio"] == 0.9
+    assert RECOMMENDED["band"] == 10 and "rule_params" not in RECOMMENDED
 
 
 def test_an_unknown_configuration_is_refused_listing_the_known_ones():
@@ -129,7 +131,7 @@ def test_explicit_options_override_the_named_configuration():
     # the new rule's defaults, not the configuration's
     got = _settings("--config", "recommended", "--rule", "margin")
     assert (got["rule"], got["rule_params"]) == ("margin", {"bound": 1.0, "ratio": 0.8})
-    assert got["features"] == "body_velocity"
+    assert got["count_correction"] == 0.2  # the configuration's, kept
     got = _settings("--config", "recommended", "--rule", "calibrated:factor=0.8")
     assert got["rule_params"] == {"bound": 1.0, "factor": 0.8, "ratio": 0.8}
 
@@ -248,14 +250,15 @@ def test_a_library_of_other_settings_is_refused_naming_each_difference(paper_lib
         open_recognizer(paper_library, _settings("--config", "recommended"))
     err = info.value
     assert isinstance(err, ValueError)
-    assert set(err.differences) == {"features", "rule", "rule_params"}  # band 10 in both
-    assert err.differences["features"] == ("paper", "body_velocity")
-    assert err.differences["rule"] == ("paper", "calibrated")
+    assert set(err.differences) == {"count_correction"}  # everything else as the paper's
+    assert err.differences["count_correction"] == (0.0, 0.2)
     text = str(err)
     assert "\n" not in text and str(paper_library) in text
-    assert "features: stored 'paper', asked 'body_velocity'" in text
-    assert "rule: stored 'paper', asked 'calibrated'" in text
-    assert "rule_params: stored {bound=1.0}, asked {bound=1.0, factor=1.0, ratio=0.9}" in text
+    assert "count_correction: stored 0.0, asked 0.2" in text
+    with pytest.raises(SettingsMismatchError) as info:
+        open_recognizer(paper_library, _settings("--config", "jackknife"))
+    assert set(info.value.differences) == {"features", "rule", "rule_params", "max_examples"}
+    assert "rule: stored 'paper', asked 'jackknife'" in str(info.value)
     assert paper_library.read_bytes() == before  # refused before anything was written
     # a single setting is checked alone, and none means none
     with pytest.raises(SettingsMismatchError, match="band: stored 10, asked none"):

@@ -415,7 +415,7 @@ def test_the_node_builds_a_library_from_a_named_configuration_and_refuses_anothe
         stored = rec.settings()
     assert {k: stored[k] for k in RECOMMENDED if k != "rule_params"} == {
         k: v for k, v in RECOMMENDED.items() if k != "rule_params"}  # fmt: skip
-    assert stored["rule_params"].items() >= RECOMMENDED["rule_params"].items()
+    assert stored["rule_params"].items() >= RECOMMENDED.get("rule_params", {}).items()
     assert stored == configuration("recommended")  # every other setting at its default
     # the same library opens again with the same configuration
     with _robot(ros, library, "--config", "recommended") as (node, _, _):
@@ -430,11 +430,9 @@ def test_the_node_builds_a_library_from_a_named_configuration_and_refuses_anothe
     assert "Traceback" not in text, text
     refusal = [line for line in text.splitlines() if "other recogniser settings" in line]
     assert len(refusal) == 1 and refusal[0].startswith("gesturebot live: "), text
-    for part in ("features: stored 'paper', asked 'body_velocity'",
-                 "rule: stored 'paper', asked 'calibrated'",
-                 "rule_params: stored {bound=1.0}"):  # fmt: skip
-        assert part in refusal[0], text
-    assert "band:" not in refusal[0], text  # R 10 in both: not a difference
+    assert "count_correction: stored 0.0, asked 0.2" in refusal[0], text
+    for same in ("band:", "features:", "rule:"):  # the same in both: not a difference
+        assert same not in refusal[0], text
     assert paper.read_bytes() == before
 
     # a single setting given as a ~private parameter is checked the same way

@@ -20,7 +20,7 @@ import pytest
 pytest.importorskip("pybullet")
 
 from gesturebot.experiments.scenario import load_scenario
-from gesturebot.experiments.sweep import format_table, parse_rule, run_sweep
+from gesturebot.experiments.sweep import format_table, parse_rule, run_sweep, verdicts
 from gesturebot.experiments.takesets import (
     load_session,
     population_scenario,
@@ -28,7 +28,8 @@ from gesturebot.experiments.takesets import (
     replay_session,
     scripted_session,
 )
-from gesturebot.recognition import RECOMMENDED
+from gesturebot.recognition import RECOMMENDED, Recognizer
+from gesturebot.recognition.configs import config_from_text
 
 SCENARIO = """
 name: tiny
@@ -69,8 +70,9 @@ def test_the_table_has_a_row_per_set_up_that_adds_up_best_first(local):
         assert row["tp"] + row["fp"] + row["fn"] == row["commands"]
         assert row["negatives"] == 2 * 2  # users × everyday motions each
         assert row["demonstrations"] >= 2 * 3
-        assert row["fp_all"] == row["fp"] + row["negatives_fp"]  # the one column
-    keys = [(r["fp_all"], -r["tp_rate"], r["fp"]) for r in table]
+        assert row["fp_all"] == row["fp"] + row["negatives_fp"]  # behaviours nobody asked for
+        assert row["wrong"] == row["commands"] - row["tp"] + row["negatives_fp"]  # acts wrong
+    keys = [(r["wrong"], r["fp_all"], -r["tp_rate"]) for r in table]
     assert keys == sorted(keys)
     text = format_table(report)
     assert text.count("\n") == 1 + len(table) and "| 1 |" in text
@@ -79,6 +81,21 @@ def test_the_table_has_a_row_per_set_up_that_adds_up_best_first(local):
     assert [u["user"] for u in cell["users"]] == [1, 2]
     kinds = [a["kind"] for a in cell["users"][0]["acts"]]
     assert kinds[:3] == ["teach"] * 3 and kinds.count("everyday") == 2
+
+
+def test_the_named_configurations_stand_beside_the_grid_without_twins(scenario, local):
+    _, cache = local
+    named = [config_from_text(n) for n in ("paper", "recommended", "jackknife")]
+    report = run_sweep(scenario, bands=[10], feature_sets=["paper"], rules=["paper"],
+                       presets=["novice"], seeds=[0], workers=1, cache=cache,
+                       named=named)  # fmt: skip
+    labels = sorted(r["label"] for r in report["table"])
+    assert labels == ["jackknife", "paper", "recommended"]  # the grid's cell is the paper's
+    jk = next(r for r in report["table"] if r["label"] == "jackknife")
+    assert jk["extra"]["max_examples"] == 1 and jk["features"] == "jackknife"
+    lines = verdicts(report)
+    assert len(lines) == 2 and all(("does not lose" in x) != ("LOSES" in x) for x in lines)
+    assert "| recommended |" in format_table(report)
 
 
 def test_a_local_ray_instance_gives_the_same_table(scenario, local):
@@ -144,10 +161,9 @@ def test_a_session_replayed_with_its_own_recogniser_gives_the_studys_outcomes_ac
 
 def test_the_sweeps_cell_at_another_recogniser_agrees_with_gesturebot_run(tmp_path):
     """The acceptance line on a reduced scenario: the sessions are recorded with the
-    paper's recogniser (the scenario's), the cell at the recommended one is compared with
-    the closed-loop study run with it."""
-    from gesturebot.experiments.study import run_study
-
+    paper's recogniser (the scenario's), the cells at two others (the recommended one, and
+    body-frame velocity features with the calibrated rule) are compared with the
+    closed-loop study run with each."""
     path = tmp_path / "agree.yaml"
     path.write_text("""
 name: agree
@@ -162,14 +178,24 @@ protocol:
   everyday_armed: true
 """)
     sc = load_scenario(path)
-    rule = "calibrated:" + ",".join(f"{k}={v:g}" for k, v in RECOMMENDED["rule_params"].items())
-    report = run_sweep(sc, bands=[RECOMMENDED["band"]], feature_sets=[RECOMMENDED["features"]],
-                       rules=[rule], presets=["novice"], seeds=[2], workers=2)  # fmt: skip
-    (row,) = report["table"]
-    params = ", ".join(f"{k}: {v}" for k, v in RECOMMENDED["rule_params"].items())
-    overrides = [f"recognizer.features={RECOMMENDED['features']}",
-                 f"recognizer.rule={RECOMMENDED['rule']}",
-                 f"recognizer.rule_params={{{params}}}"]  # fmt: skip
+    # another recogniser than the recording's (the paper's): RECOMMENDED learns otherwise,
+    # and the body-frame velocity features with the calibrated rule see other features
+    others = [("recommended", dict(RECOMMENDED)),
+              ("calibrated", {"band": 10, "features": "body_velocity", "rule": "calibrated",
+                              "rule_params": {"factor": 1.0, "ratio": 0.9}})]  # fmt: skip
+    named = [(label, Recognizer(**settings).settings()) for label, settings in others]
+    report = run_sweep(sc, bands=[10], feature_sets=["paper"], rules=["paper"],
+                       presets=["novice"], seeds=[2], workers=2, named=named)  # fmt: skip
+    assert {r["label"] for r in report["table"]} == {"", "recommended", "calibrated"}
+    for label, settings in others:
+        _agrees(path, next(r for r in report["table"] if r["label"] == label), settings)
+
+
+def _agrees(path, row, settings):
+    from gesturebot.experiments.study import run_study
+
+    overrides = [f"recognizer.{k}={json.dumps(v) if isinstance(v, dict) else v}"
+                 for k, v in settings.items()]  # fmt: skip
     chosen = load_scenario(path, overrides=overrides)
     study = run_study(chosen, workers=2)
     commands = [c for c in study.commands if c.expected is not None]
@@ -204,7 +230,7 @@ def test_the_command_writes_the_table_and_the_figures(scenario, tmp_path, capsys
     out = tmp_path / "out"
     code = main(["sweep", scenario.path, "--features", "body,paper", "--rule", "paper",
                  "--cut", "detectors,scripted", "--learn-below", "none,0.7",
-                 "--workers", "1", "--users", "1", "--out", str(out)])  # fmt: skip
+                 "--workers", "1", "--users", "1", "--out", str(out), "--no-named"])  # fmt: skip
     assert code == 0
     printed = capsys.readouterr().out
     assert "best: R=10 " in printed

@@ -80,6 +80,12 @@ SCHEMA: dict[str, dict[str, tuple]] = {
             lambda v: v in FEATURE_SETS,
             "feature set: " + ", ".join(FEATURE_SETS),
         ),
+        "count_correction": (
+            (int, float),
+            0.0,
+            lambda v: 0 <= v <= 10,
+            "online learning's balance: a gesture's J x (1 + c ln examples); 0: the paper's",
+        ),
     },
     "users": {
         "preset": (str, "novice", None, "user preset: ideal, expert, novice, nervous"),

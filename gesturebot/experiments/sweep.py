@@ -40,7 +40,7 @@ import shutil
 import sys
 import tempfile
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -74,10 +74,17 @@ class Variant:
     seed: int
     learn_below: float | None = None  # online learning's guard; None: the paper's
     cut: str = "detectors"
+    #: further settings (a named configuration's: max_examples, count_correction, …)
+    extra: tuple[tuple[str, Any], ...] = ()
+    #: the configuration's name (``paper``, ``recommended``, ``jackknife``, or as given)
+    label: str = ""
 
     @property
     def config(self) -> str:
-        """The recogniser's part, as one label (``R=10 body margin:ratio=0.9``)."""
+        """The recogniser's part, as one label (``R=10 body margin:ratio=0.9``), or the
+        configuration's name."""
+        if self.label:
+            return self.label + (" scripted" if self.cut == "scripted" else "")
         params = ",".join(f"{k}={v:g}" for k, v in self.rule_params)
         band = "none" if self.band is None else self.band
         text = f"R={band} {self.features} {self.rule}{':' + params if params else ''}"
@@ -88,7 +95,28 @@ class Variant:
     def settings(self) -> dict[str, Any]:
         """The recogniser settings of this variant (on top of the scenario's)."""
         return {"band": self.band, "features": self.features, "rule": self.rule,
-                "rule_params": dict(self.rule_params), "learn_below": self.learn_below}  # fmt: skip
+                "rule_params": dict(self.rule_params), "learn_below": self.learn_below,
+                **dict(self.extra)}  # fmt: skip
+
+
+#: The named configurations every sweep shows beside its grid (unless told otherwise).
+NAMED = ("paper", "recommended", "jackknife")
+_GRID_KEYS = ("band", "features", "rule", "rule_params", "learn_below")
+
+
+def named_variant(label: str, settings: dict[str, Any], preset: str, seed: int,
+                  cut: str = "detectors") -> Variant:  # fmt: skip
+    """A configuration's complete settings (:func:`~gesturebot.recognition.configuration`)
+    as a sweep variant labelled ``label``: the grid's fields from them, every setting that
+    differs from the recogniser's defaults in ``extra``."""
+    from ..recognition import Recognizer
+
+    defaults = Recognizer().settings()
+    extra = tuple(sorted((k, v) for k, v in settings.items()
+                         if k not in _GRID_KEYS and v != defaults.get(k)))  # fmt: skip
+    return Variant(settings["band"], settings["features"], settings["rule"],
+                   tuple(sorted(dict(settings["rule_params"]).items())), preset, int(seed),
+                   settings["learn_below"], cut, extra, label)  # fmt: skip
 
 
 def parse_rule(text: str) -> tuple[str, dict[str, float]]:
@@ -171,7 +199,8 @@ def run_sweep(scenario, bands: Iterable[int | None], feature_sets: Iterable[str]
               workers: int | None = None, ray: str | None = None,
               cache: str | os.PathLike[str] | None = None, users: int | None = None,
               out=None, learn_below: Iterable[float | None] = (None,),
-              cuts: Iterable[str] = ("detectors",)) -> dict[str, Any]:  # fmt: skip
+              cuts: Iterable[str] = ("detectors",),
+              named: Iterable[tuple[str, dict[str, Any]]] = ()) -> dict[str, Any]:  # fmt: skip
     """Run the grid (see the module docstring) for a loaded scenario; returns the report:
     ``cells`` (one per variant, summed over a population's users, with every act's
     result per user) and ``table`` (rows summed over seeds, best first)."""
@@ -191,6 +220,7 @@ def run_sweep(scenario, bands: Iterable[int | None], feature_sets: Iterable[str]
                     preset, int(seed), None if lb is None else float(lb), cut)
             for preset in presets for seed in seeds for b in bands for fs in feature_sets
             for name, params in parsed for lb in learn_below for cut in cuts]  # fmt: skip
+    grid = _with_named(grid, list(named), presets, seeds, cuts)
     populations = sorted({(v.preset, v.seed) for v in grid})
     from ..sim.users import PRESETS
 
@@ -268,6 +298,34 @@ def _run_ray(address: str, scenarios, jobs, by_pop, say):
             ray.shutdown()
 
 
+def _with_named(grid: list[Variant], named, presets, seeds, cuts) -> list[Variant]:
+    """The grid with each named configuration added per population and cut; a grid cell
+    with exactly a named configuration's settings takes its name instead of a twin."""
+    if not named:
+        return grid
+    out = list(grid)
+    for label, settings in named:
+        for preset in presets:
+            for seed in seeds:
+                for cut in cuts:
+                    v = named_variant(label, settings, preset, seed, cut)
+                    twin = next((k for k, g in enumerate(out) if not g.label
+                                 and (g.preset, g.seed, g.cut) == (v.preset, v.seed, v.cut)
+                                 and _full(g) == _full(v)), None)  # fmt: skip
+                    if twin is None:
+                        out.append(v)
+                    else:
+                        out[twin] = v
+    return out
+
+
+def _full(v: Variant) -> dict[str, Any]:
+    """A variant's complete recogniser settings (over the recogniser's defaults)."""
+    from ..recognition import Recognizer
+
+    return Recognizer(**v.settings()).settings()
+
+
 def _table(results: list[dict]) -> list[dict]:
     """One row per recogniser set-up and preset, summed over seeds, best first (the
     detectors' rows, then the scripted diagnostic's)."""
@@ -278,38 +336,72 @@ def _table(results: list[dict]) -> list[dict]:
                                     "features": c["features"], "rule": c["rule"],
                                     "rule_params": dict(c["rule_params"]),
                                     "learn_below": c["learn_below"], "cut": c["cut"],
+                                    "label": c.get("label", ""),
+                                    "extra": dict(c.get("extra") or ()),
                                     "seeds": [], **dict.fromkeys(_COUNTS, 0)})  # fmt: skip
         row["seeds"].append(c["seed"])
         for k in _COUNTS:
             row[k] += c[k]
     for row in rows.values():
         row["fp_all"] = row["fp"] + row["negatives_fp"]  # the one false-positive column
+        # every act the robot got wrong: a command missed or answered with another
+        # behaviour, a behaviour run that nobody asked for (the ranking's first column)
+        row["wrong"] = row["commands"] - row["tp"] + row["negatives_fp"]
         row["tp_rate"] = row["tp"] / row["commands"] if row["commands"] else math.nan
         row["negatives_fp_rate"] = (row["negatives_fp"] / row["negatives"]
                                     if row["negatives"] else math.nan)  # fmt: skip
     # the robot's cut first; the scripted diagnostic's rows after them, ranked alike
-    return sorted(rows.values(), key=lambda r: (r["cut"] != "detectors", r["fp_all"],
-                                                -r["tp_rate"], r["fp"], r["config"]))  # fmt: skip
+    return sorted(rows.values(), key=lambda r: (r["cut"] != "detectors", r["wrong"], r["fp_all"],
+                                                -r["tp_rate"], r["config"]))  # fmt: skip
 
 
 def format_table(report: dict) -> str:
     """The table as Markdown."""
-    lines = ["| rank | R | features | rule | cut | preset | seeds | commands | true positives | "
-             "false positives, negatives included | of which commands | negatives accepted |",
-             "|" + " --- |" * 12]  # fmt: skip
+    lines = ["| rank | configuration | R | features | rule | cut | preset | seeds | commands | "
+             "true positives | acts wrong | false positives, negatives included | "
+             "of which commands | negatives accepted |",
+             "|" + " --- |" * 14]  # fmt: skip
     for k, row in enumerate(report["table"], start=1):
         params = ",".join(f"{a}={b:g}" for a, b in row["rule_params"].items())
         rule = row["rule"] + (f" ({params})" if params else "")
         if row["learn_below"] is not None:
             rule += f", learning J < {row['learn_below']:g}"
+        extra = row.get("extra") or {}
+        if extra:
+            rule += ", " + ", ".join(f"{a} {b}" for a, b in extra.items())
         neg = (f"{row['negatives_fp']}/{row['negatives']} ({100 * row['negatives_fp_rate']:.1f} %)"
                if row["negatives"] else "—")  # fmt: skip
-        lines.append(f"| {k} | {row['band']} | {row['features']} | {rule} | {row['cut']} | "
-                     f"{row['preset']} | "
+        lines.append(f"| {k} | {row.get('label') or '—'} | {row['band']} | {row['features']} | "
+                     f"{rule} | {row['cut']} | {row['preset']} | "
                      f"{','.join(map(str, row['seeds']))} | {row['commands']} | "
-                     f"{100 * row['tp_rate']:.1f} % | **{row['fp_all']}** | {row['fp']} | "
-                     f"{neg} |")  # fmt: skip
+                     f"{100 * row['tp_rate']:.1f} % | **{row['wrong']}** | {row['fp_all']} | "
+                     f"{row['fp']} | {neg} |")  # fmt: skip
     return "\n".join(lines)
+
+
+def verdicts(
+    report: dict, chosen: str = "recommended", against: Sequence[str] = ("paper", "jackknife")
+) -> list[str]:
+    """Per preset, whether ``chosen`` loses to each of ``against`` (docs/sweep.md): it does
+    not lose when it gets no more acts wrong, and — against the paper's method — runs no
+    more behaviours that nobody asked for. One line each."""
+    rows = {(r.get("label"), r["preset"]): r for r in report["table"] if r["cut"] == "detectors"}
+    out = []
+    for preset in sorted({p for _, p in rows}):
+        mine = rows.get((chosen, preset))
+        if mine is None:
+            continue
+        for other in against:
+            theirs = rows.get((other, preset))
+            if theirs is None:
+                continue
+            holds = mine["wrong"] <= theirs["wrong"] and (
+                other != "paper" or mine["fp_all"] <= theirs["fp_all"]
+            )
+            out.append(f"{chosen} vs {other} ({preset}): {mine['wrong']} vs {theirs['wrong']} "
+                       f"acts wrong, {mine['fp_all']} vs {theirs['fp_all']} behaviours nobody "
+                       f"asked for — {'does not lose' if holds else 'LOSES'}")  # fmt: skip
+    return out
 
 
 def _is_papers_method(row: dict) -> bool:
@@ -324,13 +416,14 @@ def _is_papers_method(row: dict) -> bool:
 
 def _summary(what: str, row: dict) -> str:
     return (f"{what}: {row['config']} ({row['preset']}): {100 * row['tp_rate']:.1f} % true "
-            f"positives over {row['commands']} commands, {row.get('fp_all', row['fp'])} false "
-            f"positives (negatives included; {row['fp']} of them commands)")  # fmt: skip
+            f"positives over {row['commands']} commands, {row['wrong']} acts wrong, "
+            f"{row.get('fp_all', row['fp'])} false positives (negatives included; "
+            f"{row['fp']} of them commands)")  # fmt: skip
 
 
 def main_sweep(args) -> int:
     """CLI glue: ``gesturebot sweep``."""
-    from ..recognition.configs import parse_setting
+    from ..recognition.configs import config_from_text, parse_setting
     from .scenario import load_scenario, parse_band
 
     scenario = load_scenario(args.scenario)
@@ -351,6 +444,10 @@ def main_sweep(args) -> int:
         cache=args.cache,
         users=args.users,
         out=sys.stdout,
+        named=[
+            config_from_text(t)
+            for t in ((() if args.no_named else NAMED) + tuple(args.config or []))
+        ],
     )
     text = format_table(report)
     print("\n" + text)
@@ -358,6 +455,7 @@ def main_sweep(args) -> int:
     paper = [r for r in report["table"] if _is_papers_method(r)]
     if paper:
         summary.append(_summary("the paper's method", paper[0]))
+    summary += verdicts(report)
     text += "\n\n" + "\n".join(summary)
     print("\n" + "\n".join(summary) + f"\n({report['seconds']:.0f} s)")
     folder = Path(args.out or f"runs/sweep-{scenario.name}")

@@ -39,6 +39,7 @@ __all__ = [
     "SettingsMismatchError",
     "check_library",
     "check_settings",
+    "config_from_text",
     "configuration",
     "parse_rule",
     "parse_setting",
@@ -49,7 +50,14 @@ __all__ = [
 #: Named configurations: keyword arguments of :class:`Recognizer` (what is not named takes
 #: the recogniser's default). ``paper``: the paper's method and the recogniser's defaults;
 #: ``recommended``: what ``gesturebot sweep`` chose beyond the paper (docs/sweep.md).
-CONFIGURATIONS: dict[str, dict[str, Any]] = {"paper": {}, "recommended": RECOMMENDED}
+#: ``jackknife``: the peer (Taranta et al., CHI 2017) as implemented here
+#: (:mod:`.jackknife`), as published: every joint, its own matcher and rejection, no
+#: online learning.
+CONFIGURATIONS: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "recommended": RECOMMENDED,
+    "jackknife": {"features": "jackknife", "rule": "jackknife", "max_examples": 1},
+}
 
 #: The settings a library stores, in the order of :meth:`Recognizer.settings`.
 SETTING_NAMES: tuple[str, ...] = tuple(Recognizer().settings())
@@ -134,6 +142,7 @@ _PARSERS: dict[str, Callable[[Any], Any]] = {
     "learn_below": lambda v: _real(v, none=True),
     "max_history": lambda v: _whole(v, none=True),
     "features": _word,
+    "count_correction": _real,
 }
 
 
@@ -194,14 +203,40 @@ def resolve_settings(config: str | None = None, given: Mapping[str, Any] | None 
     return built.settings() if config is not None else settings
 
 
+def config_from_text(text: str) -> tuple[str, dict[str, Any]]:
+    """A configuration written on a command line: ``NAME`` (one of :data:`CONFIGURATIONS`)
+    or ``LABEL:setting=value;setting=value`` — the settings on top of the named
+    configuration ``LABEL`` if it is one, else on the recogniser's defaults (e.g.
+    ``"bm:features=body_motion;count_correction=0.2"``, ``"paper:rule=margin:ratio=0.9"``).
+    Returns the label and the complete settings (as :meth:`Recognizer.settings`)."""
+    if not isinstance(text, str) or not text.strip():
+        raise ValueError(f"a configuration: NAME or LABEL:setting=value;…, got {text!r}")
+    label, _, sets = text.strip().partition(":")
+    given: dict[str, str] = {}
+    for item in (x for x in sets.split(";") if x.strip()):
+        name, eq, value = item.partition("=")
+        if not eq:
+            raise ValueError(f"{text!r}: {item!r} is not setting=value")
+        given[name.strip()] = value.strip()
+    base = label if label in CONFIGURATIONS else None
+    if base is None and not given:
+        raise ValueError(f"unknown configuration {label!r}; known: {', '.join(CONFIGURATIONS)}"
+                         " (or give settings: LABEL:setting=value;…)")  # fmt: skip
+    settings = resolve_settings(base, given)
+    return label if not given else text.strip(), Recognizer(**settings).settings()
+
+
 def setting_differences(stored: Mapping[str, Any],
                         asked: Mapping[str, Any]) -> dict[str, tuple[Any, Any]]:  # fmt: skip
     """Setting name -> (stored value, asked value) for every stored setting that the asked
     ones (all or some of them) change, as :meth:`Recognizer.open` compares them: the asked
     settings on top of the stored, normalised by the recogniser (a rule's parameters not
     given take its defaults)."""
-    wanted = Recognizer(**merge_settings(stored, asked)).settings()
-    return {k: (stored[k], wanted[k]) for k in stored if k in wanted and stored[k] != wanted[k]}
+    # a setting added after the library was made (count_correction, 2026-12-18) is at the
+    # value that library was used with: the recogniser's default
+    full = {**Recognizer().settings(), **stored}
+    wanted = Recognizer(**merge_settings(full, asked)).settings()
+    return {k: (full[k], wanted[k]) for k in full if k in wanted and full[k] != wanted[k]}
 
 
 def _show(value: Any) -> str:

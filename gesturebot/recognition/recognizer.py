@@ -86,11 +86,15 @@ DEFAULT_MAX_FRAMES = 100
 #: Set-aside examples kept per gesture as history (undo walks back through them); the
 #: oldest beyond this are deleted, so months of use keep memory and the file bounded.
 DEFAULT_MAX_HISTORY = 100
-#: The configuration ``gesturebot sweep`` chose beyond the paper (docs/sweep.md): body-frame
-#: hands and their motion, the rule calibrated on the library's own negatives.
-#: ``Recognizer(**RECOMMENDED)``; the paper's values stay the defaults.
-RECOMMENDED: dict = {"band": 10, "features": "body_velocity", "rule": "calibrated",
-                     "rule_params": {"factor": 1.0, "ratio": 0.9}}  # fmt: skip
+#: The configuration ``gesturebot sweep`` chose beyond the paper (docs/sweep.md, since
+#: 2026-12-18): the paper's method with online learning balanced by the count correction
+#: (a gesture's J × (1 + 0.2 · ln n), n its stored examples), which on every simulated
+#: population gets fewer acts wrong than the paper's method and than the peer (Jackknife),
+#: and runs fewer behaviours nobody asked for than the paper's. Until 2026-12-18 it was
+#: body_velocity features with the calibrated rule, which lost to the paper's method on
+#: the fitted novices and on real people. ``Recognizer(**RECOMMENDED)``; the paper's
+#: values stay the defaults.
+RECOMMENDED: dict = {"band": 10, "features": "paper", "rule": "paper", "count_correction": 0.2}
 #: Shortest sequence the recogniser takes; a single frame is a pose, not a gesture.
 DEFAULT_MIN_FRAMES = 2
 
@@ -175,6 +179,13 @@ class Recognizer:
         ``gesturebot.sensing.features.FEATURE_SETS``): kept with the library so that a
         controller recording other features is refused rather than compared with the wrong
         kind of template. Default ``"paper"``.
+    count_correction : float
+        Online learning's balance (default 0, the paper's): a gesture's cost is its best
+        example's J × (1 + count_correction · ln n), n the gesture's stored examples. The
+        least of n costs is lower by chance the more examples there are, so without it a
+        gesture that has learned often draws the inputs of gestures that have not (and the
+        negatives), and learning makes recognition worse (docs/recognition.md, "Learning
+        that helps"). With it, every gesture's cost is computed exactly.
 
     Sequences are float arrays of shape (N, D): N frames of D features. The first taught
     gesture fixes D. Thread safety: one recogniser is used from one thread at a time.
@@ -199,6 +210,7 @@ class Recognizer:
         learn_below: float | None = None,
         max_history: int | None = DEFAULT_MAX_HISTORY,
         features: str = "paper",
+        count_correction: float = 0.0,
     ) -> None:
         #: R as the kernels take it (-1: no band), converted once
         self._kernel_band = as_band(band)
@@ -222,6 +234,12 @@ class Recognizer:
                 raise ValueError(f"max_history must be ≥ 0, got {max_history}")
             self._max_history = int(max_history)
         self._rule = make_rule(rule, **dict(rule_params or {}))
+        self._count_correction = finite_float(count_correction, "count_correction", minimum=0.0)
+        if self._count_correction > 10.0:
+            raise ValueError(f"count_correction must be ≤ 10, got {self._count_correction:g}")
+        # a rule with its own matcher (Jackknife) keeps its templates here, in step with memory
+        self._rule_index = (self._rule.make_index()
+                            if getattr(self._rule, "needs_scores", False) else None)  # fmt: skip
         self._slope = finite_float(slope, "slope", minimum=0.0)
         self._offset = finite_float(offset, "offset", minimum=0.0, strict=True)
         # far beyond any sensible value, yet every threshold (and so J) stays a normal float
@@ -319,6 +337,7 @@ class Recognizer:
             "learn_below": self._learn_below,
             "max_history": self._max_history,
             "features": self._features,
+            "count_correction": self._count_correction,
         }
 
     # ------------------------------------------------------------------ read access
@@ -447,17 +466,25 @@ class Recognizer:
             costs: dict[str, float] = {}
             nearest: dict[str, tuple[int, Example, float]] = {}
             exact: frozenset[str] = frozenset()
+        elif self._rule_index is not None:
+            costs, nearest, exact, rule_thresholds = self._rule_search(seq)
         elif self._pruning or (
             self._pruning is None and len(self._thresholds) >= ENGINE_MIN_EXAMPLES
         ):
-            per_gesture = self._exact_costs or getattr(self._rule, "needs_all_costs", True)
+            per_gesture = (self._exact_costs or self._count_correction > 0
+                           or getattr(self._rule, "needs_all_costs", True))  # fmt: skip
             (costs, nearest, exact), self.last_search = self._index.search(
                 self._memory, self._thresholds, seq, band, per_gesture
             )
         else:
             costs, nearest, exact = search_plain(self._memory, self._thresholds, seq, band)
             self.last_search = None
-        if getattr(self._rule, "needs_calibration", False):
+        if self._count_correction > 0 and costs:
+            costs = self._corrected(costs)
+        if self._rule_index is not None:
+            scores = MappingProxyType({g: nearest[g][2] for g in costs})
+            decision = self._rule.decide(MappingProxyType(costs), scores)
+        elif getattr(self._rule, "needs_calibration", False):
             calibration = MappingProxyType(self.calibration())
             decision = self._rule.decide(MappingProxyType(costs), calibration)
         else:
@@ -485,10 +512,28 @@ class Recognizer:
             candidate=decision.candidate,
             nearest=ExampleRef(decision.candidate, example.id, index),
             distance=distance,
-            threshold=self._thresholds[example.id],
+            threshold=(
+                self._thresholds[example.id]
+                if self._rule_index is None
+                else rule_thresholds[decision.candidate]
+            ),
             reason=decision.reason,
             exact=exact,
         )
+
+    def _corrected(self, costs: Mapping[str, float]) -> dict[str, float]:
+        """Costs × (1 + count_correction · ln n), n each gesture's stored examples."""
+        c = self._count_correction
+        return {g: v * (1.0 + c * math.log(len(self._memory[g]))) for g, v in costs.items()}
+
+    def _rule_search(self, seq: np.ndarray):
+        """Costs, nearest templates, exact set and thresholds from the rule's own matcher
+        (``needs_scores``): J = score / the best-scoring template's threshold."""
+        self._rule_index.sync(self._memory, self._version)
+        best = self._rule_index.search(seq)
+        costs = {g: best[g][0] / best[g][3] if best[g][3] > 0 else math.inf for g in self._memory}
+        nearest = {g: (best[g][1], best[g][2], best[g][0]) for g in self._memory}
+        return costs, nearest, frozenset(costs), {g: best[g][3] for g in self._memory}
 
     def calibration(self) -> dict[str, float]:
         """Per known gesture, the lowest J that any negative of the library reaches against

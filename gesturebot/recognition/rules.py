@@ -27,7 +27,10 @@ Rules shipped:
   gesture's J: an input about as close to two gestures is rejected, not guessed;
 * ``calibrated`` — the margin test, and the best J below ``factor`` × the lowest J any
   negative reaches against that gesture: a gesture with a close neighbour in the library
-  accepts only inputs closer than the neighbour's own examples come.
+  accepts only inputs closer than the neighbour's own examples come;
+* ``jackknife`` — the peer's method (:mod:`.jackknife`): a rule that sets ``needs_scores``
+  brings its own matcher (``make_index()``), which the recogniser uses instead of the
+  paper's DTW and thresholds; it is called as ``decide(costs, scores)``.
 """
 
 from __future__ import annotations
@@ -209,10 +212,23 @@ class CalibratedRule:
         return {"bound": self.bound, "factor": self.factor, "ratio": self.ratio}
 
 
+def _jackknife(**params: Any) -> AcceptanceRule:
+    """The peer's rule (:mod:`.jackknife`); integral parameters written as numbers on a
+    command line (``jackknife:points=16``) arrive as floats and are taken as integers."""
+    from .jackknife import JackknifeRule
+
+    for key in ("points", "band", "seed"):
+        value = params.get(key)
+        if isinstance(value, float) and value.is_integer():
+            params[key] = int(value)
+    return JackknifeRule(**params)
+
+
 _REGISTRY: dict[str, Callable[..., AcceptanceRule]] = {
     "paper": PaperRule,
     "margin": MarginRule,
     "calibrated": CalibratedRule,
+    "jackknife": _jackknife,
 }
 
 

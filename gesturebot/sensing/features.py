@@ -16,7 +16,14 @@ Named feature sets (:data:`FEATURE_SETS`, :func:`features`), each joints minus t
   whole body;
 * ``body_velocity`` — ``body`` and the hands' displacement over the last 0.3 s (central
   differences of the 10 Hz samples × 3; metres, like the positions) (12-D): the motion
-  itself, which an offset of the whole gesture does not change.
+  itself, which an offset of the whole gesture does not change;
+* ``body_motion`` — both hands in the body frame and the displacement over the last 0.3 s
+  of every joint but the torso (6 + 42 = 48-D): where the hands are, and whatever moves —
+  an arm gesture and a kick differ in the legs' motion, while the legs' *positions*
+  (stance) vary from take to take and are left out;
+* ``jackknife`` — every joint but the torso, body frame (42-D): the space of all joints'
+  coordinates in which the peer Jackknife takes its direction vectors
+  (:mod:`gesturebot.recognition.jackknife`; its rule resamples the take along its path).
 
 The body frame of each sample: y along right shoulder → left shoulder, made horizontal
 against the spine (torso → neck) by Gram–Schmidt; z the spine made orthogonal to y; x = y ×
@@ -86,6 +93,12 @@ FEATURE_SETS: dict[str, tuple[tuple[str, ...], bool]] = {
     "whole_body": (("left_hand", "right_hand", "left_elbow", "right_elbow", "left_knee",
                     "right_knee", "left_foot", "right_foot"), True),
     "body_velocity": (("left_hand", "right_hand"), True),
+    "jackknife": (("head", "neck", "left_shoulder", "left_elbow", "left_hand",
+                   "right_shoulder", "right_elbow", "right_hand", "left_hip", "left_knee",
+                   "left_foot", "right_hip", "right_knee", "right_foot"), True),
+    "body_motion": (("head", "neck", "left_shoulder", "left_elbow", "left_hand",
+                     "right_shoulder", "right_elbow", "right_hand", "left_hip", "left_knee",
+                     "left_foot", "right_hip", "right_knee", "right_foot"), True),
 }  # fmt: skip
 
 
@@ -99,7 +112,10 @@ def feature_set(name: str) -> str:
 
 
 #: Feature sets that append the displacement over this many samples (central differences).
-_VELOCITY = {"body_velocity": 3.0}
+_VELOCITY = {"body_velocity": 3.0, "body_motion": 3.0}
+#: Feature sets that keep the positions of only these of their joints (the velocity part
+#: has every joint of the set).
+_POSITIONS = {"body_motion": ("left_hand", "right_hand")}
 #: The feature set of the paper's mode.
 DEFAULT_FEATURES = "paper"
 #: Span of the centred average of the joints that give the body frame, s.
@@ -215,7 +231,11 @@ def features(
     rel = sampled[:, idx] - sampled[:, _T : _T + 1]  # (N, J, 3), sensor frame
     out = np.einsum("nab,njb->nja", rot, rel).reshape(len(t), -1)
     if name in _VELOCITY:
-        out = np.concatenate([out, _VELOCITY[name] * np.gradient(out, axis=0)], axis=1)
+        velocity = _VELOCITY[name] * np.gradient(out, axis=0)
+        if name in _POSITIONS:
+            keep = [3 * joints.index(j) + k for j in _POSITIONS[name] for k in range(3)]
+            out = out[:, keep]
+        out = np.concatenate([out, velocity], axis=1)
     return out
 
 

@@ -1,0 +1,482 @@
+"""``gesturebot evaluate``: recognisers judged on recorded takes of people.
+
+Given takes labelled with the person and the gesture (a folder,
+:func:`gesturebot.sensing.takefolder.load_takes`; or the simulated people of a scenario,
+:func:`simulated_takes`), each configuration of the recogniser is run through three
+protocols, per person, each person with a fresh recogniser:
+
+* **one-shot** — teach the first take of each gesture; classify its second take (one
+  command per gesture and person) and every negative, learning nothing;
+* **stream** — teach the first take of each gesture; then present all the person's other
+  takes, of every gesture and the negatives, in a random order (seeded by ``seed`` and the
+  person) through ``recognize(learn=True)``; and the same order with ``learn=False``, the
+  control (``stream, no learning``);
+* **paper** — the paper's §V: teach the first take of each gesture, then up to four more of
+  each, round by round (every gesture's next take in teaching order), learning online; no
+  negatives.
+
+A command is a **true positive** when its own gesture is accepted, a **false positive**
+when another gesture is, a **false negative** when nothing is; a negative is **accepted**
+when any gesture is. A take the features cannot be computed from (the tracker lost the
+person, fewer than two samples, too long) counts as a false negative (a command) or a
+rejection (a negative) and is counted in ``unusable``.
+
+Outputs (``--out``, default ``runs/evaluate``): ``report.md`` (the tables), ``report.json``
+(every trial: person, truth, answer, J of the true gesture, examples stored, the k-th
+showing), and figures when matplotlib is installed: ``fig4.png`` (J of the true gesture
+against its number of stored examples, the paper's Fig. 4), ``kth.png`` (true positives of
+the k-th showing) and ``learning.png`` (true positives along the stream, with and without
+learning), one line per configuration.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+import zlib
+from collections import defaultdict
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..recognition import Recognizer, configuration
+from ..sensing.features import features as compute_features
+from ..sensing.takefolder import LabelledTake, load_takes
+
+__all__ = ["PROTOCOLS", "Config", "default_configs", "evaluate_takes", "main_evaluate",
+           "report_markdown", "simulated_takes", "summarise"]  # fmt: skip
+
+PROTOCOLS = ("one-shot", "stream", "paper")
+#: Commands per gesture the paper's protocol presents after the demonstration (§V).
+PAPER_COMMANDS = 4
+
+
+@dataclass(frozen=True)
+class Config:
+    """A named recogniser configuration: ``Recognizer(**settings)``."""
+
+    name: str
+    settings: Mapping[str, Any]
+
+    @property
+    def features(self) -> str:
+        return str(self.settings.get("features", "paper"))
+
+    def recognizer(self) -> Recognizer:
+        kw = dict(self.settings)
+        kw["exact_costs"] = True  # J of the true gesture, for Fig. 4
+        kw["clock"] = _Clock()
+        return Recognizer(**kw)
+
+
+class _Clock:
+    """A counter for the recogniser's time stamps: runs replay exactly."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        self.t += 1.0
+        return self.t
+
+
+def default_configs() -> list[Config]:
+    """The paper's method, the project's recommended configuration and the peer
+    (Jackknife as implemented here), always shown side by side."""
+    return [Config(n, configuration(n)) for n in ("paper", "recommended", "jackknife")]
+
+
+def _features(take: LabelledTake, name: str, cache: dict) -> np.ndarray | None:
+    key = (id(take), name)
+    if key not in cache:
+        try:
+            cache[key] = compute_features(list(take.frames), name)
+        except ValueError:
+            cache[key] = None
+    return cache[key]
+
+
+def _person_rng(seed: int, person: str) -> np.random.Generator:
+    return np.random.default_rng(zlib.crc32(f"{seed}:{person}".encode()))
+
+
+def _by_person(takes: Sequence[LabelledTake]) -> dict[str, dict[str, list[LabelledTake]]]:
+    out: dict[str, dict[str, list[LabelledTake]]] = {}
+    for t in takes:
+        out.setdefault(t.person, {}).setdefault(t.label, []).append(t)
+    return out
+
+
+def _trial(rec: Recognizer, take: LabelledTake, seq: np.ndarray | None, learn: bool,
+           kth: int, position: int) -> dict[str, Any]:  # fmt: skip
+    truth = None if take.negative else take.label
+    stored = len(rec.examples(truth)) if truth in rec else 0
+    row = {"person": take.person, "truth": take.label, "negative": take.negative,
+           "source": take.source, "kth": kth, "position": position, "stored": stored}  # fmt: skip
+    if seq is None:
+        return {**row, "answer": None, "cost": None, "true_cost": None, "learned": False,
+                "unusable": True}  # fmt: skip
+    try:
+        r = rec.recognize(seq, learn=learn)
+    except ValueError:  # too long or too short for the recogniser
+        return {**row, "answer": None, "cost": None, "true_cost": None, "learned": False,
+                "unusable": True}  # fmt: skip
+    tc = r.costs.get(truth) if truth is not None else None
+    return {**row, "answer": r.label, "cost": _num(r.cost), "true_cost": _num(tc),
+            "learned": r.learned is not None, "unusable": False}  # fmt: skip
+
+
+def _num(v) -> float | None:
+    return None if v is None or not math.isfinite(float(v)) else float(v)
+
+
+def _teach(rec: Recognizer, gestures: Mapping[str, list[LabelledTake]], name: str, cache):
+    taught = []
+    for label, ts in gestures.items():
+        if is_neg(label):
+            continue
+        seq = _features(ts[0], name, cache)
+        if seq is None:
+            continue
+        try:
+            rec.teach(label, seq)
+        except ValueError:
+            continue
+        taught.append(label)
+    return taught
+
+
+def is_neg(label: str) -> bool:
+    return label == "negative" or label.startswith("negative_")
+
+
+def run_protocol(protocol: str, config: Config, takes: Sequence[LabelledTake], seed: int = 0,
+                 learn: bool = True, cache: dict | None = None
+                 ) -> list[dict[str, Any]]:  # fmt: skip
+    """Every trial of ``protocol`` for ``config`` over ``takes`` (module docstring)."""
+    cache = {} if cache is None else cache
+    trials = []
+    for person, gestures in _by_person(takes).items():
+        rec = config.recognizer()
+        taught = _teach(rec, gestures, config.features, cache)
+        negatives = [t for label, ts in gestures.items() if is_neg(label) for t in ts]
+        if protocol == "one-shot":
+            order = [ts[1] for label, ts in gestures.items() if label in taught and len(ts) > 1]
+            order += negatives
+            learn_now = False
+        elif protocol == "stream":
+            order = [t for label, ts in gestures.items() if label in taught for t in ts[1:]]
+            order += negatives
+            perm = _person_rng(seed, person).permutation(len(order))
+            order = [order[i] for i in perm]
+            learn_now = learn
+        elif protocol == "paper":
+            order = [gestures[label][k] for k in range(1, PAPER_COMMANDS + 1)
+                     for label in taught if len(gestures[label]) > k]  # fmt: skip
+            learn_now = True
+        else:
+            raise ValueError(f"unknown protocol {protocol!r}; known: {', '.join(PROTOCOLS)}")
+        shown: dict[str, int] = defaultdict(int)
+        for position, take in enumerate(order):
+            shown[take.label] += 1
+            seq = _features(take, config.features, cache)
+            trials.append(_trial(rec, take, seq, learn_now, shown[take.label], position))
+        for t in trials[len(trials) - len(order) :]:
+            t["length"] = len(order)
+    return trials
+
+
+def summarise(trials: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Counts and rates of a list of trials: commands, TP, FP, FN, negatives accepted,
+    false positives in the first and second half of each person's sequence, the
+    confusion matrix, TP by k-th showing, mean J of the true gesture by examples stored."""
+    cmds = [t for t in trials if not t["negative"]]
+    negs = [t for t in trials if t["negative"]]
+    tp = sum(t["answer"] == t["truth"] for t in cmds)
+    fp = sum(t["answer"] is not None and t["answer"] != t["truth"] for t in cmds)
+    na = sum(t["answer"] is not None for t in negs)
+    half = [0, 0]
+    for t in trials:
+        wrong = t["answer"] is not None and t["answer"] != t["truth"]
+        if wrong:
+            half[int(t["position"] >= t.get("length", 0) / 2)] += 1
+    confusion: dict[str, dict[str, int]] = {}
+    for t in trials:
+        row = confusion.setdefault("negative" if t["negative"] else t["truth"], {})
+        key = t["answer"] if t["answer"] is not None else "(none)"
+        row[key] = row.get(key, 0) + 1
+    kth: dict[int, list[int]] = defaultdict(lambda: [0, 0])
+    for t in cmds:
+        kth[t["kth"]][0] += t["answer"] == t["truth"]
+        kth[t["kth"]][1] += 1
+    fig4: dict[int, list[float]] = defaultdict(list)
+    for t in cmds:
+        if t["true_cost"] is not None:
+            fig4[t["stored"]].append(t["true_cost"])
+    n = max(len(cmds), 1)
+    return {
+        "commands": len(cmds), "tp": tp, "fp": fp, "fn": len(cmds) - tp - fp,
+        "tp_rate": tp / n, "fp_rate": fp / n, "fn_rate": (len(cmds) - tp - fp) / n,
+        "negatives": len(negs), "negatives_accepted": na,
+        "negatives_rate": na / max(len(negs), 1),
+        "false_positives_first_half": half[0], "false_positives_second_half": half[1],
+        "unusable": sum(t["unusable"] for t in trials),
+        "confusion": confusion,
+        "kth": {k: {"tp": v[0], "of": v[1]} for k, v in sorted(kth.items())},
+        "fig4": {k: {"mean_j": float(np.mean(v)), "n": len(v)} for k, v in sorted(fig4.items())},
+        "persons": len({t["person"] for t in trials}),
+    }  # fmt: skip
+
+
+def evaluate_takes(takes: Sequence[LabelledTake], configs: Sequence[Config],
+                   protocols: Sequence[str] = PROTOCOLS, seed: int = 0,
+                   progress: Callable[[str], None] | None = None) -> dict[str, Any]:  # fmt: skip
+    """Run every protocol for every configuration; the report as a dict (report.json)."""
+    for p in protocols:
+        if p not in PROTOCOLS:
+            raise ValueError(f"unknown protocol {p!r}; known: {', '.join(PROTOCOLS)}")
+    cache: dict = {}
+    results = []
+    runs = [(c, p, learn) for c in configs for p in protocols
+            for learn in ((True, False) if p == "stream" else (True,))]  # fmt: skip
+    for k, (c, p, learn) in enumerate(runs, start=1):
+        t0 = time.perf_counter()
+        trials = run_protocol(p, c, takes, seed, learn, cache)
+        name = p if learn or p != "stream" else "stream, no learning"
+        results.append({"config": c.name, "settings": dict(c.settings), "protocol": name,
+                        "summary": summarise(trials), "trials": trials,
+                        "wall_s": time.perf_counter() - t0})  # fmt: skip
+        if progress:
+            s = results[-1]["summary"]
+            progress(
+                f"[{k}/{len(runs)}] {c.name:<12} {name:<20} TP {100 * s['tp_rate']:5.1f} % "
+                f"FP {s['fp']} negatives {s['negatives_accepted']}/{s['negatives']}"
+            )
+    labels = sorted({t.label for t in takes})
+    return {"persons": len({t.person for t in takes}), "takes": len(takes), "labels": labels,
+            "seed": seed, "results": results}  # fmt: skip
+
+
+def _pct(v: float) -> str:
+    return f"{100 * v:.1f} %"
+
+
+def report_markdown(rep: Mapping[str, Any], title: str = "Evaluation on recorded takes") -> str:
+    """The tables of a report (see the module docstring)."""
+    out = [f"# {title}", "",
+           f"{rep['takes']} takes of {rep['persons']} people, {len(rep['labels'])} labels "
+           f"(negatives: labels `negative…`); stream order seed {rep['seed']}.", "",
+           "| configuration | protocol | commands | true positives | false positives | "
+           "false negatives | negatives accepted | FP first half → second | unusable |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+    for r in rep["results"]:
+        s = r["summary"]
+        out.append(f"| {r['config']} | {r['protocol']} | {s['commands']} | {_pct(s['tp_rate'])} "
+                   f"({s['tp']}) | {_pct(s['fp_rate'])} ({s['fp']}) | {_pct(s['fn_rate'])} | "
+                   f"{s['negatives_accepted']}/{s['negatives']} ({_pct(s['negatives_rate'])}) | "
+                   f"{s['false_positives_first_half']} → {s['false_positives_second_half']} | "
+                   f"{s['unusable']} |")  # fmt: skip
+    out += ["", "## True positives of the k-th showing (stream, with learning)", ""]
+    stream = [r for r in rep["results"] if r["protocol"] == "stream"]
+    ks = sorted({int(k) for r in stream for k in r["summary"]["kth"]})
+    if stream and ks:
+        out.append("| configuration | " + " | ".join(f"k = {k}" for k in ks) + " |")
+        out.append("| --- |" + " --- |" * len(ks))
+        for r in stream:
+            kth = {int(k): v for k, v in r["summary"]["kth"].items()}
+            cells = [(_pct(kth[k]["tp"] / kth[k]["of"]) if k in kth and kth[k]["of"] else "–")
+                     for k in ks]  # fmt: skip
+            out.append(f"| {r['config']} | " + " | ".join(cells) + " |")
+    out += ["", "## Fig. 4: mean J of the true gesture by examples stored (paper protocol)", ""]
+    paper = [r for r in rep["results"] if r["protocol"] == "paper"]
+    ns = sorted({int(k) for r in paper for k in r["summary"]["fig4"]})
+    if paper and ns:
+        out.append("| configuration | " + " | ".join(f"{n} stored" for n in ns) + " |")
+        out.append("| --- |" + " --- |" * len(ns))
+        for r in paper:
+            f4 = {int(k): v for k, v in r["summary"]["fig4"].items()}
+            out.append(
+                f"| {r['config']} | "
+                + " | ".join(f"{f4[n]['mean_j']:.3f}" if n in f4 else "–" for n in ns)
+                + " |"
+            )
+    for r in stream:
+        conf = r["summary"]["confusion"]
+        cols = [*sorted({c for row in conf.values() for c in row} - {"(none)"}), "(none)"]
+        out += [
+            "",
+            f"## Confusion matrix: {r['config']}, stream (rows: truth)",
+            "",
+            "| truth | " + " | ".join(cols) + " |",
+            "| --- |" + " --- |" * len(cols),
+        ]
+        for truth in sorted(conf):
+            out.append(f"| {truth} | " + " | ".join(str(conf[truth].get(c, "")) for c in cols)
+                       + " |")  # fmt: skip
+    return "\n".join(out) + "\n"
+
+
+def write_figures(rep: Mapping[str, Any], out: Path) -> list[str]:
+    """fig4.png, kth.png, learning.png (matplotlib, if installed); the names written."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return []
+    written = []
+    paper = [r for r in rep["results"] if r["protocol"] == "paper"]
+    if paper:
+        fig, ax = plt.subplots(figsize=(5, 3.5))
+        for r in paper:
+            f4 = sorted((int(k), v["mean_j"]) for k, v in r["summary"]["fig4"].items())
+            ax.plot([k for k, _ in f4], [v for _, v in f4], marker="o", label=r["config"])
+        ax.set_xlabel("examples of the gesture stored")
+        ax.set_ylabel("mean J of the true gesture")
+        ax.set_title("Fig. 4 on these takes (paper protocol)")
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(out / "fig4.png", dpi=110)
+        plt.close(fig)
+        written.append("fig4.png")
+    stream = [r for r in rep["results"] if r["protocol"].startswith("stream")]
+    if stream:
+        fig, ax = plt.subplots(figsize=(5, 3.5))
+        for r in stream:
+            if r["protocol"] != "stream":
+                continue
+            kth = sorted((int(k), v["tp"] / max(v["of"], 1))
+                         for k, v in r["summary"]["kth"].items())  # fmt: skip
+            ax.plot([k for k, _ in kth], [100 * v for _, v in kth], marker="o", label=r["config"])
+        ax.set_xlabel("k-th showing of the gesture (stream)")
+        ax.set_ylabel("true positives, %")
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(out / "kth.png", dpi=110)
+        plt.close(fig)
+        fig, ax = plt.subplots(figsize=(5.5, 3.5))
+        for r in stream:
+            curve = _learning_curve(r["trials"])
+            if curve:
+                style = "-" if r["protocol"] == "stream" else "--"
+                ax.plot(
+                    *zip(*curve, strict=True),
+                    style,
+                    label=f"{r['config']} ({'learning' if style == '-' else 'no learning'})",
+                )
+        ax.set_xlabel("position in the stream (fraction of each person's takes)")
+        ax.set_ylabel("true positives, %")
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(out / "learning.png", dpi=110)
+        plt.close(fig)
+        written += ["kth.png", "learning.png"]
+    return written
+
+
+def _learning_curve(trials, bins: int = 5) -> list[tuple[float, float]]:
+    cmds = [t for t in trials if not t["negative"] and t.get("length")]
+    out = []
+    for b in range(bins):
+        inside = [t for t in cmds if b <= bins * t["position"] / t["length"] < b + 1]
+        if inside:
+            tp = sum(t["answer"] == t["truth"] for t in inside) / len(inside)
+            out.append(((b + 0.5) / bins, 100 * tp))
+    return out
+
+
+def simulated_takes(scenario, presets: Sequence[str], seeds: Sequence[int],
+                    cache: str | None = None, workers: int = 1,
+                    progress: Callable[[int, int], None] | None = None
+                    ) -> list[LabelledTake]:  # fmt: skip
+    """The takes of a scenario's simulated people, recorded through the simulated study
+    (:func:`~gesturebot.experiments.takesets.record_session`, kept in ``cache``): each act
+    cut at the segment the person performed; demonstrations and commands labelled with
+    their gesture, everyday motions ``negative_<motion>``; bystanders' acts left out. A
+    person is ``<preset>-s<seed>-u<user>``."""
+    from .pool import pool_map
+    from .takesets import population_scenario, record_session
+
+    jobs = [(population_scenario(scenario, p, s), p, s, u) for p in presets for s in seeds
+            for u in range(int(scenario["users"]["count"]))]  # fmt: skip
+    sessions = pool_map([(record_session, (sc, u, cache)) for sc, _, _, u in jobs], workers,
+                        progress)  # fmt: skip
+    takes = []
+    for (_, p, s, u), sess in zip(jobs, sessions, strict=True):
+        takes += session_takes(sess, f"{p}-s{s}-u{u}")
+    return takes
+
+
+def session_takes(sess, person: str) -> list[LabelledTake]:
+    """A recorded session's acts as labelled takes (see :func:`simulated_takes`)."""
+    mine = [f for f, m in zip(sess.frames, sess.mine.tolist(), strict=True) if m]
+    out = []
+    for act in sess.acts:
+        if act.bystander:
+            continue
+        a, b = act.segment
+        frames = tuple(f for f in mine if a <= f.stamp <= b)
+        label = act.gesture if act.expected else f"negative_{act.gesture}"
+        out.append(LabelledTake(person, label, frames, f"{person}@{a:.2f}–{b:.2f}"))
+    return out
+
+
+def main_evaluate(args) -> int:
+    """``gesturebot evaluate``: see the module docstring and ``--help``."""
+    from ..recognition.configs import config_from_text
+
+    say = print
+    t0 = time.perf_counter()
+    if args.scenario:
+        from .scenario import load_scenario
+
+        scenario = load_scenario(args.scenario)
+        presets = args.preset.split(",") if args.preset else [scenario["users"]["preset"]]
+        seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else [scenario.seed]
+        say(
+            f"recording the simulated people of {scenario.name} ({', '.join(presets)}; seeds "
+            f"{', '.join(map(str, seeds))}) through the simulated study"
+        )
+        takes = simulated_takes(scenario, presets, seeds, args.cache, args.workers,
+                                lambda d, n: say(f"  [{d}/{n}]"))  # fmt: skip
+        problems: list[str] = []
+        source = f"{args.scenario} ({', '.join(presets)}; seeds {', '.join(map(str, seeds))})"
+    else:
+        takes, problems = load_takes(args.folder)
+        source = str(args.folder)
+    for p in problems:
+        say(f"skipped: {p}")
+    if problems and args.strict:
+        say(f"{len(problems)} damaged or unlabelled file(s); nothing evaluated (--strict)")
+        return 2
+    if not takes:
+        say(f"no takes found in {source}")
+        return 2
+    configs = default_configs()
+    for text in args.config or []:
+        label, settings = config_from_text(text)
+        configs.append(Config(label, settings))
+    protocols = args.protocol.split(",") if args.protocol else list(PROTOCOLS)
+    say(
+        f"{len(takes)} takes of {len({t.person for t in takes})} people from {source}; "
+        f"{len(configs)} configurations × {len(protocols)} protocols"
+    )
+    rep = evaluate_takes(takes, configs, protocols, args.seed, say)
+    rep["source"] = source
+    rep["problems"] = problems
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "report.md").write_text(report_markdown(rep), encoding="utf-8")
+    (out / "report.json").write_text(json.dumps(rep, indent=1), encoding="utf-8")
+    figs = write_figures(rep, out)
+    say(
+        f"wrote {out / 'report.md'}, report.json"
+        + (", " + ", ".join(figs) if figs else " (no figures: pip install matplotlib)")
+        + f" in {time.perf_counter() - t0:.0f} s"
+    )
+    return 0

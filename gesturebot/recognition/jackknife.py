@@ -1,0 +1,409 @@
+"""Jackknife (Taranta, Samiei, Maghoumi, Khaloo, Pittman, LaViola, CHI 2017), implemented
+here from its paper — the peer the project is judged against on real people.
+
+The method, as the paper describes it:
+
+1. **Resampling.** A take (any D-dimensional trajectory: here the feature set's frames, e.g.
+   ``jackknife`` — every joint minus the torso in the body frame, 42-D) is resampled to
+   :data:`POINTS` points equally spaced *along its path* in D-space, as the $1 recogniser
+   does: the speed of the performance is gone, only the path's shape stays.
+2. **Direction vectors.** From one resampled point to the next, the unit vector
+   (``POINTS − 1`` vectors of D components; a step of zero length gives the zero vector).
+3. **DTW with an inner-product local cost**: ``1 − <q_i, t_j>`` between an input's and a
+   template's direction vectors, steps (1,0), (0,1), (1,1), a Sakoe-Chiba band of
+   :data:`BAND` (10 % of the points, rounded up).
+4. **Correction factors** (after the complexity-invariant distance): the input's and the
+   template's per-component absolute path length (Σ |Δ| over the resampled points, one
+   number per component) and bounding-box extent (max − min per component), each
+   normalised to a unit vector; the score is the DTW cost × 1 / <abs_q, abs_t> ×
+   1 / <bb_q, bb_t> (the inner products are clipped at :data:`MIN_INNER` so the factors
+   stay finite: a take that moves along nothing a template moves along gets a large score,
+   not an infinite one). Lower is better.
+5. **1-NN**: the input is the gesture of the template with the lowest score.
+6. **Rejection** with a per-template threshold set from synthetic data: *negatives*
+   spliced from the library's demonstrations (a random piece of one gesture's
+   demonstration followed by a random piece of another's, the second moved to continue
+   where the first ends) and *positives* made from the template itself by stochastic
+   resampling along its path (gesture path stochastic resampling, GPSR, by the same
+   authors: points at random spacing, the unit vectors between them laid end to end, a
+   few points dropped). The threshold is the score that
+   maximises F_β (β = 1) between the template's positive and negative scores. An input is
+   accepted iff its best score is below that template's threshold.
+
+In the project's terms the threshold plays the role of eq. 3: ``J = score / threshold``,
+so "accepted iff J < 1" holds as for every other rule. Use it as
+``Recognizer(features="jackknife", rule="jackknife", max_examples=1)`` (the named
+configuration ``jackknife``: the peer as published does not learn online); with
+``max_examples`` above 1 every learned example becomes a template with its own
+threshold. The synthetic data are drawn from a generator seeded by the rule's ``seed``
+and the library's content, so a run replays exactly.
+
+Choices the paper leaves open, made here (docs/recognition.md): the joints are taken
+relative to the torso in the body frame (a robot that turns does not see the gesture
+change); no z-score normalisation (a still joint's noise would become as large as a
+moving one's); :data:`NEGATIVES` splices are shared by every template and drawn from the
+demonstrations only (so learning one example costs one template's scores, not the whole
+library's); :data:`POSITIVES` per template.
+
+numpy only (the batch DTW over fixed-length sequences is a few hundred vector steps).
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ._validate import finite_float, positive_int
+from .rules import Decision
+
+__all__ = [
+    "BAND",
+    "NEGATIVES",
+    "POINTS",
+    "POSITIVES",
+    "JackknifeIndex",
+    "JackknifeRule",
+    "Prepared",
+    "batch_dtw",
+    "best_threshold",
+    "correction_vectors",
+    "direction_vectors",
+    "prepare",
+    "resample_path",
+    "scores",
+]
+
+#: Points a take is resampled to along its path (the paper's default for most devices).
+POINTS = 16
+#: Sakoe-Chiba half-width over the direction vectors: 10 % of the points, rounded up.
+BAND = 2
+#: Synthetic negatives spliced from the demonstrations (shared by all templates).
+NEGATIVES = 200
+#: Synthetic positives per template (stochastic resamplings of it).
+POSITIVES = 24
+#: Lowest inner product of the correction vectors (caps each factor at 1 / MIN_INNER).
+MIN_INNER = 0.01
+#: F_β's β for the threshold (1: precision and recall weigh the same).
+BETA = 1.0
+#: GPSR: the variance of its random spacing and the points it drops (:func:`gpsr`).
+GPSR_VARIANCE = 0.25
+GPSR_DROP = 2
+
+
+def resample_path(x: np.ndarray, n: int = POINTS) -> np.ndarray:
+    """``n`` points (n, D) equally spaced along the polyline ``x`` (N, D), first and last
+    included. A take that does not move (path length 0) gives its first point n times."""
+    x = np.asarray(x, dtype=np.float64)
+    return _along(x, np.linspace(0.0, 1.0, n))
+
+
+def _along(x: np.ndarray, fractions: np.ndarray) -> np.ndarray:
+    """Points of polyline ``x`` (N, D) at the given fractions of its length (K,)."""
+    seg = np.linalg.norm(np.diff(x, axis=0), axis=1)
+    total = float(seg.sum())
+    if len(x) < 2 or total <= 1e-12:
+        return np.repeat(x[:1], len(fractions), axis=0)
+    s = np.concatenate([[0.0], np.cumsum(seg)]) / total
+    out = np.empty((len(fractions), x.shape[1]))
+    for d in range(x.shape[1]):
+        out[:, d] = np.interp(fractions, s, x[:, d])
+    return out
+
+
+def direction_vectors(points: np.ndarray) -> np.ndarray:
+    """Unit vectors (n − 1, D) from each point (n, D) to the next; zero for a zero step."""
+    d = np.diff(points, axis=0)
+    norm = np.linalg.norm(d, axis=1, keepdims=True)
+    return np.divide(d, norm, out=np.zeros_like(d), where=norm > 1e-12)
+
+
+def correction_vectors(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The unit-normalised per-component absolute path length and bounding-box extent
+    (each (D,)) of resampled points (n, D); zero vectors for a take that does not move."""
+    out = []
+    for v in (np.abs(np.diff(points, axis=0)).sum(axis=0), np.ptp(points, axis=0)):
+        norm = float(np.linalg.norm(v))
+        out.append(v / norm if norm > 1e-12 else np.zeros_like(v))
+    return out[0], out[1]
+
+
+@dataclass(frozen=True, slots=True)
+class Prepared:
+    """A take as Jackknife compares it: direction vectors (n − 1, D) and the two
+    correction vectors (D,)."""
+
+    vectors: np.ndarray
+    abs_length: np.ndarray
+    extent: np.ndarray
+
+
+def prepare(sequence: np.ndarray, n: int = POINTS) -> Prepared:
+    """Resample ``sequence`` (N, D) along its path to n points; its direction and
+    correction vectors."""
+    points = resample_path(sequence, n)
+    a, b = correction_vectors(points)
+    return Prepared(direction_vectors(points), a, b)
+
+
+def batch_dtw(cost: np.ndarray, band: int) -> np.ndarray:
+    """DTW over local-cost matrices ``cost`` (..., n, m): the least sum of local costs on a
+    path of steps (1,0), (0,1), (1,1) from (0, 0) to (n−1, m−1) within the slanted band
+    |j − i·(m−1)/(n−1)| ≤ band (the project's band, docs/recognition.md). Shape (...)."""
+    n, m = cost.shape[-2:]
+    acc = np.full(cost.shape, np.inf)
+    slope = (m - 1) / (n - 1) if n > 1 else 0.0
+    for i in range(n):
+        centre = i * slope
+        lo = max(0, math.ceil(centre - band - 1e-9))
+        hi = min(m - 1, math.floor(centre + band + 1e-9))
+        for j in range(lo, hi + 1):
+            c = cost[..., i, j]
+            if i == 0 and j == 0:
+                acc[..., 0, 0] = c
+                continue
+            best = np.full(cost.shape[:-2], np.inf)
+            if i > 0:
+                best = np.minimum(best, acc[..., i - 1, j])
+                if j > 0:
+                    best = np.minimum(best, acc[..., i - 1, j - 1])
+            if j > 0:
+                best = np.minimum(best, acc[..., i, j - 1])
+            acc[..., i, j] = c + best
+    return acc[..., n - 1, m - 1]
+
+
+def scores(
+    inputs: Sequence[Prepared] | Prepared,
+    vectors: np.ndarray,
+    abs_length: np.ndarray,
+    extent: np.ndarray,
+    band: int = BAND,
+) -> np.ndarray:
+    """Jackknife scores (S, K) of S inputs against K templates stacked as ``vectors``
+    (K, n−1, D), ``abs_length`` and ``extent`` (K, D); (K,) for one input. Lower is closer."""
+    one = isinstance(inputs, Prepared)
+    batch = [inputs] if one else list(inputs)
+    q = np.stack([p.vectors for p in batch])  # (S, n-1, D)
+    local = 1.0 - np.einsum("sid,kjd->skij", q, vectors)
+    dtw = batch_dtw(local, band)  # (S, K)
+    qa = np.stack([p.abs_length for p in batch])
+    qb = np.stack([p.extent for p in batch])
+    fa = 1.0 / np.maximum(qa @ abs_length.T, MIN_INNER)
+    fb = 1.0 / np.maximum(qb @ extent.T, MIN_INNER)
+    out = dtw * fa * fb
+    return out[0] if one else out
+
+
+def best_threshold(positives: np.ndarray, negatives: np.ndarray, beta: float = BETA) -> float:
+    """The threshold that maximises F_β when scores below it are taken as the template's:
+    midway between the score it keeps last and the next score above (ties: the lowest).
+    With no negatives, just above the largest positive; with no positives, 0."""
+    pos = np.sort(np.asarray(positives, dtype=np.float64))
+    neg = np.sort(np.asarray(negatives, dtype=np.float64))
+    if len(pos) == 0:
+        return 0.0
+    if len(neg) == 0:
+        return float(pos[-1]) * 1.0001 + 1e-9
+    values = np.unique(np.concatenate([pos, neg]))
+    tp = np.searchsorted(pos, values, side="right")  # kept at threshold just above value
+    fp = np.searchsorted(neg, values, side="right")
+    b2 = beta * beta
+    f = (1 + b2) * tp / np.maximum((1 + b2) * tp + b2 * (len(pos) - tp) + fp, 1)
+    k = int(np.argmax(f))
+    above = values[k + 1] if k + 1 < len(values) else values[k] * 1.0001 + 1e-9
+    return float((values[k] + above) / 2.0)
+
+
+def _rng(seed: int, arrays: Sequence[np.ndarray]) -> np.random.Generator:
+    h = zlib.crc32(np.asarray(seed, dtype=np.int64).tobytes())
+    for a in arrays:
+        h = zlib.crc32(np.ascontiguousarray(a, dtype=np.float64).tobytes(), h)
+    return np.random.default_rng(h)
+
+
+def splice_negatives(
+    demos: Sequence[np.ndarray], count: int, rng: np.random.Generator, n: int = POINTS
+) -> list[Prepared]:
+    """``count`` synthetic unknown gestures: a random piece (30–70 % of its frames) of one
+    demonstration followed by a random piece of another's (another gesture's when there are
+    two or more), the second moved to continue where the first ends."""
+    out = []
+    if not demos:
+        return out
+    for _ in range(count):
+        a = int(rng.integers(len(demos)))
+        b = int(rng.integers(len(demos) - 1)) if len(demos) > 1 else 0
+        if len(demos) > 1 and b >= a:
+            b += 1
+        parts = []
+        for k in (a, b):
+            x = demos[k]
+            length = max(2, round(len(x) * rng.uniform(0.3, 0.7)))
+            start = int(rng.integers(0, max(1, len(x) - length + 1)))
+            parts.append(x[start : start + length])
+        second = parts[1] - parts[1][0] + parts[0][-1]
+        out.append(prepare(np.concatenate([parts[0], second[1:]]), n))
+    return out
+
+
+def gpsr(sequence: np.ndarray, count: int, rng: np.random.Generator,
+         n: int = POINTS) -> list[Prepared]:  # fmt: skip
+    """``count`` synthetic positives of ``sequence`` (N, D) by gesture path stochastic
+    resampling: n points at random spacing along its path (gaps drawn from
+    U(1, 1 + √(12 σ²)), σ² = :data:`GPSR_VARIANCE`, normalised to the path's length), the unit
+    vectors between them laid end to end as a new path — subpaths that got more points are
+    lengthened, the others shortened — then :data:`GPSR_DROP` interior points removed."""
+    out = []
+    x = np.asarray(sequence, dtype=np.float64)
+    top = math.sqrt(12.0 * GPSR_VARIANCE)
+    for _ in range(count):
+        gaps = 1.0 + rng.uniform(0.0, top, n + GPSR_DROP - 1)
+        fractions = np.concatenate([[0.0], np.cumsum(gaps)]) / gaps.sum()
+        unit = direction_vectors(_along(x, fractions))
+        points = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(unit, axis=0)])
+        drop = rng.choice(np.arange(1, len(points) - 1), GPSR_DROP, replace=False)
+        points = resample_path(np.delete(points, drop, axis=0), n)
+        a, b = correction_vectors(points)
+        out.append(Prepared(direction_vectors(points), a, b))
+    return out
+
+
+@dataclass
+class JackknifeIndex:
+    """One recogniser's Jackknife templates and thresholds, kept in step with its memory.
+
+    Templates are prepared once per example (by id); the negatives are re-spliced when the
+    set of demonstrations changes (a gesture taught or forgotten), and then every
+    threshold is recomputed; a learned example only gets its own threshold.
+    """
+
+    points: int = POINTS
+    band: int = BAND
+    beta: float = BETA
+    seed: int = 0
+    _prepared: dict[int, Prepared] = field(default_factory=dict)
+    _thresholds: dict[int, float] = field(default_factory=dict)
+    _demo_key: tuple = ()
+    _negatives: list[Prepared] = field(default_factory=list)
+    _version: int = -1
+    _stack: tuple | None = None
+
+    def sync(self, memory: Mapping[str, Sequence[Any]], version: int) -> None:
+        """Bring templates and thresholds up to date with ``memory`` (label → examples,
+        each with ``id`` and ``sequence``) at memory version ``version``."""
+        if version == self._version:
+            return
+        examples = [e for exs in memory.values() for e in exs]
+        ids = {e.id for e in examples}
+        for stale in set(self._prepared) - ids:
+            del self._prepared[stale]
+            self._thresholds.pop(stale, None)
+        demos = [exs[0] for exs in memory.values() if exs]
+        key = tuple(e.id for e in demos)
+        if key != self._demo_key:
+            self._demo_key = key
+            rng = _rng(self.seed, [e.sequence for e in demos])
+            self._negatives = splice_negatives([e.sequence for e in demos], NEGATIVES, rng,
+                                               self.points)  # fmt: skip
+            self._thresholds.clear()
+        new = [e for e in examples if e.id not in self._thresholds]
+        for e in new:
+            if e.id not in self._prepared:
+                self._prepared[e.id] = prepare(e.sequence, self.points)
+        if new:
+            self._set_thresholds(new)
+        self._stack = self._stacked(memory)
+        self._version = version
+
+    def _set_thresholds(self, examples: Sequence[Any]) -> None:
+        prepared = [self._prepared[e.id] for e in examples]
+        vec = np.stack([p.vectors for p in prepared])
+        ab = np.stack([p.abs_length for p in prepared])
+        ex = np.stack([p.extent for p in prepared])
+        neg = (scores(self._negatives, vec, ab, ex, self.band) if self._negatives
+               else np.empty((0, len(examples))))  # fmt: skip
+        for k, e in enumerate(examples):
+            rng = _rng(self.seed + 1, [e.sequence])
+            pos = scores(gpsr(e.sequence, POSITIVES, rng, self.points), vec[k : k + 1],
+                         ab[k : k + 1], ex[k : k + 1], self.band)[:, 0]  # fmt: skip
+            self._thresholds[e.id] = best_threshold(pos, neg[:, k], self.beta)
+
+    def _stacked(self, memory: Mapping[str, Sequence[Any]]) -> tuple:
+        rows = [(label, k, e) for label, exs in memory.items() for k, e in enumerate(exs)]
+        if not rows:
+            return (rows, None, None, None)
+        prepared = [self._prepared[e.id] for _, _, e in rows]
+        return (rows, np.stack([p.vectors for p in prepared]),
+                np.stack([p.abs_length for p in prepared]),
+                np.stack([p.extent for p in prepared]))  # fmt: skip
+
+    def threshold(self, example_id: int) -> float:
+        """The rejection threshold of a stored example (after :meth:`sync`)."""
+        return self._thresholds[example_id]
+
+    def search(self, sequence: np.ndarray) -> dict[str, tuple[float, int, Any, float]]:
+        """Per gesture, its best template: (score, index among its examples, example,
+        threshold), for ``sequence`` (N, D) (after :meth:`sync`)."""
+        rows, vec, ab, ex = self._stack if self._stack is not None else ([], None, None, None)
+        if not rows:
+            return {}
+        s = scores(prepare(sequence, self.points), vec, ab, ex, self.band)
+        best: dict[str, tuple[float, int, Any, float]] = {}
+        for (label, k, e), v in zip(rows, s, strict=True):
+            v = float(v)
+            if label not in best or v < best[label][0]:
+                best[label] = (v, k, e, self._thresholds[e.id])
+        return best
+
+
+@dataclass(frozen=True, slots=True)
+class JackknifeRule:
+    """Jackknife's decision (module docstring): the gesture of the template with the
+    lowest score, accepted iff that score is below the template's own threshold.
+
+    ``costs`` are J = score / threshold of each gesture's best-scoring template; the
+    candidate is chosen by the raw ``scores`` (the paper's 1-NN), not by J.
+    ``points``, ``band``, ``beta``, ``seed``: the matcher's parameters (module constants
+    by default).
+    """
+
+    points: int = POINTS
+    band: int = BAND
+    beta: float = BETA
+    seed: int = 0
+    name: str = "jackknife"
+    #: The recogniser hands this rule its own index's scores (see Recognizer.classify).
+    needs_scores: bool = True
+
+    def __post_init__(self) -> None:
+        positive_int(self.points, "points", minimum=3)
+        if isinstance(self.band, bool) or not isinstance(self.band, int) or self.band < 0:
+            raise ValueError(f"band must be an integer ≥ 0, got {self.band!r}")
+        finite_float(self.beta, "beta", minimum=0.0, strict=True)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
+            raise ValueError(f"seed must be an integer, got {self.seed!r}")
+
+    def make_index(self) -> JackknifeIndex:
+        """A fresh index for one recogniser."""
+        return JackknifeIndex(int(self.points), int(self.band), float(self.beta), int(self.seed))
+
+    def decide(self, costs: Mapping[str, float],
+               scores: Mapping[str, float] | None = None) -> Decision:  # fmt: skip
+        if not costs:
+            return Decision(None, False, "no gesture is known yet")
+        by = scores if scores is not None else costs
+        label = min(by, key=lambda g: math.inf if math.isnan(by[g]) else by[g])
+        j = costs[label]
+        if j < 1.0:
+            return Decision(label, True, f"Jackknife score below {label!r}'s threshold "
+                                         f"(J = {j:.3f})")  # fmt: skip
+        return Decision(label, False, f"best Jackknife score (for {label!r}) is not below "
+                                      f"its threshold (J = {j:.3f})")  # fmt: skip
+
+    def params(self) -> dict[str, Any]:
+        return {"points": self.points, "band": self.band, "beta": self.beta, "seed": self.seed}

@@ -1,0 +1,181 @@
+"""``gesturebot evaluate``: the one-shot, stream (with and without learning) and paper
+protocols on labelled takes — a folder of each import format, and simulated people.
+
+What a user relies on: every protocol presents what it says (one command per gesture and
+person for one-shot; every other take, in a seeded random order, for the stream, the same
+order without learning; four rounds for the paper's), the counts add up, the paper's method
+and the peer are always in the report, and one command turns a folder into report.md,
+report.json and the figures.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from gesturebot.cli import main
+from gesturebot.experiments.evaluate import (
+    Config,
+    default_configs,
+    evaluate_takes,
+    report_markdown,
+    run_protocol,
+    session_takes,
+)
+from gesturebot.recognition import configuration
+from gesturebot.sensing.importers import (
+    write_azure_kinect,
+    write_bvh,
+    write_kinect_v2_blocks,
+    write_kinect_v2_rows,
+)
+from gesturebot.sensing.recording import Segment, write_recording
+from gesturebot.sensing.takefolder import load_takes
+
+from .test_importers import take
+
+#: Three gestures of the right hand far apart, and a negative (the hand held still).
+PATHS = {
+    "circle": lambda ph: (-0.2, 0.15 * np.cos(ph), 0.3 + 0.15 * np.sin(ph)),
+    "swipe": lambda ph: (-0.2, 0.3 * np.sin(ph / 2), 0.3),
+    "lift": lambda ph: (-0.1, 0.0, 0.5 * np.sin(ph / 2)),
+    "negative_still": lambda ph: (-0.05, 0.0, 0.02),
+}
+TAKES = 3  # per gesture and person
+
+
+def make_folder(root, writer, ext, persons=("p1", "p2")):
+    for i, person in enumerate(persons):
+        for label, path in PATHS.items():
+            for k in range(TAKES if not label.startswith("negative") else 2):
+                d = root / person / label
+                d.mkdir(parents=True, exist_ok=True)
+                writer(d / f"t{k}.{ext}", take(45 + 3 * k, seed=10 * i + k, hand_path=path))
+    return root
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    return make_folder(tmp_path_factory.mktemp("takes"), write_kinect_v2_rows, "csv")
+
+
+def test_each_protocol_presents_what_it_says(folder):
+    takes, problems = load_takes(folder)
+    assert not problems
+    paper = Config("paper", configuration("paper"))
+    one = run_protocol("one-shot", paper, takes)
+    assert sum(not t["negative"] for t in one) == 2 * 3  # one command per gesture, person
+    assert sum(t["negative"] for t in one) == 2 * 2
+    stream = run_protocol("stream", paper, takes, seed=1)
+    control = run_protocol("stream", paper, takes, seed=1, learn=False)
+    assert sum(not t["negative"] for t in stream) == 2 * 3 * (TAKES - 1)
+    assert [t["source"] for t in stream] == [t["source"] for t in control]  # the same order
+    other = run_protocol("stream", paper, takes, seed=2)
+    assert [t["source"] for t in stream] != [t["source"] for t in other]
+    assert not any(t["learned"] for t in control)
+    assert any(t["learned"] for t in stream)
+    # examples stored grow with use; the k-th showing counts up per gesture
+    kth = [t["kth"] for t in stream if t["truth"] == "circle" and t["person"] == "p1"]
+    assert kth == list(range(1, TAKES))
+    rounds = run_protocol("paper", paper, takes)
+    assert sum(t["negative"] for t in rounds) == 0
+    # round by round, in teaching order (the folder's sorted order)
+    assert [t["truth"] for t in rounds[:6]] == ["circle", "lift", "swipe"] * 2
+
+
+def test_the_report_adds_up_and_shows_the_paper_and_the_peer(folder):
+    takes, _ = load_takes(folder)
+    rep = evaluate_takes(takes, default_configs(), seed=0)
+    names = {r["config"] for r in rep["results"]}
+    assert names == {"paper", "recommended", "jackknife"}
+    protocols = [r["protocol"] for r in rep["results"] if r["config"] == "paper"]
+    assert protocols == ["one-shot", "stream", "stream, no learning", "paper"]
+    for r in rep["results"]:
+        s = r["summary"]
+        assert s["tp"] + s["fp"] + s["fn"] == s["commands"]
+        assert sum(sum(row.values()) for row in s["confusion"].values()) == (
+            s["commands"] + s["negatives"]
+        )
+        assert s["false_positives_first_half"] + s["false_positives_second_half"] == (
+            s["fp"] + s["negatives_accepted"]
+        )
+    paper_one = next(r for r in rep["results"] if r["config"] == "paper"
+                     and r["protocol"] == "one-shot")["summary"]  # fmt: skip
+    assert paper_one["tp_rate"] == 1.0  # three gestures far apart
+    text = report_markdown(rep)
+    assert "| paper | one-shot | 6 | 100.0 % (6)" in text
+    assert "Confusion matrix: jackknife, stream" in text
+
+
+@pytest.mark.parametrize(("writer", "ext"), [(write_azure_kinect, "json"),
+                                             (write_kinect_v2_blocks, "skeleton"),
+                                             (write_bvh, "bvh")])  # fmt: skip
+def test_one_command_evaluates_a_folder_of_each_format(tmp_path, writer, ext, capsys):
+    root = make_folder(tmp_path / "in", writer, ext, persons=("p1",))
+    out = tmp_path / "out"
+    assert main(["evaluate", str(root), "--out", str(out), "--protocol", "one-shot,stream"]) == 0
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["persons"] == 1 and rep["takes"] == 3 * TAKES + 2
+    assert (out / "report.md").read_text().startswith("# Evaluation on recorded takes")
+    assert (out / "kth.png").stat().st_size > 1000 and (out / "learning.png").exists()
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_project_recordings_are_evaluated_and_damage_is_reported(tmp_path, capsys):
+    root = tmp_path / "in"
+    root.mkdir()
+    for person in ("p1", "p2"):
+        frames, segments, t0 = [], [], 0.0
+        for label, path in PATHS.items():
+            for k in range(2):
+                part = take(45, seed=k, hand_path=path)
+                frames += [type(f)(f.stamp + t0, 1, f.positions, f.confidence) for f in part]
+                segments.append(Segment(label, 1, t0, t0 + part[-1].stamp))
+                t0 += part[-1].stamp + 0.5
+        write_recording(root / f"{person}.jsonl", frames, segments)
+    text = (root / "p2.jsonl").read_text().split("\n")
+    text[5] = text[5][: len(text[5]) // 2]  # a broken line: the file is refused
+    (root / "p2.jsonl").write_text("\n".join(text))
+    out = tmp_path / "out"
+    assert main(["evaluate", str(root), "--out", str(out), "--protocol", "one-shot"]) == 0
+    printed = capsys.readouterr().out
+    assert "p2.jsonl:6:" in printed
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["persons"] == 1 and any("p2.jsonl:6:" in p for p in rep["problems"])
+    assert main(["evaluate", str(root), "--out", str(out), "--strict"]) == 2
+
+
+SCENARIO = """
+name: tiny_evaluate
+users: {preset: novice, count: 1}
+world: {behaviours: false, render: false}
+protocol:
+  teach: [move_right, wave]
+  commands_each: 2
+  everyday: [scratch_head]
+  everyday_each: 1
+  everyday_armed: true
+"""
+
+
+def test_simulated_people_are_evaluated_from_their_recorded_sessions(tmp_path, capsys):
+    pytest.importorskip("pybullet")
+    from gesturebot.experiments.scenario import load_scenario
+    from gesturebot.experiments.takesets import population_scenario, record_session
+
+    path = tmp_path / "tiny.yaml"
+    path.write_text(SCENARIO)
+    sc = population_scenario(load_scenario(path), "novice", 0)
+    sess = record_session(sc, 0, tmp_path / "cache")
+    takes = session_takes(sess, "u0")
+    assert [t.label for t in takes].count("move_right") == 3  # the demonstration + 2
+    assert [t.label for t in takes].count("negative_scratch_head") == 1
+    out = tmp_path / "out"
+    assert main(["evaluate", "--scenario", str(path), "--cache", str(tmp_path / "cache"),
+                 "--out", str(out), "--protocol", "one-shot,stream"]) == 0  # fmt: skip
+    rep = json.loads((out / "report.json").read_text())
+    stream = next(r for r in rep["results"] if r["config"] == "paper"
+                  and r["protocol"] == "stream")["summary"]  # fmt: skip
+    assert stream["commands"] == 2 * 2 and stream["negatives"] == 1
