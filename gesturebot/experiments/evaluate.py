@@ -45,7 +45,7 @@ import numpy as np
 
 from ..recognition import Recognizer, configuration
 from ..sensing.features import features as compute_features
-from ..sensing.takefolder import LabelledTake, load_takes
+from ..sensing.takefolder import LabelledTake, is_negative, load_takes
 
 __all__ = ["PROTOCOLS", "Config", "default_configs", "evaluate_takes", "main_evaluate",
            "report_markdown", "simulated_takes", "summarise"]  # fmt: skip
@@ -137,7 +137,7 @@ def _num(v) -> float | None:
 def _teach(rec: Recognizer, gestures: Mapping[str, list[LabelledTake]], name: str, cache):
     taught = []
     for label, ts in gestures.items():
-        if is_neg(label):
+        if is_negative(label):
             continue
         seq = _features(ts[0], name, cache)
         if seq is None:
@@ -150,10 +150,6 @@ def _teach(rec: Recognizer, gestures: Mapping[str, list[LabelledTake]], name: st
     return taught
 
 
-def is_neg(label: str) -> bool:
-    return label == "negative" or label.startswith("negative_")
-
-
 def run_protocol(protocol: str, config: Config, takes: Sequence[LabelledTake], seed: int = 0,
                  learn: bool = True, cache: dict | None = None
                  ) -> list[dict[str, Any]]:  # fmt: skip
@@ -163,7 +159,7 @@ def run_protocol(protocol: str, config: Config, takes: Sequence[LabelledTake], s
     for person, gestures in _by_person(takes).items():
         rec = config.recognizer()
         taught = _teach(rec, gestures, config.features, cache)
-        negatives = [t for label, ts in gestures.items() if is_neg(label) for t in ts]
+        negatives = [t for label, ts in gestures.items() if is_negative(label) for t in ts]
         if protocol == "one-shot":
             order = [ts[1] for label, ts in gestures.items() if label in taught and len(ts) > 1]
             order += negatives
