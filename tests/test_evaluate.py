@@ -106,6 +106,8 @@ def test_the_report_adds_up_and_shows_the_paper_and_the_peer(folder):
     assert paper_one["tp_rate"] == 1.0  # three gestures far apart
     text = report_markdown(rep)
     assert "| paper | one-shot | 6 | 100.0 % (6)" in text
+    one_shot_row = next(line for line in text.splitlines() if line.startswith("| paper | one-shot"))
+    assert "| — |" in one_shot_row  # its order has no halves to compare
     assert "Confusion matrix: jackknife, stream" in text
 
 

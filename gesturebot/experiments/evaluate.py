@@ -271,11 +271,13 @@ def report_markdown(rep: Mapping[str, Any], title: str = "Evaluation on recorded
            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
     for r in rep["results"]:
         s = r["summary"]
+        # one-shot shows the commands, then the negatives: its halves would compare the two
+        first, second = s["false_positives_first_half"], s["false_positives_second_half"]
+        halves = "—" if r["protocol"] == "one-shot" else f"{first} → {second}"
         out.append(f"| {r['config']} | {r['protocol']} | {s['commands']} | {_pct(s['tp_rate'])} "
                    f"({s['tp']}) | {_pct(s['fp_rate'])} ({s['fp']}) | {_pct(s['fn_rate'])} | "
                    f"{s['negatives_accepted']}/{s['negatives']} ({_pct(s['negatives_rate'])}) | "
-                   f"{s['false_positives_first_half']} → {s['false_positives_second_half']} | "
-                   f"{s['unusable']} |")  # fmt: skip
+                   f"{halves} | {s['unusable']} |")  # fmt: skip
     out += ["", "## True positives of the k-th showing (stream, with learning)", ""]
     stream = [r for r in rep["results"] if r["protocol"] == "stream"]
     ks = sorted({int(k) for r in stream for k in r["summary"]["kth"]})
