@@ -278,30 +278,13 @@ def report_markdown(rep: Mapping[str, Any], title: str = "Evaluation on recorded
                    f"({s['tp']}) | {_pct(s['fp_rate'])} ({s['fp']}) | {_pct(s['fn_rate'])} | "
                    f"{s['negatives_accepted']}/{s['negatives']} ({_pct(s['negatives_rate'])}) | "
                    f"{halves} | {s['unusable']} |")  # fmt: skip
-    out += ["", "## True positives of the k-th showing (stream, with learning)", ""]
     stream = [r for r in rep["results"] if r["protocol"] == "stream"]
-    ks = sorted({int(k) for r in stream for k in r["summary"]["kth"]})
-    if stream and ks:
-        out.append("| configuration | " + " | ".join(f"k = {k}" for k in ks) + " |")
-        out.append("| --- |" + " --- |" * len(ks))
-        for r in stream:
-            kth = {int(k): v for k, v in r["summary"]["kth"].items()}
-            cells = [(_pct(kth[k]["tp"] / kth[k]["of"]) if k in kth and kth[k]["of"] else "–")
-                     for k in ks]  # fmt: skip
-            out.append(f"| {r['config']} | " + " | ".join(cells) + " |")
-    out += ["", "## Fig. 4: mean J of the true gesture by examples stored (paper protocol)", ""]
     paper = [r for r in rep["results"] if r["protocol"] == "paper"]
-    ns = sorted({int(k) for r in paper for k in r["summary"]["fig4"]})
-    if paper and ns:
-        out.append("| configuration | " + " | ".join(f"{n} stored" for n in ns) + " |")
-        out.append("| --- |" + " --- |" * len(ns))
-        for r in paper:
-            f4 = {int(k): v for k, v in r["summary"]["fig4"].items()}
-            out.append(
-                f"| {r['config']} | "
-                + " | ".join(f"{f4[n]['mean_j']:.3f}" if n in f4 else "–" for n in ns)
-                + " |"
-            )
+    out += _by_count("True positives of the k-th showing (stream, with learning)", stream,
+                     "kth", "k = {}",
+                     lambda v: _pct(v["tp"] / v["of"]) if v["of"] else "–")  # fmt: skip
+    out += _by_count("Fig. 4: mean J of the true gesture by examples stored (paper protocol)",
+                     paper, "fig4", "{} stored", lambda v: f"{v['mean_j']:.3f}")  # fmt: skip
     for r in stream:
         conf = r["summary"]["confusion"]
         cols = [*sorted({c for row in conf.values() for c in row} - {"(none)"}), "(none)"]
@@ -316,6 +299,23 @@ def report_markdown(rep: Mapping[str, Any], title: str = "Evaluation on recorded
             out.append(f"| {truth} | " + " | ".join(str(conf[truth].get(c, "")) for c in cols)
                        + " |")  # fmt: skip
     return "\n".join(out) + "\n"
+
+
+def _by_count(title: str, results, key: str, head: str, cell) -> list[str]:
+    """A table of one row per configuration and one column per count (the k-th showing,
+    the examples stored) of ``summary[key]``, each cell ``cell(value)``; "–" where a
+    configuration has no value."""
+    counts = sorted({int(k) for r in results for k in r["summary"][key]})
+    out = ["", f"## {title}", ""]
+    if not (results and counts):
+        return out
+    out.append("| configuration | " + " | ".join(head.format(k) for k in counts) + " |")
+    out.append("| --- |" + " --- |" * len(counts))
+    for r in results:
+        values = {int(k): v for k, v in r["summary"][key].items()}
+        cells = [cell(values[k]) if k in values else "–" for k in counts]
+        out.append(f"| {r['config']} | " + " | ".join(cells) + " |")
+    return out
 
 
 def write_figures(rep: Mapping[str, Any], out: Path) -> list[str]:

@@ -25,7 +25,7 @@ Formats (docs/recordings.md has the joint maps and the axes):
   :func:`read_bvh`, :func:`write_bvh` (every joint with position channels, no rotation).
 
 Every reader returns frames (one user per file, time in s from the file's first frame)
-and raises :class:`ImportError_` — a ``ValueError`` whose message starts with
+and raises :class:`SkeletonImportError` — a ``ValueError`` whose message starts with
 ``file:line:`` — for a damaged file: truncated, malformed numbers, NaN, a frame with the
 wrong number of joints, time that does not increase, an unknown layout.
 """
@@ -72,8 +72,6 @@ class SkeletonImportError(ValueError):
         super().__init__(f"{path}:{line}: {message}")
         self.path, self.line = str(path), line
 
-
-ImportError_ = SkeletonImportError
 
 #: Azure Kinect Body Tracking's 32 joints (k4abt_joint_id_t order).
 AZURE_JOINTS: tuple[str, ...] = (

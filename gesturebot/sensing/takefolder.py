@@ -97,9 +97,8 @@ def read_skeletons(path: str | Path) -> list[SkeletonFrame]:
     return reader(path)
 
 
-def _cut(frames, start: float, end: float, user: int | None = None):
-    return tuple(f for f in frames if start <= f.stamp <= end
-                 and (user is None or f.user_id == user))  # fmt: skip
+def _cut(frames, start: float, end: float):
+    return tuple(f for f in frames if start <= f.stamp <= end)
 
 
 def _one_user(frames: list[SkeletonFrame]) -> list[SkeletonFrame]:
