@@ -20,6 +20,7 @@ from gesturebot.experiments.evaluate import (
     Config,
     default_configs,
     evaluate_takes,
+    operating_point,
     report_markdown,
     run_protocol,
     session_takes,
@@ -109,6 +110,32 @@ def test_the_report_adds_up_and_shows_the_paper_and_the_peer(folder):
     one_shot_row = next(line for line in text.splitlines() if line.startswith("| paper | one-shot"))
     assert "| — |" in one_shot_row  # its order has no halves to compare
     assert "Confusion matrix: jackknife, stream" in text
+    # another cut-off only where nothing was learned: one-shot and the stream's control
+    pointed = {r["protocol"] for r in rep["results"] if "operating_point" in r["summary"]}
+    assert pointed == {"one-shot", "stream, no learning"}
+    assert "## Another cut-off of J (runs that learn nothing)" in text
+
+
+def _trial(truth, candidate, cost):
+    negative = truth is None
+    return {"negative": negative, "truth": "negative" if negative else truth,
+            "candidate": candidate, "cost": cost}  # fmt: skip
+
+
+def test_another_cut_off_counts_what_it_would_accept():
+    cmds = [_trial("a", "a", 0.2), _trial("b", "b", 0.5), _trial("a", "b", 0.7),
+            _trial("b", "b", 0.9), _trial("a", None, None)]  # fmt: skip
+    many = [_trial(None, "a", 0.6)] + [_trial(None, "b", 2.0)] * 49
+    o = operating_point(cmds + many)  # 2 % of 50: one negative may pass
+    assert o["negatives_allowed"] == 1 and o["cutoff"] == 2.0
+    assert (o["tp"], o["fp"]) == (3, 1) and o["tp_rate"] == 3 / 5
+    assert o["cutoff_zero_fp"] == 0.7 and o["tp_zero_fp"] == 2
+    few = operating_point(cmds + many[:10])  # none may pass: below the negative at 0.6
+    assert few["negatives_allowed"] == 0 and few["cutoff"] == 0.6
+    assert (few["tp"], few["fp"], few["tp_zero_fp"]) == (2, 0, 2)
+    unscored = operating_point(cmds + [_trial(None, None, None)] * 10)
+    assert unscored["cutoff"] is None  # no negative ever has a candidate: no limit
+    assert (unscored["tp"], unscored["fp"], unscored["cutoff_zero_fp"]) == (3, 1, 0.7)
 
 
 @pytest.mark.parametrize(("writer", "ext"), [(write_azure_kinect, "json"),

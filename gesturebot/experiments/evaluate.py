@@ -21,9 +21,11 @@ when any gesture is. A take the features cannot be computed from (the tracker lo
 person, fewer than two samples, too long) counts as a false negative (a command) or a
 rejection (a negative) and is counted in ``unusable``.
 
-Outputs (``--out``, default ``runs/evaluate``): ``report.md`` (the tables), ``report.json``
-(every trial: person, truth, answer, J of the true gesture, examples stored, the k-th
-showing), and figures when matplotlib is installed: ``fig4.png`` (J of the true gesture
+Outputs (``--out``, default ``runs/evaluate``): ``report.md`` (the tables, among them
+:func:`operating_point`'s: what another cut-off of J would reach in the runs that learn
+nothing), ``report.json`` (every trial: person, truth, answer, the candidate and its J, J of
+the true gesture, examples stored, the k-th showing), and figures when matplotlib is
+installed: ``fig4.png`` (J of the true gesture
 against its number of stored examples, the paper's Fig. 4), ``kth.png`` (true positives of
 the k-th showing) and ``learning.png`` (true positives along the stream, with and without
 learning), one line per configuration.
@@ -47,10 +49,13 @@ from ..recognition import Recognizer, configuration
 from ..sensing.features import features as compute_features
 from ..sensing.takefolder import LabelledTake, is_negative, load_takes
 
-__all__ = ["PROTOCOLS", "Config", "default_configs", "evaluate_takes", "main_evaluate",
-           "report_markdown", "simulated_takes", "summarise"]  # fmt: skip
+__all__ = ["NEGATIVES_RATE", "PROTOCOLS", "Config", "default_configs", "evaluate_takes",
+           "main_evaluate", "operating_point", "report_markdown", "simulated_takes",
+           "summarise"]  # fmt: skip
 
 PROTOCOLS = ("one-shot", "stream", "paper")
+#: The share of negatives the report's other cut-off of J may accept (issue 23's target).
+NEGATIVES_RATE = 0.02
 #: Commands per gesture the paper's protocol presents after the demonstration (§V).
 PAPER_COMMANDS = 4
 
@@ -118,16 +123,17 @@ def _trial(rec: Recognizer, take: LabelledTake, seq: np.ndarray | None, learn: b
     row = {"person": take.person, "truth": take.label, "negative": take.negative,
            "source": take.source, "kth": kth, "position": position, "stored": stored}  # fmt: skip
     if seq is None:
-        return {**row, "answer": None, "cost": None, "true_cost": None, "learned": False,
-                "unusable": True}  # fmt: skip
+        return {**row, "answer": None, "candidate": None, "cost": None, "true_cost": None,
+                "learned": False, "unusable": True}  # fmt: skip
     try:
         r = rec.recognize(seq, learn=learn)
     except ValueError:  # too long or too short for the recogniser
-        return {**row, "answer": None, "cost": None, "true_cost": None, "learned": False,
-                "unusable": True}  # fmt: skip
+        return {**row, "answer": None, "candidate": None, "cost": None, "true_cost": None,
+                "learned": False, "unusable": True}  # fmt: skip
     tc = r.costs.get(truth) if truth is not None else None
-    return {**row, "answer": r.label, "cost": _num(r.cost), "true_cost": _num(tc),
-            "learned": r.learned is not None, "unusable": False}  # fmt: skip
+    return {**row, "answer": r.label, "candidate": r.candidate, "cost": _num(r.cost),
+            "true_cost": _num(tc), "learned": r.learned is not None,
+            "unusable": False}  # fmt: skip
 
 
 def _num(v) -> float | None:
@@ -228,6 +234,40 @@ def summarise(trials: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     }  # fmt: skip
 
 
+def operating_point(trials: Sequence[Mapping[str, Any]],
+                    negatives_rate: float = NEGATIVES_RATE) -> dict[str, Any]:  # fmt: skip
+    """What the same recogniser would reach with its cut-off of J moved: a take is accepted
+    iff its candidate's J is below ``c`` (1 for the paper's rule; every template's
+    threshold × c). For a run that learned nothing (one-shot, stream without learning),
+    where the cut-off changes no later decision. Two cut-offs: the highest that accepts at
+    most ``negatives_rate`` of the negatives (its true and false positives among
+    commands), and the highest that also takes no command for another gesture (its true
+    positives); and ``nearest``, the commands whose candidate is their own gesture (no
+    rejection at all: the 1-NN's accuracy). Cut-offs of None: no limit (nothing to stay
+    below)."""
+    cmds = [t for t in trials if not t["negative"]]
+    scored = [(t["cost"], t["candidate"] == t["truth"]) for t in cmds
+              if t.get("candidate") is not None and t["cost"] is not None]  # fmt: skip
+    negs = sorted(
+        t["cost"]
+        for t in trials
+        if t["negative"] and t.get("candidate") is not None and t["cost"] is not None
+    )
+    allowed = math.floor(negatives_rate * sum(t["negative"] for t in trials) + 1e-9)
+    cut = negs[allowed] if allowed < len(negs) else math.inf
+    zero = min([cut, *(j for j, ok in scored if not ok)])
+    tp = sum(ok and j < cut for j, ok in scored)
+    fp = sum(not ok and j < cut for j, ok in scored)
+    tp0 = sum(ok and j < zero for j, ok in scored)
+    nearest = sum(t.get("candidate") is not None and t["candidate"] == t["truth"] for t in cmds)
+    n = max(len(cmds), 1)
+    return {"negatives_rate": negatives_rate, "negatives_allowed": allowed,
+            "cutoff": _num(cut), "tp": tp, "fp": fp, "tp_rate": tp / n,
+            "cutoff_zero_fp": _num(zero), "tp_zero_fp": tp0,
+            "tp_zero_fp_rate": tp0 / n, "nearest": nearest,
+            "nearest_rate": nearest / n}  # fmt: skip
+
+
 def evaluate_takes(takes: Sequence[LabelledTake], configs: Sequence[Config],
                    protocols: Sequence[str] = PROTOCOLS, seed: int = 0,
                    progress: Callable[[str], None] | None = None) -> dict[str, Any]:  # fmt: skip
@@ -243,8 +283,11 @@ def evaluate_takes(takes: Sequence[LabelledTake], configs: Sequence[Config],
         t0 = time.perf_counter()
         trials = run_protocol(p, c, takes, seed, learn, cache)
         name = p if learn or p != "stream" else "stream, no learning"
+        summary = summarise(trials)
+        if p == "one-shot" or not learn:  # nothing learned: another cut-off changes nothing else
+            summary["operating_point"] = operating_point(trials)
         results.append({"config": c.name, "settings": dict(c.settings), "protocol": name,
-                        "summary": summarise(trials), "trials": trials,
+                        "summary": summary, "trials": trials,
                         "wall_s": time.perf_counter() - t0})  # fmt: skip
         if progress:
             s = results[-1]["summary"]
@@ -259,6 +302,10 @@ def evaluate_takes(takes: Sequence[LabelledTake], configs: Sequence[Config],
 
 def _pct(v: float) -> str:
     return f"{100 * v:.1f} %"
+
+
+def _cut(v: float | None) -> str:
+    return "none" if v is None else f"{v:.3f}"
 
 
 def report_markdown(rep: Mapping[str, Any], title: str = "Evaluation on recorded takes") -> str:
@@ -278,6 +325,24 @@ def report_markdown(rep: Mapping[str, Any], title: str = "Evaluation on recorded
                    f"({s['tp']}) | {_pct(s['fp_rate'])} ({s['fp']}) | {_pct(s['fn_rate'])} | "
                    f"{s['negatives_accepted']}/{s['negatives']} ({_pct(s['negatives_rate'])}) | "
                    f"{halves} | {s['unusable']} |")  # fmt: skip
+    points = [r for r in rep["results"] if "operating_point" in r["summary"]]
+    if points:
+        rate = points[0]["summary"]["operating_point"]["negatives_rate"]
+        out += ["", "## Another cut-off of J (runs that learn nothing)", "",
+                f"The same recogniser with every threshold × c (accepted iff J < c): the "
+                f"highest c accepting at most {_pct(rate)} of the negatives, and the highest "
+                "that also takes no command for another gesture; and, rejecting nothing, the "
+                "commands whose nearest gesture is their own.", "",
+                f"| configuration | protocol | c (≤ {_pct(rate)} negatives) | true positives | "
+                "false positives | c (and 0 false positives) | true positives | "
+                "nearest is right |",
+                "| --- | --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+        for r in points:
+            o = r["summary"]["operating_point"]
+            out.append(f"| {r['config']} | {r['protocol']} | {_cut(o['cutoff'])} | "
+                       f"{_pct(o['tp_rate'])} ({o['tp']}) | {o['fp']} | "
+                       f"{_cut(o['cutoff_zero_fp'])} | {_pct(o['tp_zero_fp_rate'])} "
+                       f"({o['tp_zero_fp']}) | {_pct(o['nearest_rate'])} |")  # fmt: skip
     stream = [r for r in rep["results"] if r["protocol"] == "stream"]
     paper = [r for r in rep["results"] if r["protocol"] == "paper"]
     out += _by_count("True positives of the k-th showing (stream, with learning)", stream,
