@@ -65,8 +65,10 @@ def test_every_feature_set_has_three_values_per_joint():
     frames = _stream()
     for name, (joints, _) in FEATURE_SETS.items():
         f = features(frames, name)
-        # position and displacement; body_motion: the hands' positions, every joint's motion
-        dims = {"body_velocity": 6 * len(joints), "body_motion": 6 + 3 * len(joints)}
+        # position and displacement; body_motion: the hands' positions, every joint's
+        # motion; paper_jackknife: the paper's six columns, then every joint's position
+        dims = {"body_velocity": 6 * len(joints), "body_motion": 6 + 3 * len(joints),
+                "paper_jackknife": 6 + 3 * len(joints)}  # fmt: skip
         assert f.shape == (len(hands_minus_torso(frames)), dims.get(name, 3 * len(joints))), name
         assert np.all(np.isfinite(f))
     f = features(frames, "body_velocity")

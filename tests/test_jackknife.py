@@ -173,7 +173,5 @@ def test_a_library_made_before_the_count_correction_is_checked_as_the_paper_used
 
     old = configuration("paper")
     del old["count_correction"]  # stored by the code of before 2026-12-18
-    assert setting_differences(old, configuration("recommended")) == {
-        "count_correction": (0.0, 0.2)
-    }
+    assert setting_differences(old, {"count_correction": 0.2}) == {"count_correction": (0.0, 0.2)}
     assert setting_differences(old, configuration("paper")) == {}

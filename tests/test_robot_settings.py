@@ -55,8 +55,12 @@ def test_the_named_configurations_are_the_papers_defaults_and_the_sweeps_choice(
     assert configuration("paper") == Recognizer().settings()
     rec = configuration("recommended")
     assert rec == Recognizer(**RECOMMENDED).settings()
-    # the sweep's choice since 2026-12-18: the paper's method, learning balanced
-    assert rec == {**configuration("paper"), "count_correction": 0.2}
+    # the sweep's choice since 2026-12-19: the paper's DTW and threshold, the gesture chosen
+    # with Jackknife's score too, learning balanced and guarded
+    assert rec == {**configuration("paper"), "features": "paper_jackknife",
+                   "rule": "paper_jackknife",
+                   "rule_params": {"bound": 1.0, "points": 16, "direction_band": 2},
+                   "count_correction": 0.2, "learn_margin": 0.9}  # fmt: skip
     assert set(rec) == set(SETTING_NAMES) == set(Recognizer().settings())
     peer = configuration("jackknife")
     assert (peer["features"], peer["rule"], peer["max_examples"]) == ("jackknife", "jackknife", 1)
@@ -250,8 +254,11 @@ def test_a_library_of_other_settings_is_refused_naming_each_difference(paper_lib
         open_recognizer(paper_library, _settings("--config", "recommended"))
     err = info.value
     assert isinstance(err, ValueError)
-    assert set(err.differences) == {"count_correction"}  # everything else as the paper's
+    # everything else as the paper's
+    assert set(err.differences) == {"features", "rule", "rule_params", "count_correction",
+                                    "learn_margin"}  # fmt: skip
     assert err.differences["count_correction"] == (0.0, 0.2)
+    assert err.differences["learn_margin"] == (None, 0.9)
     text = str(err)
     assert "\n" not in text and str(paper_library) in text
     assert "count_correction: stored 0.0, asked 0.2" in text

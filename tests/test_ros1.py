@@ -431,7 +431,9 @@ def test_the_node_builds_a_library_from_a_named_configuration_and_refuses_anothe
     refusal = [line for line in text.splitlines() if "other recogniser settings" in line]
     assert len(refusal) == 1 and refusal[0].startswith("gesturebot live: "), text
     assert "count_correction: stored 0.0, asked 0.2" in refusal[0], text
-    for same in ("band:", "features:", "rule:"):  # the same in both: not a difference
+    assert "learn_margin: stored none, asked 0.9" in refusal[0], text
+    assert "features: stored 'paper', asked 'paper_jackknife'" in refusal[0], text
+    for same in ("band:", "max_examples:", "slope:"):  # the same in both: not a difference
         assert same not in refusal[0], text
     assert paper.read_bytes() == before
 

@@ -86,6 +86,13 @@ SCHEMA: dict[str, dict[str, tuple]] = {
             lambda v: 0 <= v <= 10,
             "online learning's balance: a gesture's J x (1 + c ln examples); 0: the paper's",
         ),
+        "learn_margin": (
+            (int, float, type(None)),
+            None,
+            lambda v: v is None or 0 < v <= 1,
+            "learn an accepted input only when its J is below this x the next gesture's; "
+            "null: every one (the paper's)",
+        ),
     },
     "users": {
         "preset": (str, "novice", None, "user preset: ideal, expert, novice, nervous"),

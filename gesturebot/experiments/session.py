@@ -47,7 +47,8 @@ def scenario_recognizer(sc: Scenario, clock, **changes) -> Recognizer:
     r = sc["recognizer"]
     settings = {"band": r["band"], "max_examples": r["max_examples"], "rule": r["rule"],
                 "rule_params": r["rule_params"], "features": r["features"],
-                "count_correction": float(r["count_correction"]), **changes}  # fmt: skip
+                "count_correction": float(r["count_correction"]),
+                "learn_margin": r["learn_margin"], **changes}  # fmt: skip
     return Recognizer(**settings, exact_costs=True, clock=clock)
 
 

@@ -152,7 +152,8 @@ def _cache_key(scenario, user: int) -> str:
     values[""] = {k: v for k, v in values[""].items() if k == "seed"}
     # a setting added later keys as before at its default (the sessions are the same)
     values["recognizer"] = {k: v for k, v in values["recognizer"].items()
-                            if not (k == "count_correction" and v == 0)}  # fmt: skip
+                            if not (k == "count_correction" and v == 0)
+                            and not (k == "learn_margin" and v is None)}  # fmt: skip
     text = json.dumps({"values": values, "user": user, "version": _CACHE_VERSION},
                       sort_keys=True, default=str)  # fmt: skip
     return hashlib.sha256(text.encode()).hexdigest()[:16]

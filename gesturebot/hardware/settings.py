@@ -29,17 +29,19 @@ __all__ = ["RECOGNIZER_OPTIONS", "add_recognizer_options", "open_recognizer",
 RECOGNIZER_OPTIONS: tuple[tuple[str, str, str, str], ...] = (
     ("--config", "config", "NAME",
      "a named configuration: paper (the paper's method, every default), recommended (the "
-     "sweep's choice: the paper's method with count_correction 0.2) or jackknife (the "
-     "peer); it fixes every setting, and the options below override its values"),
+     "sweep's choice: paper_jackknife features and rule, count_correction 0.2, "
+     "learn_margin 0.9) or jackknife (the peer); it fixes every setting, and the options "
+     "below override its values"),
     ("--band", "band", "R|none",
      "Sakoe-Chiba half-width R in frames, or none for no band (default 10)"),
     ("--features", "features", "NAME",
      "feature set: paper (default), body, body_velocity, body_motion, arms, whole_body, "
-     "jackknife"),
+     "jackknife, paper_jackknife"),
     ("--rule", "rule", "NAME[:k=v,...]",
      "acceptance rule and its parameters, e.g. margin:ratio=0.9: paper (default; bound), "
      "margin (bound, ratio), calibrated (bound, factor, ratio), jackknife (points, band, "
-     "beta, seed); parameters not written take the rule's defaults"),
+     "beta, seed), paper_jackknife (bound, points, direction_band); parameters not written "
+     "take the rule's defaults"),
     ("--max-examples", "max_examples", "N",
      "examples kept per gesture, demonstration included (default 5; 1: never learn)"),
     ("--learn-below", "learn_below", "J|none",
@@ -47,6 +49,9 @@ RECOGNIZER_OPTIONS: tuple[tuple[str, str, str, str], ...] = (
     ("--count-correction", "count_correction", "C",
      "online learning's balance: a gesture's J x (1 + C ln examples) (default 0, the "
      "paper's)"),
+    ("--learn-margin", "learn_margin", "M|none",
+     "learn an accepted input only when its J is below M x the next-best gesture's "
+     "(default none: every one)"),
     ("--max-history", "max_history", "N|none",
      "set-aside examples kept per gesture for undo (default 100; none: all)"),
     ("--min-frames", "min_frames", "N", "shortest gesture taken, in frames (default 2)"),

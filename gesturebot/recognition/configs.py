@@ -143,6 +143,7 @@ _PARSERS: dict[str, Callable[[Any], Any]] = {
     "max_history": lambda v: _whole(v, none=True),
     "features": _word,
     "count_correction": _real,
+    "learn_margin": lambda v: _real(v, none=True),
 }
 
 

@@ -64,10 +64,13 @@ from .rules import Decision
 __all__ = [
     "BAND",
     "NEGATIVES",
+    "PAPER_COLUMNS",
     "POINTS",
     "POSITIVES",
+    "FusedIndex",
     "JackknifeIndex",
     "JackknifeRule",
+    "PaperJackknifeRule",
     "Prepared",
     "batch_dtw",
     "best_threshold",
@@ -273,6 +276,29 @@ def gpsr(sequence: np.ndarray, count: int, rng: np.random.Generator,
     return out
 
 
+def _drop_stale(memory: Mapping[str, Sequence[Any]], prepared: dict, thresholds: dict) -> list:
+    """Every example of ``memory``; the templates and thresholds of examples no longer in
+    it removed from ``prepared`` and ``thresholds`` (dicts by example id)."""
+    examples = [e for exs in memory.values() for e in exs]
+    ids = {e.id for e in examples}
+    for stale in set(prepared) - ids:
+        del prepared[stale]
+        thresholds.pop(stale, None)
+    return examples
+
+
+def _stacked(memory: Mapping[str, Sequence[Any]], prepared: Mapping[int, Prepared]) -> tuple:
+    """(rows, vectors, abs_length, extent): every stored example as (label, index among its
+    gesture's examples, example) and their templates stacked for :func:`scores` (None
+    for an empty memory)."""
+    rows = [(label, k, e) for label, exs in memory.items() for k, e in enumerate(exs)]
+    if not rows:
+        return (rows, None, None, None)
+    ps = [prepared[e.id] for _, _, e in rows]
+    return (rows, np.stack([p.vectors for p in ps]), np.stack([p.abs_length for p in ps]),
+            np.stack([p.extent for p in ps]))  # fmt: skip
+
+
 @dataclass
 class JackknifeIndex:
     """One recogniser's Jackknife templates and thresholds, kept in step with its memory.
@@ -298,11 +324,7 @@ class JackknifeIndex:
         each with ``id`` and ``sequence``) at memory version ``version``."""
         if version == self._version:
             return
-        examples = [e for exs in memory.values() for e in exs]
-        ids = {e.id for e in examples}
-        for stale in set(self._prepared) - ids:
-            del self._prepared[stale]
-            self._thresholds.pop(stale, None)
+        examples = _drop_stale(memory, self._prepared, self._thresholds)
         demos = [exs[0] for exs in memory.values() if exs]
         key = tuple(e.id for e in demos)
         if key != self._demo_key:
@@ -317,7 +339,7 @@ class JackknifeIndex:
                 self._prepared[e.id] = prepare(e.sequence, self.points)
         if new:
             self._set_thresholds(new)
-        self._stack = self._stacked(memory)
+        self._stack = _stacked(memory, self._prepared)
         self._version = version
 
     def _set_thresholds(self, examples: Sequence[Any]) -> None:
@@ -332,15 +354,6 @@ class JackknifeIndex:
             pos = scores(gpsr(e.sequence, POSITIVES, rng, self.points), vec[k : k + 1],
                          ab[k : k + 1], ex[k : k + 1], self.band)[:, 0]  # fmt: skip
             self._thresholds[e.id] = best_threshold(pos, neg[:, k], self.beta)
-
-    def _stacked(self, memory: Mapping[str, Sequence[Any]]) -> tuple:
-        rows = [(label, k, e) for label, exs in memory.items() for k, e in enumerate(exs)]
-        if not rows:
-            return (rows, None, None, None)
-        prepared = [self._prepared[e.id] for _, _, e in rows]
-        return (rows, np.stack([p.vectors for p in prepared]),
-                np.stack([p.abs_length for p in prepared]),
-                np.stack([p.extent for p in prepared]))  # fmt: skip
 
     def threshold(self, example_id: int) -> float:
         """The rejection threshold of a stored example (after :meth:`sync`)."""
@@ -388,8 +401,8 @@ class JackknifeRule:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int):
             raise ValueError(f"seed must be an integer, got {self.seed!r}")
 
-    def make_index(self) -> JackknifeIndex:
-        """A fresh index for one recogniser."""
+    def make_index(self, **_recogniser: Any) -> JackknifeIndex:
+        """A fresh index for one recogniser (whose band and threshold line it ignores)."""
         return JackknifeIndex(int(self.points), int(self.band), float(self.beta), int(self.seed))
 
     def decide(self, costs: Mapping[str, float],
@@ -407,3 +420,151 @@ class JackknifeRule:
 
     def params(self) -> dict[str, Any]:
         return {"points": self.points, "band": self.band, "beta": self.beta, "seed": self.seed}
+
+
+# -- the paper's DTW and Jackknife together -----------------------------------------------
+#: Columns of the ``paper_jackknife`` features that are the paper's (hands − torso, sensor
+#: frame); the rest are the ``jackknife`` set's.
+PAPER_COLUMNS = 6
+#: Added to every Jackknife score before the ratio to the best (an input identical to a
+#: template scores 0).
+_SCORE_FLOOR = 1e-6
+
+
+@dataclass
+class FusedIndex:
+    """One recogniser's templates for :class:`PaperJackknifeRule`, in step with its memory.
+
+    Per stored example: the paper's threshold (eq. 3, on its first :data:`PAPER_COLUMNS`
+    columns) and its Jackknife preparation (on the rest). ``band`` is the recogniser's
+    Sakoe-Chiba R as the kernels take it (-1: none), ``slope`` and ``offset`` its threshold
+    line; ``points`` and ``direction_band`` Jackknife's.
+    """
+
+    band: int
+    slope: float
+    offset: float
+    points: int = POINTS
+    direction_band: int = BAND
+    _prepared: dict[int, Prepared] = field(default_factory=dict)
+    _thresholds: dict[int, float] = field(default_factory=dict)
+    _version: int = -1
+    _stack: tuple | None = None
+
+    def sync(self, memory: Mapping[str, Sequence[Any]], version: int) -> None:
+        """Bring the templates up to date with ``memory`` (label → examples, each with
+        ``id`` and ``sequence`` (N, 6 + D)) at memory version ``version``."""
+        if version == self._version:
+            return
+        from .thresholds import threshold
+
+        for e in _drop_stale(memory, self._prepared, self._thresholds):
+            if e.id not in self._prepared:
+                x = _split(e.sequence, "a stored example")
+                self._prepared[e.id] = prepare(x[:, PAPER_COLUMNS:], self.points)
+                self._thresholds[e.id] = threshold(x[:, :PAPER_COLUMNS], self.slope,
+                                                   self.offset)  # fmt: skip
+        self._stack = _stacked(memory, self._prepared)
+        self._version = version
+
+    def search(self, sequence: np.ndarray) -> dict[str, tuple[float, int, Any, float, float]]:
+        """Per gesture, for ``sequence`` (N, 6 + D) (after :meth:`sync`): its example of
+        least paper J (the paper's DTW distance to it, its index among the gesture's
+        examples, the example, its paper threshold) and the gesture's Jackknife ratio: the
+        least J × ratio over its examples (:class:`PaperJackknifeRule`) over that least J
+        (≥ 1), so that J × it ranks the gesture."""
+        from .dtw import dtw_kernel
+
+        rows, vec, ab, ex = self._stack if self._stack is not None else ([], None, None, None)
+        if not rows:
+            return {}
+        x = _split(sequence, "the input")
+        hands = np.ascontiguousarray(x[:, :PAPER_COLUMNS])
+        s = scores(prepare(x[:, PAPER_COLUMNS:], self.points), vec, ab, ex, self.direction_band)
+        ratio = (s + _SCORE_FLOOR) / (float(s.min()) + _SCORE_FLOOR)
+        nearest: dict[str, tuple[float, int, Any, float]] = {}  # by the paper's J
+        ranked: dict[str, float] = {}  # the least J × ratio of the gesture's examples
+        for (label, k, e), r in zip(rows, ratio, strict=True):
+            thr = self._thresholds[e.id]
+            d = float(dtw_kernel(hands, np.ascontiguousarray(e.sequence[:, :PAPER_COLUMNS]),
+                                 self.band))  # fmt: skip
+            if label not in nearest or d / thr < nearest[label][0] / nearest[label][3]:
+                nearest[label] = (d, k, e, thr)
+            ranked[label] = min(ranked.get(label, math.inf), d / thr * float(r))
+        out = {}
+        for label, (d, k, e, thr) in nearest.items():
+            j = d / thr
+            out[label] = (d, k, e, thr, ranked[label] / j if j > 0 else 1.0)
+        return out
+
+
+def _split(x: np.ndarray, what: str) -> np.ndarray:
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim != 2 or x.shape[1] <= PAPER_COLUMNS or (x.shape[1] - PAPER_COLUMNS) % 3:
+        raise ValueError(
+            f"the paper_jackknife rule needs the paper_jackknife features (6 + 3·J columns: "
+            f"the paper's, then every joint's), but {what} has shape {x.shape}"
+        )
+    return x
+
+
+@dataclass(frozen=True, slots=True)
+class PaperJackknifeRule:
+    """The paper's DTW and Jackknife's score together, on the ``paper_jackknife`` features.
+
+    Each example is ranked by the paper's J (DTW over the hands, sensor frame, the
+    recogniser's band, eq. 3's threshold) × its Jackknife ratio: its Jackknife score
+    (direction vectors of every joint, the correction factors) over the lowest Jackknife
+    score of any stored example (≥ 1; 1 for the Jackknife-nearest); a gesture ranks by its
+    best-ranked example. The gesture whose example is close in *both* places wins (on the
+    simulated people the two err on different pairs — the paper's on gestures at the same
+    place moving differently, Jackknife's on the same moves at different places). A
+    gesture's cost J is the paper's (its examples' least J, the count correction applied
+    by the recogniser), and the winner is accepted iff its J is below ``bound``: the
+    paper's rule decides, only the choice of gesture is Jackknife's too — a gesture the
+    paper's method would accept is accepted whenever it is chosen. ``costs`` are those J;
+    ``scores`` each gesture's rank over its J (≥ 1).
+    No synthetic data, no threshold of Jackknife's own. ``points`` and ``direction_band``:
+    Jackknife's resampling and band.
+    """
+
+    bound: float = 1.0
+    points: int = POINTS
+    direction_band: int = BAND
+    name: str = "paper_jackknife"
+    #: The recogniser hands this rule its own index's matches (see Recognizer.classify).
+    needs_scores: bool = True
+
+    def __post_init__(self) -> None:
+        finite_float(self.bound, "bound", minimum=0.0, strict=True)
+        positive_int(self.points, "points", minimum=3)
+        if (isinstance(self.direction_band, bool) or not isinstance(self.direction_band, int)
+                or self.direction_band < 0):  # fmt: skip
+            raise ValueError(f"direction_band must be an integer ≥ 0, got {self.direction_band!r}")
+
+    def make_index(self, band: int = -1, slope: float = 0.47, offset: float = 11.0) -> FusedIndex:
+        """A fresh index for one recogniser of Sakoe-Chiba ``band`` (kernel form, -1: none)
+        and threshold line ``slope``, ``offset``."""
+        return FusedIndex(int(band), float(slope), float(offset), int(self.points),
+                          int(self.direction_band))  # fmt: skip
+
+    def decide(self, costs: Mapping[str, float],
+               scores: Mapping[str, float] | None = None) -> Decision:  # fmt: skip
+        if not costs:
+            return Decision(None, False, "no gesture is known yet")
+        ratio = scores if scores is not None else {}
+
+        def rank(g: str) -> float:
+            v = costs[g] * ratio.get(g, 1.0)
+            return math.inf if math.isnan(v) else v
+
+        label = min(costs, key=rank)
+        j = costs[label]
+        if j < self.bound:
+            return Decision(label, True, f"nearest by paper J × Jackknife ratio: {label!r}, "
+                                         f"J = {j:.3f} below {self.bound:g}")  # fmt: skip
+        return Decision(label, False, f"nearest by paper J × Jackknife ratio: {label!r}, "
+                                      f"J = {j:.3f} not below {self.bound:g}")  # fmt: skip
+
+    def params(self) -> dict[str, Any]:
+        return {"bound": self.bound, "points": self.points, "direction_band": self.direction_band}

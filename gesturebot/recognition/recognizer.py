@@ -87,14 +87,24 @@ DEFAULT_MAX_FRAMES = 100
 #: oldest beyond this are deleted, so months of use keep memory and the file bounded.
 DEFAULT_MAX_HISTORY = 100
 #: The configuration ``gesturebot sweep`` chose beyond the paper (docs/sweep.md, since
-#: 2026-12-18): the paper's method with online learning balanced by the count correction
-#: (a gesture's J × (1 + 0.2 · ln n), n its stored examples), which on every simulated
-#: population gets fewer acts wrong than the paper's method and than the peer (Jackknife),
-#: and runs fewer behaviours nobody asked for than the paper's. Until 2026-12-18 it was
+#: 2026-12-19): the paper's DTW and threshold with the gesture chosen by the paper's J ×
+#: Jackknife's score too (the ``paper_jackknife`` features and rule), online learning
+#: balanced by the count correction (a gesture's J × (1 + 0.2 · ln n), n its stored
+#: examples) and guarded by a margin (an accepted input is learned only when its J is
+#: below 0.9 × the next-best gesture's). On every simulated population it gets no more
+#: acts wrong than the paper's method and far fewer than the peer (Jackknife), no fewer
+#: true positives than the paper's, and runs no more behaviours nobody asked for. On
+#: 2026-12-18 it was the paper's method with the count correction alone; before,
 #: body_velocity features with the calibrated rule, which lost to the paper's method on
 #: the fitted novices and on real people. ``Recognizer(**RECOMMENDED)``; the paper's
 #: values stay the defaults.
-RECOMMENDED: dict = {"band": 10, "features": "paper", "rule": "paper", "count_correction": 0.2}
+RECOMMENDED: dict = {
+    "band": 10,
+    "features": "paper_jackknife",
+    "rule": "paper_jackknife",
+    "count_correction": 0.2,
+    "learn_margin": 0.9,
+}
 #: Shortest sequence the recogniser takes; a single frame is a pose, not a gesture.
 DEFAULT_MIN_FRAMES = 2
 
@@ -186,6 +196,15 @@ class Recognizer:
         gesture that has learned often draws the inputs of gestures that have not (and the
         negatives), and learning makes recognition worse (docs/recognition.md, "Learning
         that helps"). With it, every gesture's cost is computed exactly.
+    learn_margin : float or None
+        Online learning's margin guard: an accepted input becomes an example only when its
+        gesture's cost is below ``learn_margin`` × the next-best gesture's (a clear winner;
+        costs as the rule saw them, count correction included). None (default, the
+        paper's): no margin asked. E.g. 0.8: an input that nearly matched another gesture
+        as well is acted on but not learned, so neither a confusion nor a negative taken
+        for a gesture becomes a template (docs/recognition.md, "Learning that helps"). With
+        it, every gesture's cost is computed exactly. With one gesture known, every
+        accepted input has a clear margin.
 
     Sequences are float arrays of shape (N, D): N frames of D features. The first taught
     gesture fixes D. Thread safety: one recogniser is used from one thread at a time.
@@ -211,6 +230,7 @@ class Recognizer:
         max_history: int | None = DEFAULT_MAX_HISTORY,
         features: str = "paper",
         count_correction: float = 0.0,
+        learn_margin: float | None = None,
     ) -> None:
         #: R as the kernels take it (-1: no band), converted once
         self._kernel_band = as_band(band)
@@ -237,11 +257,19 @@ class Recognizer:
         self._count_correction = finite_float(count_correction, "count_correction", minimum=0.0)
         if self._count_correction > 10.0:
             raise ValueError(f"count_correction must be ≤ 10, got {self._count_correction:g}")
-        # a rule with its own matcher (Jackknife) keeps its templates here, in step with memory
-        self._rule_index = (self._rule.make_index()
-                            if getattr(self._rule, "needs_scores", False) else None)  # fmt: skip
+        self._learn_margin = None
+        if learn_margin is not None:
+            self._learn_margin = finite_float(learn_margin, "learn_margin", minimum=0.0,
+                                              strict=True)  # fmt: skip
+            if self._learn_margin > 1.0:
+                raise ValueError(f"learn_margin must be in (0, 1], got {self._learn_margin:g}")
         self._slope = finite_float(slope, "slope", minimum=0.0)
         self._offset = finite_float(offset, "offset", minimum=0.0, strict=True)
+        # a rule with its own matcher (Jackknife) keeps its templates here, in step with memory
+        self._rule_index = (
+            self._rule.make_index(band=self._kernel_band, slope=self._slope, offset=self._offset)
+            if getattr(self._rule, "needs_scores", False) else None
+        )  # fmt: skip
         # far beyond any sensible value, yet every threshold (and so J) stays a normal float
         if self._slope > MAX_SLOPE or self._offset > MAX_OFFSET:
             raise ValueError(
@@ -338,6 +366,7 @@ class Recognizer:
             "max_history": self._max_history,
             "features": self._features,
             "count_correction": self._count_correction,
+            "learn_margin": self._learn_margin,
         }
 
     # ------------------------------------------------------------------ read access
@@ -467,11 +496,12 @@ class Recognizer:
             nearest: dict[str, tuple[int, Example, float]] = {}
             exact: frozenset[str] = frozenset()
         elif self._rule_index is not None:
-            costs, nearest, exact, rule_thresholds = self._rule_search(seq)
+            costs, nearest, exact, rule_thresholds, rule_scores = self._rule_search(seq)
         elif self._pruning or (
             self._pruning is None and len(self._thresholds) >= ENGINE_MIN_EXAMPLES
         ):
             per_gesture = (self._exact_costs or self._count_correction > 0
+                           or self._learn_margin is not None
                            or getattr(self._rule, "needs_all_costs", True))  # fmt: skip
             (costs, nearest, exact), self.last_search = self._index.search(
                 self._memory, self._thresholds, seq, band, per_gesture
@@ -482,7 +512,7 @@ class Recognizer:
         if self._count_correction > 0 and costs:
             costs = self._corrected(costs)
         if self._rule_index is not None:
-            scores = MappingProxyType({g: nearest[g][2] for g in costs})
+            scores = MappingProxyType({g: rule_scores[g] for g in costs})
             decision = self._rule.decide(MappingProxyType(costs), scores)
         elif getattr(self._rule, "needs_calibration", False):
             calibration = MappingProxyType(self.calibration())
@@ -527,13 +557,16 @@ class Recognizer:
         return {g: v * (1.0 + c * math.log(len(self._memory[g]))) for g, v in costs.items()}
 
     def _rule_search(self, seq: np.ndarray):
-        """Costs, nearest templates, exact set and thresholds from the rule's own matcher
-        (``needs_scores``): J = score / the best-scoring template's threshold."""
+        """Costs, nearest templates, exact set, thresholds and the scores the rule decides
+        with, from the rule's own matcher (``needs_scores``): J = distance / the chosen
+        template's threshold; the score is the index's fifth value when it gives one, the
+        distance otherwise."""
         self._rule_index.sync(self._memory, self._version)
         best = self._rule_index.search(seq)
         costs = {g: best[g][0] / best[g][3] if best[g][3] > 0 else math.inf for g in self._memory}
         nearest = {g: (best[g][1], best[g][2], best[g][0]) for g in self._memory}
-        return costs, nearest, frozenset(costs), {g: best[g][3] for g in self._memory}
+        scores = {g: best[g][4] if len(best[g]) > 4 else best[g][0] for g in self._memory}
+        return costs, nearest, frozenset(costs), {g: best[g][3] for g in self._memory}, scores
 
     def calibration(self) -> dict[str, float]:
         """Per known gesture, the lowest J that any negative of the library reaches against
@@ -588,8 +621,16 @@ class Recognizer:
             return result
         if self._learn_below is not None and not result.cost < self._learn_below:
             return result  # acted on, not learned from (the guard)
+        if self._learn_margin is not None and not self._clear_margin(result):
+            return result  # acted on, not learned from: another gesture was nearly as close
         ref = self._learn(result.label, seq, result.cost, missing_ok=True)
         return result if ref is None else replace(result, learned=ref)
+
+    def _clear_margin(self, result: Recognition) -> bool:
+        """Whether ``result``'s gesture won by ``learn_margin``: its cost below that × the
+        next-best gesture's (True when no other gesture has a finite cost)."""
+        others = [v for g, v in result.costs.items() if g != result.label and math.isfinite(v)]
+        return not others or result.cost < self._learn_margin * min(others)
 
     def learn(self, label: str, sequence: np.typing.ArrayLike, cost: float = math.nan):
         """Keep ``sequence`` as a learned example of the known gesture ``label``, as

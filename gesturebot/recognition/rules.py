@@ -29,8 +29,12 @@ Rules shipped:
   negative reaches against that gesture: a gesture with a close neighbour in the library
   accepts only inputs closer than the neighbour's own examples come;
 * ``jackknife`` — the peer's method (:mod:`.jackknife`): a rule that sets ``needs_scores``
-  brings its own matcher (``make_index()``), which the recogniser uses instead of the
-  paper's DTW and thresholds; it is called as ``decide(costs, scores)``.
+  brings its own matcher (``make_index(band=…, slope=…, offset=…)``, given the
+  recogniser's band and threshold line), which the recogniser uses instead of the paper's
+  DTW and thresholds; it is called as ``decide(costs, scores)``;
+* ``paper_jackknife`` — the paper's J × Jackknife's score over the lowest, on the
+  ``paper_jackknife`` features (:class:`.jackknife.PaperJackknifeRule`), accepted iff below
+  ``bound``: a rule with its own matcher too.
 """
 
 from __future__ import annotations
@@ -224,11 +228,24 @@ def _jackknife(**params: Any) -> AcceptanceRule:
     return JackknifeRule(**params)
 
 
+def _paper_jackknife(**params: Any) -> AcceptanceRule:
+    """The paper's DTW and Jackknife together (:class:`.jackknife.PaperJackknifeRule`);
+    integral parameters written as numbers on a command line arrive as floats."""
+    from .jackknife import PaperJackknifeRule
+
+    for key in ("points", "direction_band"):
+        v = params.get(key)
+        if isinstance(v, float) and v.is_integer():
+            params[key] = int(v)
+    return PaperJackknifeRule(**params)
+
+
 _REGISTRY: dict[str, Callable[..., AcceptanceRule]] = {
     "paper": PaperRule,
     "margin": MarginRule,
     "calibrated": CalibratedRule,
     "jackknife": _jackknife,
+    "paper_jackknife": _paper_jackknife,
 }
 
 

@@ -23,7 +23,10 @@ Named feature sets (:data:`FEATURE_SETS`, :func:`features`), each joints minus t
   (stance) vary from take to take and are left out;
 * ``jackknife`` — every joint but the torso, body frame (42-D): the space of all joints'
   coordinates in which the peer Jackknife takes its direction vectors
-  (:mod:`gesturebot.recognition.jackknife`; its rule resamples the take along its path).
+  (:mod:`gesturebot.recognition.jackknife`; its rule resamples the take along its path);
+* ``paper_jackknife`` — ``paper`` and ``jackknife`` side by side, the same samples (6 + 42
+  = 48-D): for the ``paper_jackknife`` rule, which matches the first six columns as the
+  paper does and the rest as Jackknife does.
 
 The body frame of each sample: y along right shoulder → left shoulder, made horizontal
 against the spine (torso → neck) by Gram–Schmidt; z the spine made orthogonal to y; x = y ×
@@ -99,7 +102,13 @@ FEATURE_SETS: dict[str, tuple[tuple[str, ...], bool]] = {
     "body_motion": (("head", "neck", "left_shoulder", "left_elbow", "left_hand",
                      "right_shoulder", "right_elbow", "right_hand", "left_hip", "left_knee",
                      "left_foot", "right_hip", "right_knee", "right_foot"), True),
+    "paper_jackknife": (("head", "neck", "left_shoulder", "left_elbow", "left_hand",
+                         "right_shoulder", "right_elbow", "right_hand", "left_hip",
+                         "left_knee", "left_foot", "right_hip", "right_knee", "right_foot"),
+                        True),
 }  # fmt: skip
+#: Feature sets that are other sets side by side, in this order (the same samples).
+_COMBINED = {"paper_jackknife": ("paper", "jackknife")}
 
 
 def feature_set(name: str) -> str:
@@ -216,6 +225,9 @@ def features(
     feature_set(name)
     if name == "paper":
         return hands_minus_torso(frames, start, end, rate_hz)
+    if name in _COMBINED:
+        return np.concatenate([features(frames, part, start, end, rate_hz)
+                               for part in _COMBINED[name]], axis=1)  # fmt: skip
     joints, _ = FEATURE_SETS[name]
     stamps, t = _sample_times(frames, start, end, rate_hz)
     pos = drop_glitches(np.stack([f.positions for f in frames]), joints, stamps=stamps)
