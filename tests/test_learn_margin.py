@@ -48,7 +48,7 @@ def test_a_clear_winner_is_learned_a_near_tie_is_acted_on_but_not_learned(prunin
         assert a.label == b.label == "a" and a.cost == b.cost  # the same decision
         assert a.learned is not None  # the paper's policy learns every accepted input
         others = [v for g, v in b.costs.items() if g != "a"]
-        assert all(math.isfinite(v) for v in others)  # exact, even with the engine's pruning
+        assert b.exact == frozenset(b.costs)  # every cost exact, even with the engine's pruning
         assert (b.cost < 0.8 * min(others)) == learned
         assert (b.learned is not None) == learned
     assert len(guarded.examples("a")) == 2 and len(plain.examples("a")) == 3

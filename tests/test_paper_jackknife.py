@@ -119,3 +119,32 @@ def test_features_of_another_shape_are_refused_by_name():
     for bad in ({"bound": 0}, {"points": 2}, {"direction_band": -1}):
         with pytest.raises(ValueError):
             Recognizer(rule="paper_jackknife", rule_params=bad)
+
+
+def test_the_margin_and_the_count_correction_act_on_the_papers_j():
+    rng = np.random.default_rng(3)
+    a, b = body(30, 0, 0), body(30, 0, 2)  # the same hands: J alone cannot separate them
+    probe = body(32, 0, 2, rng)
+    learned = {}
+    for m in (None, 0.9):
+        rec = Recognizer(**RULE, learn_margin=m)
+        rec.teach("a", a)
+        rec.teach("b", b)
+        r = rec.recognize(probe)
+        assert r.label == "b"  # the body's motion chose it
+        learned[m] = r.learned is not None
+    # won by Jackknife's ratio alone, not by a clear J: acted on, learned only without a margin
+    assert learned == {None: True, 0.9: False}
+    plain, corrected = Recognizer(**RULE), Recognizer(**RULE, count_correction=0.3)
+    more = [body(31, 0, 0, rng) for _ in range(3)]
+    for rec in (plain, corrected):
+        rec.teach("a", a)
+        rec.teach("c", body(30, 1, 1))
+        for x in more:
+            rec.learn("a", x)
+    x = body(33, 1, 1, rng)
+    p, c = plain.classify(x), corrected.classify(x)
+    for g, j in p.costs.items():
+        n = len(plain.examples(g))
+        assert math.isclose(c.costs[g], j * (1 + 0.3 * math.log(n)), rel_tol=1e-12)
+    assert p.label == c.label == "c"

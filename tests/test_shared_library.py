@@ -72,6 +72,30 @@ def test_a_second_recogniser_takes_in_the_first_ones_changes_instead_of_being_re
     second.close()
 
 
+def test_two_recognisers_share_a_library_made_before_its_newest_settings(tmp_path, rng, style):
+    """A library written by older code lacks the settings added since (count_correction,
+    learn_margin): they are at the defaults it was used with, so two processes still take
+    in each other's changes."""
+    import json
+
+    path = tmp_path / "old.db"
+    with Recognizer.open(path) as rec:
+        rec.teach("a", perform("move_right", rng, style))
+    with sqlite3.connect(path) as db:
+        stored = json.loads(db.execute("SELECT value FROM meta WHERE key = 'settings'")
+                            .fetchone()[0])  # fmt: skip
+        for newer in ("count_correction", "learn_margin"):
+            del stored[newer]
+        db.execute("UPDATE meta SET value = ? WHERE key = 'settings'", (json.dumps(stored),))
+    first, second = Recognizer.open(path), Recognizer.open(path)
+    first.teach("b", perform("move_left", rng, style))
+    assert second.refresh() is True and second.gestures == ("a", "b")
+    second.teach("c", perform("rotate_in_circle", rng, style))
+    assert first.refresh() is True and state(first) == state(second)
+    first.close()
+    second.close()
+
+
 def test_a_write_after_another_recogniser_forgot_or_undid_is_made_on_what_the_file_holds(
     tmp_path, rng, style
 ):

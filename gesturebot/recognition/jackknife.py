@@ -448,6 +448,7 @@ class FusedIndex:
     direction_band: int = BAND
     _prepared: dict[int, Prepared] = field(default_factory=dict)
     _thresholds: dict[int, float] = field(default_factory=dict)
+    _hands: dict[int, np.ndarray] = field(default_factory=dict)
     _version: int = -1
     _stack: tuple | None = None
 
@@ -462,8 +463,11 @@ class FusedIndex:
             if e.id not in self._prepared:
                 x = _split(e.sequence, "a stored example")
                 self._prepared[e.id] = prepare(x[:, PAPER_COLUMNS:], self.points)
+                self._hands[e.id] = np.ascontiguousarray(x[:, :PAPER_COLUMNS])
                 self._thresholds[e.id] = threshold(x[:, :PAPER_COLUMNS], self.slope,
                                                    self.offset)  # fmt: skip
+        for stale in set(self._hands) - set(self._prepared):
+            del self._hands[stale]
         self._stack = _stacked(memory, self._prepared)
         self._version = version
 
@@ -486,8 +490,7 @@ class FusedIndex:
         ranked: dict[str, float] = {}  # the least J × ratio of the gesture's examples
         for (label, k, e), r in zip(rows, ratio, strict=True):
             thr = self._thresholds[e.id]
-            d = float(dtw_kernel(hands, np.ascontiguousarray(e.sequence[:, :PAPER_COLUMNS]),
-                                 self.band))  # fmt: skip
+            d = float(dtw_kernel(hands, self._hands[e.id], self.band))
             if label not in nearest or d / thr < nearest[label][0] / nearest[label][3]:
                 nearest[label] = (d, k, e, thr)
             ranked[label] = min(ranked.get(label, math.inf), d / thr * float(r))
@@ -525,7 +528,9 @@ class PaperJackknifeRule:
     paper's method would accept is accepted whenever it is chosen. ``costs`` are those J;
     ``scores`` each gesture's rank over its J (≥ 1).
     No synthetic data, no threshold of Jackknife's own. ``points`` and ``direction_band``:
-    Jackknife's resampling and band.
+    Jackknife's resampling and band. (The recogniser's own per-example thresholds, eq. 3
+    over all 48 columns, decide nothing under this rule; ``Recognition.threshold`` is the
+    six columns' one.)
     """
 
     bound: float = 1.0

@@ -743,7 +743,10 @@ class GestureLibrary:
         a log pruned past that point, a library replaced whole). Reuses the examples it
         holds (same id, label, source and CRC) and fetches the frames of the others."""
         try:
-            stored = self._meta("settings")
+            # a setting added after the library was made (count_correction, learn_margin) is
+            # at the value it was used with: the recogniser's default
+            defaults = json.loads(json.dumps(type(recognizer)().settings()))
+            stored = {**defaults, **self._meta("settings")}
             mine = json.loads(json.dumps(recognizer.settings()))
             if stored != mine:
                 diff = sorted(k for k in set(stored) | set(mine) if stored.get(k) != mine.get(k))

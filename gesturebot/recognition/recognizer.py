@@ -26,6 +26,7 @@ The recogniser is the core and knows nothing of SQLite; persistence is built on 
 
 from __future__ import annotations
 
+import inspect
 import math
 import os
 import time
@@ -140,6 +141,15 @@ def _check_label(label: object) -> str:
     return label
 
 
+def _make_index(rule: Any, **recogniser: Any) -> Any:
+    """``rule.make_index``, given the recogniser's band and threshold line when it takes
+    keyword arguments (a rule registered before 2026-12-19 may take none)."""
+    params = inspect.signature(rule.make_index).parameters.values()
+    if any(p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD, p.VAR_KEYWORD) for p in params):
+        return rule.make_index(**recogniser)
+    return rule.make_index()
+
+
 class Recognizer:
     """One-shot 1-NN DTW gesture recogniser with online learning (paper §III).
 
@@ -204,7 +214,9 @@ class Recognizer:
         as well is acted on but not learned, so neither a confusion nor a negative taken
         for a gesture becomes a template (docs/recognition.md, "Learning that helps"). With
         it, every gesture's cost is computed exactly. With one gesture known, every
-        accepted input has a clear margin.
+        accepted input has a clear margin. With a rule that chooses by more than J
+        (``paper_jackknife``, ``jackknife``) the margin is still on J: an input its rule won
+        by its other score alone is acted on, not learned.
 
     Sequences are float arrays of shape (N, D): N frames of D features. The first taught
     gesture fixes D. Thread safety: one recogniser is used from one thread at a time.
@@ -266,10 +278,9 @@ class Recognizer:
         self._slope = finite_float(slope, "slope", minimum=0.0)
         self._offset = finite_float(offset, "offset", minimum=0.0, strict=True)
         # a rule with its own matcher (Jackknife) keeps its templates here, in step with memory
-        self._rule_index = (
-            self._rule.make_index(band=self._kernel_band, slope=self._slope, offset=self._offset)
-            if getattr(self._rule, "needs_scores", False) else None
-        )  # fmt: skip
+        self._rule_index = (_make_index(self._rule, band=self._kernel_band, slope=self._slope,
+                                        offset=self._offset)
+                            if getattr(self._rule, "needs_scores", False) else None)  # fmt: skip
         # far beyond any sensible value, yet every threshold (and so J) stays a normal float
         if self._slope > MAX_SLOPE or self._offset > MAX_OFFSET:
             raise ValueError(
