@@ -148,3 +148,24 @@ def test_the_margin_and_the_count_correction_act_on_the_papers_j():
         n = len(plain.examples(g))
         assert math.isclose(c.costs[g], j * (1 + 0.3 * math.log(n)), rel_tol=1e-12)
     assert p.label == c.label == "c"
+
+
+def test_an_example_whose_frames_change_under_the_same_id_is_prepared_again():
+    """A library replaced whole by another process may reuse ids for other frames: both
+    indexes of rules with their own matcher match against the frames held now."""
+    from types import SimpleNamespace
+
+    from gesturebot.recognition.jackknife import FusedIndex, JackknifeIndex
+
+    a, b = body(30, 0, 0), body(30, 1, 1)
+    before = {"g": [SimpleNamespace(id=0, sequence=a)], "h": [SimpleNamespace(id=1, sequence=b)]}
+    after = {"g": [SimpleNamespace(id=0, sequence=b)], "h": [SimpleNamespace(id=1, sequence=a)]}
+    fused = FusedIndex(band=10, slope=0.47, offset=11.0)
+    peer = JackknifeIndex()
+    for index, cols in ((fused, slice(None)), (peer, slice(PAPER_COLUMNS, None))):
+        for version, memory in enumerate((before, after)):
+            index.sync({g: [SimpleNamespace(id=e.id, sequence=e.sequence[:, cols])
+                            for e in exs] for g, exs in memory.items()}, version)  # fmt: skip
+            found = index.search(a[:, cols])
+            nearest = min(found, key=lambda g: found[g][0] / found[g][3])
+            assert nearest == ("g" if version == 0 else "h")

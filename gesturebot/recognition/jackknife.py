@@ -276,15 +276,25 @@ def gpsr(sequence: np.ndarray, count: int, rng: np.random.Generator,
     return out
 
 
-def _drop_stale(memory: Mapping[str, Sequence[Any]], prepared: dict, thresholds: dict) -> list:
+def _drop_stale(memory: Mapping[str, Sequence[Any]], prepared: dict, thresholds: dict,
+                crcs: dict) -> list:  # fmt: skip
     """Every example of ``memory``; the templates and thresholds of examples no longer in
-    it removed from ``prepared`` and ``thresholds`` (dicts by example id)."""
+    it — or whose frames changed under the same id (a library replaced whole by another
+    process) — removed from ``prepared`` and ``thresholds`` (dicts by example id);
+    ``crcs`` (id → CRC-32 of the frames) brought up to date."""
     examples = [e for exs in memory.values() for e in exs]
-    ids = {e.id for e in examples}
-    for stale in set(prepared) - ids:
-        del prepared[stale]
-        thresholds.pop(stale, None)
+    now = {e.id: _crc(e.sequence) for e in examples}
+    for stale in set(prepared) | set(thresholds):
+        if now.get(stale) != crcs.get(stale):
+            prepared.pop(stale, None)
+            thresholds.pop(stale, None)
+    crcs.clear()
+    crcs.update(now)
     return examples
+
+
+def _crc(x: np.ndarray) -> int:
+    return zlib.crc32(np.ascontiguousarray(x, dtype=np.float64).tobytes())
 
 
 def _stacked(memory: Mapping[str, Sequence[Any]], prepared: Mapping[int, Prepared]) -> tuple:
@@ -316,6 +326,7 @@ class JackknifeIndex:
     _thresholds: dict[int, float] = field(default_factory=dict)
     _demo_key: tuple = ()
     _negatives: list[Prepared] = field(default_factory=list)
+    _crcs: dict[int, int] = field(default_factory=dict)
     _version: int = -1
     _stack: tuple | None = None
 
@@ -324,9 +335,9 @@ class JackknifeIndex:
         each with ``id`` and ``sequence``) at memory version ``version``."""
         if version == self._version:
             return
-        examples = _drop_stale(memory, self._prepared, self._thresholds)
+        examples = _drop_stale(memory, self._prepared, self._thresholds, self._crcs)
         demos = [exs[0] for exs in memory.values() if exs]
-        key = tuple(e.id for e in demos)
+        key = tuple((e.id, self._crcs[e.id]) for e in demos)
         if key != self._demo_key:
             self._demo_key = key
             rng = _rng(self.seed, [e.sequence for e in demos])
@@ -449,6 +460,7 @@ class FusedIndex:
     _prepared: dict[int, Prepared] = field(default_factory=dict)
     _thresholds: dict[int, float] = field(default_factory=dict)
     _hands: dict[int, np.ndarray] = field(default_factory=dict)
+    _crcs: dict[int, int] = field(default_factory=dict)
     _version: int = -1
     _stack: tuple | None = None
 
@@ -459,7 +471,7 @@ class FusedIndex:
             return
         from .thresholds import threshold
 
-        for e in _drop_stale(memory, self._prepared, self._thresholds):
+        for e in _drop_stale(memory, self._prepared, self._thresholds, self._crcs):
             if e.id not in self._prepared:
                 x = _split(e.sequence, "a stored example")
                 self._prepared[e.id] = prepare(x[:, PAPER_COLUMNS:], self.points)
