@@ -122,14 +122,14 @@ def _trial(rec: Recognizer, take: LabelledTake, seq: np.ndarray | None, learn: b
     stored = len(rec.examples(truth)) if truth in rec else 0
     row = {"person": take.person, "truth": take.label, "negative": take.negative,
            "source": take.source, "kth": kth, "position": position, "stored": stored}  # fmt: skip
-    if seq is None:
-        return {**row, "answer": None, "candidate": None, "cost": None, "true_cost": None,
+    unusable = {**row, "answer": None, "candidate": None, "cost": None, "true_cost": None,
                 "learned": False, "unusable": True}  # fmt: skip
+    if seq is None:
+        return unusable
     try:
         r = rec.recognize(seq, learn=learn)
     except ValueError:  # too long or too short for the recogniser
-        return {**row, "answer": None, "candidate": None, "cost": None, "true_cost": None,
-                "learned": False, "unusable": True}  # fmt: skip
+        return unusable
     tc = r.costs.get(truth) if truth is not None else None
     return {**row, "answer": r.label, "candidate": r.candidate, "cost": _num(r.cost),
             "true_cost": _num(tc), "learned": r.learned is not None,

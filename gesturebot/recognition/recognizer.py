@@ -26,7 +26,6 @@ The recogniser is the core and knows nothing of SQLite; persistence is built on 
 
 from __future__ import annotations
 
-import inspect
 import math
 import os
 import time
@@ -139,15 +138,6 @@ def _check_label(label: object) -> str:
     if any(not ch.isprintable() for ch in label):
         raise ValueError(f"a gesture label must be printable text, got {label!r}")
     return label
-
-
-def _make_index(rule: Any, **recogniser: Any) -> Any:
-    """``rule.make_index``, given the recogniser's band and threshold line when it takes
-    keyword arguments (a rule registered before 2026-12-19 may take none)."""
-    params = inspect.signature(rule.make_index).parameters.values()
-    if any(p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD, p.VAR_KEYWORD) for p in params):
-        return rule.make_index(**recogniser)
-    return rule.make_index()
 
 
 class Recognizer:
@@ -278,9 +268,11 @@ class Recognizer:
         self._slope = finite_float(slope, "slope", minimum=0.0)
         self._offset = finite_float(offset, "offset", minimum=0.0, strict=True)
         # a rule with its own matcher (Jackknife) keeps its templates here, in step with memory
-        self._rule_index = (_make_index(self._rule, band=self._kernel_band, slope=self._slope,
-                                        offset=self._offset)
-                            if getattr(self._rule, "needs_scores", False) else None)  # fmt: skip
+        # (given the recogniser's band and threshold line, which a rule may ignore)
+        self._rule_index = (
+            self._rule.make_index(band=self._kernel_band, slope=self._slope, offset=self._offset)
+            if getattr(self._rule, "needs_scores", False) else None
+        )  # fmt: skip
         # far beyond any sensible value, yet every threshold (and so J) stays a normal float
         if self._slope > MAX_SLOPE or self._offset > MAX_OFFSET:
             raise ValueError(
