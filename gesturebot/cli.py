@@ -204,7 +204,28 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--workers", type=int, help="processes (default: all cores)")
     run.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
                      help="override a scenario key, e.g. world.sway_deg=0 (repeat)")  # fmt: skip
+    run.add_argument("--rerun", metavar="FILE.rrd",
+                     help="also log the run for rerun's 3-D viewer (skeletons, robot, depth, "
+                     "recognitions, events; open with `rerun FILE.rrd`)")  # fmt: skip
+    run.add_argument(
+        "--rerun-depth-hz",
+        type=float,
+        default=1.0,
+        metavar="HZ",
+        help="depth images per simulated second in the rerun log (default 1)",
+    )
     run.set_defaults(func=_run)
+
+    docs = sub.add_parser(
+        "docs-figures",
+        help="rebuild the pictures and tables the README and docs show, at the current code",
+        description="Each job writes files under docs/img (and rewrites its table between "
+        "markers in the Markdown); see gesturebot.docsfigures.",
+    )
+    docs.add_argument("--list", action="store_true", help="name the jobs and their files")
+    docs.add_argument("--only", metavar="JOB[,JOB]", help="run only these jobs")
+    docs.add_argument("--root", default=".", help="the repository root (default: here)")
+    docs.set_defaults(func=_docs_figures)
 
     agents = sub.add_parser(
         "env-agents",
@@ -286,6 +307,9 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--twists", help="write the velocities sent as CSV to this file")
     replay.add_argument("--json", action="store_true", help="print a JSON summary")
     replay.add_argument("--quiet", action="store_true")
+    replay.add_argument("--rerun", metavar="FILE.rrd",
+                        help="also log the replay for rerun's 3-D viewer (skeletons in the "
+                        "sensor frame, recognitions, events)")  # fmt: skip
     replay.set_defaults(func=_replay)
 
     take = sub.add_parser(
@@ -587,6 +611,12 @@ def _bench_world(args: argparse.Namespace) -> int:
         raise SystemExit("gesturebot bench-world: --seconds must be > 0, --repeats ≥ 1, "
                          "--seed ≥ 0")  # fmt: skip
     return main_world_bench(args)
+
+
+def _docs_figures(args: argparse.Namespace) -> int:
+    from .docsfigures import main_docs_figures
+
+    return main_docs_figures(args)
 
 
 def _picture(args: argparse.Namespace) -> int:

@@ -148,7 +148,12 @@ def test_one_command_evaluates_a_folder_of_each_format(tmp_path, writer, ext, ca
     rep = json.loads((out / "report.json").read_text())
     assert rep["persons"] == 1 and rep["takes"] == 3 * TAKES + 2
     assert (out / "report.md").read_text().startswith("# Evaluation on recorded takes")
-    assert (out / "kth.png").stat().st_size > 1000 and (out / "learning.png").exists()
+    from .test_sim_tools import read_png
+
+    for name in ("kth.png", "learning.png", "confusion_paper_one_shot.png",
+                 "confusion_paper_stream_no_learning.png"):  # fmt: skip
+        read_png(out / name)  # Pillow reads it; not blank
+    assert json.loads((out / "timing.json").read_text())["total"] > 0
     assert "wrote" in capsys.readouterr().out
 
 

@@ -410,6 +410,25 @@ def test_a_bag_replays_through_the_full_loop_without_ros(take, tmp_path, capsys)
     assert rows[0] == "time_s,v_m_s,omega_rad_s" and len(rows) > 60
 
 
+def test_a_replayed_bag_is_logged_for_rerun(take, tmp_path):
+    """`gesturebot replay BAG --rerun FILE`: rerun's own reader finds the skeletons, the
+    recognitions (J per gesture) and the events; the replay's events are unchanged."""
+    pytest.importorskip("rerun")
+    from rerun.chunk import RrdReader
+
+    from gesturebot.hardware.replay import replay_bag
+
+    bag = write_tf_bag(tmp_path / "take.bag", take, per_joint=True)
+    rrd = tmp_path / "take.rrd"
+    logged = replay_bag(bag, answers=[GESTURE], rerun=rrd)
+    plain = replay_bag(bag, answers=[GESTURE])
+    assert [e.to_json() for e in logged["events"]] == [e.to_json() for e in plain["events"]]
+    entities = {c.entity_path for c in RrdReader(rrd).stream().to_chunks()}
+    assert any(e.startswith("/world/skeletons/") and e.endswith("/joints") for e in entities)
+    assert {"/events", "/recognition/answer", f"/recognition/J/{GESTURE}"} <= entities
+    assert any(e.startswith("/world/gesture_window/") for e in entities)
+
+
 def test_replay_without_answers_discards_the_taught_gesture(take, tmp_path):
     from gesturebot.hardware.replay import replay_bag
 

@@ -497,6 +497,16 @@ def test_the_run_command_writes_the_report(tmp_path, capsys):
     rep = json.loads((out / "report.json").read_text())
     assert rep["table_i"]["ours"]["commands"] == 2
     assert "Table I" in capsys.readouterr().out
+    assert json.loads((out / "timing.json").read_text())["wall_seconds"] > 0
+    from .test_sim_tools import read_png
+
+    for f in ("fig4.png", "table2.png"):
+        read_png(out / f)  # Pillow reads it, and it is not blank
+    # the same seed again (on one process): byte for byte the same report and event log
+    again = tmp_path / "again"
+    assert main(["run", str(path), "--out", str(again), "--workers", "1"]) == 0
+    for f in ("report.json", "report.md", "events.jsonl"):
+        assert (again / f).read_bytes() == (out / f).read_bytes(), f
     assert main(["run", str(tmp_path / "missing.yaml")]) == 2
 
 

@@ -47,10 +47,15 @@ def _execute(name: str, out: Path, monkeypatch) -> tuple[dict, object]:
 
 
 def _png_ok(path: Path) -> None:
-    data = path.read_bytes()
-    assert data[:8] == b"\x89PNG\r\n\x1a\n", path
-    width, height = int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
-    assert width >= 400 and height >= 250 and len(data) > 10_000, (path, width, height)
+    """Pillow reads it as a PNG of a useful size that is not blank."""
+    from PIL import Image
+
+    with Image.open(path) as im:
+        assert im.format == "PNG", path
+        width, height = im.size
+        colours = im.convert("RGB").getcolors(maxcolors=1 << 20)
+    assert width >= 400 and height >= 250, (path, width, height)
+    assert colours is None or len(colours) > 8, f"{path} is blank"
 
 
 def _checked(name, tmp_path, monkeypatch):

@@ -2,44 +2,25 @@
 
 from __future__ import annotations
 
-import struct
-import zlib
-
 import numpy as np
 import pytest
 
 from gesturebot.cli import main
 from gesturebot.experiments.bench_world import run_case
-from gesturebot.sim.picture import colorize_depth, write_png
+from gesturebot.sim.picture import colorize_depth
 
 
 def read_png(path):
-    """Decode an 8-bit RGB PNG written by write_png (filter type 0 rows)."""
-    data = path.read_bytes()
-    assert data[:8] == b"\x89PNG\r\n\x1a\n"
-    pos, chunks = 8, {}
-    while pos < len(data):
-        (length,) = struct.unpack(">I", data[pos : pos + 4])
-        kind = data[pos + 4 : pos + 8]
-        body = data[pos + 8 : pos + 8 + length]
-        (crc,) = struct.unpack(">I", data[pos + 8 + length : pos + 12 + length])
-        assert crc == zlib.crc32(kind + body) & 0xFFFFFFFF
-        chunks.setdefault(kind, b"")
-        chunks[kind] += body
-        pos += 12 + length
-    w, h, depth, colour = struct.unpack(">IIBB", chunks[b"IHDR"][:10])
-    assert (depth, colour) == (8, 2)
-    raw = zlib.decompress(chunks[b"IDAT"])
-    rows = np.frombuffer(raw, dtype=np.uint8).reshape(h, 1 + 3 * w)
-    assert (rows[:, 0] == 0).all()
-    return rows[:, 1:].reshape(h, w, 3)
+    """Read a PNG with Pillow (not the project's code): (H, W, 3) uint8; it must not be
+    blank (a picture of one colour)."""
+    from PIL import Image
 
-
-def test_write_png_round_trips(tmp_path):
-    img = np.random.default_rng(0).integers(0, 256, size=(7, 5, 3), dtype=np.uint8)
-    np.testing.assert_array_equal(read_png(write_png(tmp_path / "a.png", img)), img)
-    with pytest.raises(ValueError, match=r"\(H, W, 3\)"):
-        write_png(tmp_path / "b.png", np.zeros((4, 4)))
+    with Image.open(path) as im:
+        assert im.format == "PNG"
+        img = np.asarray(im.convert("RGB"))
+    assert img.shape[0] >= 100 and img.shape[1] >= 100, img.shape
+    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 8, f"{path} is blank"
+    return img
 
 
 def test_colorize_depth_marks_missing_readings_black():
@@ -52,8 +33,8 @@ def test_picture_command_writes_the_scene_and_the_depth_view(tmp_path, capsys):
     out = tmp_path / "world.png"
     assert main(["picture", "--out", str(out)]) == 0
     img = read_png(out)
-    assert img.shape == (360, 480 + 12 + 480, 3)
-    depth_view = img[:, 492:]
+    assert img.shape[1] > 900 and img.shape[0] > 300  # two panels side by side
+    depth_view = img[:, img.shape[1] // 2 :]
     # skeleton joints are drawn in green (tracked) over the depth image
     green = (depth_view[..., 1] > 200) & (depth_view[..., 0] < 80) & (depth_view[..., 2] < 100)
     assert green.sum() > 50
@@ -106,9 +87,9 @@ def test_gesture_pictures_are_written(tmp_path):
     from gesturebot.sim.picture import gesture_pictures
 
     strip, plot = gesture_pictures(tmp_path / "g.png", tmp_path / "t.png")
-    assert read_png(strip).shape == (4 * 200 + 3 * 6, 5 * 160 + 4 * 4, 3)
+    tiles = read_png(strip)
+    assert tiles.shape[0] > tiles.shape[1] * 0.6  # four rows of five tiles
     img = read_png(plot)
-    assert img.shape == (408, 648, 3)
     assert (img != 255).any(axis=2).mean() > 0.02  # lines were drawn
 
 

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import time
 import zlib
 from collections import defaultdict
@@ -270,8 +271,11 @@ def operating_point(trials: Sequence[Mapping[str, Any]],
 
 def evaluate_takes(takes: Sequence[LabelledTake], configs: Sequence[Config],
                    protocols: Sequence[str] = PROTOCOLS, seed: int = 0,
-                   progress: Callable[[str], None] | None = None) -> dict[str, Any]:  # fmt: skip
-    """Run every protocol for every configuration; the report as a dict (report.json)."""
+                   progress: Callable[[str], None] | None = None,
+                   timing: dict[str, float] | None = None) -> dict[str, Any]:  # fmt: skip
+    """Run every protocol for every configuration; the report as a dict (report.json: the
+    same takes, configurations and seed give the same dict). ``timing``, if given, receives
+    each run's wall time, s (kept out of the report, so that it is byte-identical)."""
     for p in protocols:
         if p not in PROTOCOLS:
             raise ValueError(f"unknown protocol {p!r}; known: {', '.join(PROTOCOLS)}")
@@ -287,8 +291,9 @@ def evaluate_takes(takes: Sequence[LabelledTake], configs: Sequence[Config],
         if p == "one-shot" or not learn:  # nothing learned: another cut-off changes nothing else
             summary["operating_point"] = operating_point(trials)
         results.append({"config": c.name, "settings": dict(c.settings), "protocol": name,
-                        "summary": summary, "trials": trials,
-                        "wall_s": time.perf_counter() - t0})  # fmt: skip
+                        "summary": summary, "trials": trials})  # fmt: skip
+        if timing is not None:
+            timing[f"{c.name}, {name}"] = round(time.perf_counter() - t0, 3)
         if progress:
             s = results[-1]["summary"]
             progress(
@@ -384,61 +389,48 @@ def _by_count(title: str, results, key: str, head: str, cell) -> list[str]:
 
 
 def write_figures(rep: Mapping[str, Any], out: Path) -> list[str]:
-    """fig4.png, kth.png, learning.png (matplotlib, if installed); the names written."""
+    """fig4.png, kth.png, learning.png and one confusion matrix per configuration and
+    protocol (``confusion_<config>_<protocol>.png``), drawn by :mod:`gesturebot.figures`
+    (matplotlib; nothing is drawn without it); the names written."""
     try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        from ..figures import confusion_figure, learning_figure, lines_figure, save
     except ImportError:
         return []
     written = []
+    n = f"{rep['persons']} persons, {rep['takes']} takes"
     paper = [r for r in rep["results"] if r["protocol"] == "paper"]
     if paper:
-        fig, ax = plt.subplots(figsize=(5, 3.5))
-        for r in paper:
-            f4 = sorted((int(k), v["mean_j"]) for k, v in r["summary"]["fig4"].items())
-            ax.plot([k for k, _ in f4], [v for _, v in f4], marker="o", label=r["config"])
-        ax.set_xlabel("examples of the gesture stored")
-        ax.set_ylabel("mean J of the true gesture")
-        ax.set_title("Fig. 4 on these takes (paper protocol)")
-        ax.legend()
-        fig.tight_layout()
-        fig.savefig(out / "fig4.png", dpi=110)
-        plt.close(fig)
+        series = {r["config"]: sorted((int(k), v["mean_j"])
+                                      for k, v in r["summary"]["fig4"].items())
+                  for r in paper}  # fmt: skip
+        fig = lines_figure(series, f"Fig. 4 on these takes (paper protocol; {n})",
+                           "examples of the gesture stored (count)",
+                           "mean J of the true gesture (dimensionless)")  # fmt: skip
+        save(fig, out / "fig4.png")
         written.append("fig4.png")
     stream = [r for r in rep["results"] if r["protocol"].startswith("stream")]
     if stream:
-        fig, ax = plt.subplots(figsize=(5, 3.5))
-        for r in stream:
-            if r["protocol"] != "stream":
-                continue
-            kth = sorted((int(k), v["tp"] / max(v["of"], 1))
-                         for k, v in r["summary"]["kth"].items())  # fmt: skip
-            ax.plot([k for k, _ in kth], [100 * v for _, v in kth], marker="o", label=r["config"])
-        ax.set_xlabel("k-th showing of the gesture (stream)")
-        ax.set_ylabel("true positives, %")
-        ax.legend()
-        fig.tight_layout()
-        fig.savefig(out / "kth.png", dpi=110)
-        plt.close(fig)
-        fig, ax = plt.subplots(figsize=(5.5, 3.5))
-        for r in stream:
-            curve = _learning_curve(r["trials"])
-            if curve:
-                style = "-" if r["protocol"] == "stream" else "--"
-                ax.plot(
-                    *zip(*curve, strict=True),
-                    style,
-                    label=f"{r['config']} ({'learning' if style == '-' else 'no learning'})",
-                )
-        ax.set_xlabel("position in the stream (fraction of each person's takes)")
-        ax.set_ylabel("true positives, %")
-        ax.legend(fontsize=7)
-        fig.tight_layout()
-        fig.savefig(out / "learning.png", dpi=110)
-        plt.close(fig)
+        series = {r["config"]: sorted((int(k), 100 * v["tp"] / max(v["of"], 1))
+                                      for k, v in r["summary"]["kth"].items())
+                  for r in stream if r["protocol"] == "stream"}  # fmt: skip
+        save(lines_figure(series, f"True positives of the k-th showing (stream; {n})",
+                          "k-th showing of the gesture in the stream (count)",
+                          "true positives (%)"), out / "kth.png")  # fmt: skip
+        curves = [(r["config"], _learning_curve(r["trials"]), r["protocol"] == "stream")
+                  for r in stream]  # fmt: skip
+        save(
+            learning_figure(curves, f"Learning curve against no learning ({n})"),
+            out / "learning.png",
+        )
         written += ["kth.png", "learning.png"]
+    for r in rep["results"]:
+        slug = re.sub(r"[^A-Za-z0-9]+", "_", f"{r['config']}_{r['protocol']}").strip("_")
+        name = f"confusion_{slug}.png"
+        save(
+            confusion_figure(r["summary"], f"{r['config']}, {r['protocol']}: answers ({n})"),
+            out / name,
+        )
+        written.append(name)
     return written
 
 
@@ -505,8 +497,11 @@ def main_evaluate(args) -> int:
             f"recording the simulated people of {scenario.name} ({', '.join(presets)}; seeds "
             f"{', '.join(map(str, seeds))}) through the simulated study"
         )
-        takes = simulated_takes(scenario, presets, seeds, args.cache, args.workers,
-                                lambda d, n: say(f"  [{d}/{n}]"))  # fmt: skip
+        from ..progress import bar
+
+        with bar(None, "sessions recorded", unit="user") as progress:
+            takes = simulated_takes(scenario, presets, seeds, args.cache, args.workers,
+                                    progress)  # fmt: skip
         problems: list[str] = []
         source = f"{args.scenario} ({', '.join(presets)}; seeds {', '.join(map(str, seeds))})"
     else:
@@ -529,16 +524,19 @@ def main_evaluate(args) -> int:
         f"{len(takes)} takes of {len({t.person for t in takes})} people from {source}; "
         f"{len(configs)} configurations × {len(protocols)} protocols"
     )
-    rep = evaluate_takes(takes, configs, protocols, args.seed, say)
+    timing: dict[str, float] = {}
+    rep = evaluate_takes(takes, configs, protocols, args.seed, say, timing)
     rep["source"] = source
     rep["problems"] = problems
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "report.md").write_text(report_markdown(rep), encoding="utf-8")
     (out / "report.json").write_text(json.dumps(rep, indent=1), encoding="utf-8")
+    timing["total"] = round(time.perf_counter() - t0, 3)
+    (out / "timing.json").write_text(json.dumps(timing, indent=1) + "\n", encoding="utf-8")
     figs = write_figures(rep, out)
     say(
-        f"wrote {out / 'report.md'}, report.json"
+        f"wrote {out / 'report.md'}, report.json, timing.json"
         + (", " + ", ".join(figs) if figs else " (no figures: pip install matplotlib)")
         + f" in {time.perf_counter() - t0:.0f} s"
     )

@@ -1,9 +1,11 @@
 """``gesturebot run SCENARIO``: run a scenario and write its report.
 
 Writes into ``--out`` (default ``runs/<scenario name>``): ``report.json`` (every figure),
-``report.md`` (the tables, beside the paper's numbers), ``fig4.png`` (cost of the right
-gesture against the number of its stored examples), ``table2.png`` (the cost matrix as a
-heat map) and ``events.jsonl`` (the controller's event log).
+``report.md`` (the tables, beside the paper's numbers), ``fig4.png`` (J of the right
+gesture against the number of its stored examples, per gesture, with the users' spread),
+``table2.png`` (Table II as an annotated heat map) and ``events.jsonl`` (the controller's
+event log). The same scenario and seed give byte-identical ``report.json``, ``report.md``
+and ``events.jsonl``; the wall time goes to ``timing.json`` alone.
 """
 
 from __future__ import annotations
@@ -17,7 +19,6 @@ from pathlib import Path
 import numpy as np
 
 from ..paper import PAPER_GESTURES, PAPER_TABLE_I, PAPER_TABLE_II
-from ..sim.picture import line_plot, write_png
 from .study import StudyResult, run_study
 
 __all__ = ["main_run", "report_dict", "report_markdown"]
@@ -25,7 +26,9 @@ __all__ = ["main_run", "report_dict", "report_markdown"]
 PAPER_FIG4 = "falls as examples accumulate (paper Fig. 4)"
 
 
-def report_dict(result: StudyResult, gestures: list[str], wall: float | None = None) -> dict:
+def report_dict(result: StudyResult, gestures: list[str]) -> dict:
+    """Every figure of a run (report.json): the same scenario and seed give the same dict,
+    so the file is byte-identical between runs; the wall time is kept apart (timing.json)."""
     rates = result.rates()
     t2 = result.table_ii(gestures)
     diag = np.diag(t2)
@@ -67,7 +70,6 @@ def report_dict(result: StudyResult, gestures: list[str], wall: float | None = N
         "tracking": {"user_lost": result.user_lost, "reacquired": result.reacquired},
         "safety": {"collisions": result.collisions, "path_stops": result.path_stops},
         "simulated_seconds": result.simulated_seconds,
-        "wall_seconds": wall,
         "commands": [
             {
                 k: (_num(v) if isinstance(v, float) else v)
@@ -188,8 +190,7 @@ def report_markdown(rep: dict) -> str:
         f"Safety: the robot touched a person in {rep['safety']['collisions']} control steps "
         "(PyBullet contact points); the path guard stopped "
         f"{rep['safety'].get('path_stops', 0)} behaviours.",
-        f"Simulated {rep['simulated_seconds']:.0f} s"
-        + (f" in {rep['wall_seconds']:.0f} s of wall time." if rep["wall_seconds"] else "."),
+        f"Simulated {rep['simulated_seconds']:.0f} s (the wall time is in timing.json).",
         "",
     ]
     return "\n".join(lines)
@@ -199,29 +200,17 @@ def _pct(v) -> str:
     return "–" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{100 * v:.1f} %"
 
 
-def _figures(rep: dict, out: Path) -> None:
-    fig4 = rep["fig4"]
-    if fig4:
-        series = np.full((5, len(fig4)), np.nan)
-        for k, d in enumerate(fig4.values()):
-            for n, v in d.items():
-                if 1 <= int(n) <= 5:
-                    series[int(n) - 1, k] = v
-        filled = np.where(np.isnan(series), np.nanmean(series), series)
-        write_png(out / "fig4.png", line_plot(filled - 0.8, size=(240, 360)))
-    t2 = np.array([[np.nan if v is None else v for v in row] for row in rep["table_ii"]["ours"]])
-    if t2.size:
-        cell = 60
-        img = np.full((cell * len(t2), cell * len(t2), 3), 255, dtype=np.uint8)
-        for i in range(len(t2)):
-            for j in range(len(t2)):
-                v = t2[i, j]
-                if np.isnan(v):
-                    continue
-                u = min(max(v / 2.5, 0.0), 1.0)  # 0 (white-blue) … 2.5 (dark red)
-                colour = (int(255 * u), int(255 * (1 - abs(u - 0.4))), int(255 * (1 - u)))
-                img[i * cell + 2 : (i + 1) * cell - 2, j * cell + 2 : (j + 1) * cell - 2] = colour
-        write_png(out / "table2.png", img)
+def _figures(rep: dict, out: Path) -> list[str]:
+    """fig4.png and table2.png (matplotlib, :mod:`gesturebot.figures`); the names written."""
+    from ..figures import fig4_figure, save, table2_figure
+
+    written = []
+    for name, make in (("fig4.png", fig4_figure), ("table2.png", table2_figure)):
+        fig = make(rep)
+        if fig is not None:
+            save(fig, out / name)
+            written.append(name)
+    return written
 
 
 def main_run(args) -> int:
@@ -236,6 +225,14 @@ def main_run(args) -> int:
         return 2
     if args.users is not None:
         scenario.values["users"]["count"] = args.users
+    if getattr(args, "rerun", None):
+        from ..rerunlog import require_rerun
+
+        try:  # before any user runs, not in a worker an hour later
+            require_rerun()
+        except ImportError as exc:
+            print(f"gesturebot run: {exc}", file=sys.stderr)
+            return 2
     out = Path(args.out or Path("runs") / scenario.name)
     n = scenario["users"]["count"]
     print(
@@ -244,29 +241,29 @@ def main_run(args) -> int:
     )
     start = time.perf_counter()
 
-    tty = sys.stdout.isatty()
+    from ..progress import bar
 
-    def progress(done: int, total: int) -> None:
-        bar = "#" * round(30 * done / total)
-        line = f"  [{bar:<30}] {done}/{total} users  {time.perf_counter() - start:5.0f} s"
-        if tty:  # one line, redrawn
-            print("\r" + line, end="" if done < total else "\n", flush=True)
-        else:  # a log: one line per user
-            print(line, flush=True)
-
-    result = run_study(scenario, out, progress, workers=args.workers)
+    with bar(n, "users", unit="user") as progress:
+        result = run_study(scenario, out, progress, workers=args.workers,
+                           rerun=getattr(args, "rerun", None),
+                           rerun_depth_hz=getattr(args, "rerun_depth_hz", 1.0))  # fmt: skip
     wall = time.perf_counter() - start
-    rep = report_dict(result, list(scenario["protocol"]["teach"]), wall)
+    rep = report_dict(result, list(scenario["protocol"]["teach"]))
     out.mkdir(parents=True, exist_ok=True)
     (out / "report.json").write_text(json.dumps(rep, indent=1, sort_keys=True) + "\n")
     md = report_markdown(rep)
     (out / "report.md").write_text(md)
-    _figures(rep, out)
+    timing = {"wall_seconds": round(wall, 3), "workers": args.workers,
+              "simulated_seconds": rep["simulated_seconds"]}  # fmt: skip
+    (out / "timing.json").write_text(json.dumps(timing, indent=1, sort_keys=True) + "\n")
+    figures = _figures(rep, out)
     # the console gets Table I and Table II
     text = md.split("## Fig. 4")[0]
     print(text.rstrip() + "\n")
     print(
-        f"wrote {out / 'report.md'}, report.json, fig4.png, table2.png, events.jsonl "
-        f"({wall:.0f} s wall)"
+        f"wrote {out / 'report.md'}, report.json, {', '.join(figures)}, events.jsonl, "
+        f"timing.json ({wall:.0f} s wall)"
     )
+    if getattr(args, "rerun", None):
+        print(f"wrote {args.rerun}: open it with `rerun {args.rerun}`")
     return 0

@@ -120,6 +120,7 @@ class UserSession:
         self.collisions = 0
         self._lost_pending = False
         self.record: list | None = None  # a list: every frame handed to the loop is added
+        self.viz = None  # a RerunLog: the session is logged for rerun's viewer
         # what a sweep needs to replay the session exactly (filled while ``record`` is set):
         # per loop tick its time and how many frames it was handed, per frame whether it
         # was the user's (not a bystander's), and per act its ticks and scripted segment
@@ -239,13 +240,26 @@ class UserSession:
                 self.ticks.append(self.world.time)
                 self.tick_frames.append(len(frames))
                 self.mine += [self.tracker.owner(f.user_id) is self.human for f in frames]
-            out += self.loop.step(self.world.time, frames)
+            step = self.loop.step(self.world.time, frames)
+            if self.viz is not None:
+                self._log(frames, step)
+            out += step
             for uid in self.loop.lost_in_step:  # measured against the simulator's truth
                 if self.tracker.owner(uid) is self.human:
                     self.lost += 1
                     self._lost_pending = True
         self.events += out
         return out
+
+    def _log(self, frames: list, events: list[Event]) -> None:
+        """One tick into the rerun log: skeletons (world frame), pose, depth, events."""
+        v, t = self.viz, self.world.time
+        v.set_time(t)
+        v.skeletons(frames, self.robot.camera_pose())
+        v.robot(t, *self.robot.true_pose())
+        image = self.tracker.image
+        v.depth(t, None if image is None else image.depth)
+        v.events(events)
 
     def _sway(self) -> None:
         """While users act, the robot sways (scenario keys ``world.sway_*``): its heading
@@ -371,11 +385,14 @@ def plan_actions(protocol: dict, behaviour_of: dict[str, str],
     return actions
 
 
-def run_user(scenario: Scenario, user: SimUser, u: int, record: list | None = None) -> dict:
+def run_user(scenario: Scenario, user: SimUser, u: int, record: list | None = None,
+             rerun: tuple[str, str, float] | None = None) -> dict:  # fmt: skip
     """One user's whole session (runs in a worker process); returns plain values.
     ``record``: a list that receives every frame handed to the robot's loop; the result
     then also holds what replaying the session needs (``ticks``, ``tick_frames``,
-    ``mine``, ``acts``: see :mod:`gesturebot.experiments.takesets`)."""
+    ``mine``, ``acts``: see :mod:`gesturebot.experiments.takesets`). ``rerun``: (an
+    ``.rrd`` path, the study's recording id, depth images per second): the session is
+    logged there for rerun's viewer (:mod:`gesturebot.rerunlog`), under ``user_<u+1>``."""
     import io
 
     log = io.StringIO()
@@ -383,6 +400,11 @@ def run_user(scenario: Scenario, user: SimUser, u: int, record: list | None = No
     p = sc["protocol"]
     s = UserSession(sc, user, u, log)
     s.record = record
+    if rerun is not None:
+        from ..rerunlog import RerunLog
+
+        s.viz = RerunLog(rerun[0], prefix=f"user_{u + 1:02d}", recording_id=rerun[1],
+                         depth_hz=rerun[2])  # fmt: skip
     log.write(json.dumps({"kind": "user", "user": u + 1, "height": user.height}) + "\n")
     taught = []
     for g in p["teach"]:
@@ -455,5 +477,7 @@ def run_user(scenario: Scenario, user: SimUser, u: int, record: list | None = No
     }
     if record is not None:
         out.update(ticks=s.ticks, tick_frames=s.tick_frames, mine=s.mine, acts=s.acts)
+    if s.viz is not None:
+        s.viz.close()
     s.world.close()
     return out

@@ -147,20 +147,24 @@ def build_pool(cfg: SoakConfig, say=lambda text: None) -> tuple[dict, dict]:
              + [("lookalike", g, max(1, cfg.takes - 1)) for g in LOOKALIKES]
              + [("everyday", g, 1) for g in MOTIONS])  # fmt: skip
     total = cfg.users * sum(n for *_, n in items)
+    from ..progress import bar
+
     done = 0
     start = time.perf_counter()
-    for u, person in enumerate(people):
-        for kind, g, n in items:
-            takes = []
-            for k in range(n):
-                key = [cfg.seed, u, k, zlib.crc32(f"{kind}/{g}".encode())]
-                seed = int(np.random.SeedSequence(key).generate_state(1)[0] % 2**31)
-                take = protocol_take(_steps(kind, g, cfg.tail), seed=seed, user=person)
-                takes.append(take.frames)
-                done += 1
-            pool[(u, "lookalike" if kind == "lookalike" else kind, g)] = takes
-        say(f"  takes of person {u + 1}/{cfg.users} recorded ({done}/{total}, "
-            f"{time.perf_counter() - start:.0f} s)")  # fmt: skip
+    with bar(total, "takes recorded", unit="take") as progress:
+        for u, person in enumerate(people):
+            for kind, g, n in items:
+                takes = []
+                for k in range(n):
+                    key = [cfg.seed, u, k, zlib.crc32(f"{kind}/{g}".encode())]
+                    seed = int(np.random.SeedSequence(key).generate_state(1)[0] % 2**31)
+                    take = protocol_take(_steps(kind, g, cfg.tail), seed=seed, user=person)
+                    takes.append(take.frames)
+                    done += 1
+                    progress.update(1, note=f"person {u + 1}/{cfg.users}")
+                pool[(u, "lookalike" if kind == "lookalike" else kind, g)] = takes
+            say(f"  takes of person {u + 1}/{cfg.users} recorded ({done}/{total}, "
+                f"{time.perf_counter() - start:.0f} s)")  # fmt: skip
     return teach, pool
 
 

@@ -33,20 +33,33 @@ from .session import run_user
 __all__ = ["CommandResult", "StudyResult", "run_study"]
 
 
-def run_study(
-    scenario: Scenario, out_dir: str | Path | None = None, progress=None, workers: int | None = None
-) -> StudyResult:
+def run_study(scenario: Scenario, out_dir: str | Path | None = None, progress=None,
+              workers: int | None = None, rerun: str | Path | None = None,
+              rerun_depth_hz: float = 1.0) -> StudyResult:  # fmt: skip
     """Run ``scenario``, one user per process on up to ``workers`` cores (default: all this
     process may use). Users are independent (each has its own world and seeds), so the
     result does not depend on how many run at once. If ``out_dir`` is given, the event
-    log goes to ``out_dir/events.jsonl`` (in user order)."""
+    log goes to ``out_dir/events.jsonl`` (in user order). ``rerun``: an ``.rrd`` path that
+    receives the whole study for rerun's viewer (each user under ``user_NN``, depth images
+    ``rerun_depth_hz`` times per simulated second; :mod:`gesturebot.rerunlog`)."""
     sc = scenario
     users = Population(sc["users"]["preset"], sc.seed, dict(sc["users"]["overrides"])).draw(
         sc["users"]["count"]
     )
     result = StudyResult(sc.name, sc.seed, len(users))
-    tasks = [(run_user, (sc, user, u)) for u, user in enumerate(users)]
+    parts: list[Path] = []
+    if rerun is not None:
+        rid = f"{sc.name}-seed{sc.seed}"
+        parts = [Path(f"{rerun}.user{u + 1:02d}.part") for u in range(len(users))]
+        tasks = [(run_user, (sc, user, u, None, (str(parts[u]), rid, rerun_depth_hz)))
+                 for u, user in enumerate(users)]  # fmt: skip
+    else:
+        tasks = [(run_user, (sc, user, u)) for u, user in enumerate(users)]
     outs = pool_map(tasks, workers or available_workers(), progress)
+    if rerun is not None:
+        from ..rerunlog import merge_recordings
+
+        merge_recordings(parts, rerun, rid)
     for u, out in enumerate(outs):
         assert out is not None
         result.commands += out["commands"]

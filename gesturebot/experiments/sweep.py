@@ -241,8 +241,7 @@ def run_sweep(scenario, bands: Iterable[int | None], feature_sets: Iterable[str]
         say("  (the sessions are recorded as a dry run: the base does not move, whatever "
             "the scenario's world.behaviours)")  # fmt: skip
 
-    def tick(done: int, total: int) -> None:
-        say(f"  [{done}/{total}]")
+    from ..progress import bar
 
     if ray:
         parts = _run_ray(ray, scenarios, jobs, by_pop, say)
@@ -250,12 +249,14 @@ def run_sweep(scenario, bands: Iterable[int | None], feature_sets: Iterable[str]
         folder = str(cache) if cache is not None else tempfile.mkdtemp(prefix="gb-sweep-")
         try:
             say("recording every user's session through the simulated study (a dry run)")
-            paths = pool_map([(_record_file, (scenarios[pop], u, folder)) for pop, u in jobs],
-                             workers, tick)  # fmt: skip
+            with bar(len(jobs), "sessions recorded", unit="user") as tick:
+                paths = pool_map([(_record_file, (scenarios[pop], u, folder))
+                                  for pop, u in jobs], workers, tick)  # fmt: skip
             say("replaying them through the robot's loop, once per variant")
-            parts = pool_map([(_replay_file, (scenarios[pop], path, by_pop[pop]))
-                              for (pop, _), path in zip(jobs, paths, strict=True)],
-                             workers, tick)  # fmt: skip
+            with bar(len(jobs), "sessions replayed", unit="user") as tick:
+                parts = pool_map([(_replay_file, (scenarios[pop], path, by_pop[pop]))
+                                  for (pop, _), path in zip(jobs, paths, strict=True)],
+                                 workers, tick)  # fmt: skip
         finally:
             if cache is None:
                 shutil.rmtree(folder, ignore_errors=True)
@@ -462,5 +463,36 @@ def main_sweep(args) -> int:
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "sweep.json").write_text(json.dumps(report, indent=1, default=str))
     (folder / "sweep.md").write_text(text + "\n")
-    print(f"wrote {folder / 'sweep.md'} and {folder / 'sweep.json'}")
+    figs = write_sweep_figures(report, folder)
+    print(f"wrote {folder / 'sweep.md'}, {folder / 'sweep.json'}"
+          + "".join(f", {f}" for f in figs))  # fmt: skip
     return 0
+
+
+def _point_label(row: dict) -> str:
+    if row.get("label"):
+        return row["label"]
+    params = ",".join(f"{a}={b:g}" for a, b in row["rule_params"].items())
+    return f"R{row['band']} {row['features']} {row['rule']}" + (f"({params})" if params else "")
+
+
+def write_sweep_figures(report: dict, folder: Path) -> list[str]:
+    """``sweep_<preset>.png`` per preset: every configuration of the robot's cut as a point
+    (negatives accepted against true positives), the paper's method marked; the names
+    written (none without negatives in the protocol or without matplotlib)."""
+    try:
+        from ..figures import save, sweep_figure
+    except ImportError:
+        return []
+    written = []
+    rows = [r for r in report["table"] if r["cut"] == "detectors" and r["negatives"]]
+    for preset in sorted({r["preset"] for r in rows}):
+        pts = [{"label": _point_label(r), "tp": 100 * r["tp_rate"],
+                "negatives": 100 * r["negatives_fp_rate"], "paper": _is_papers_method(r)}
+               for r in rows if r["preset"] == preset]  # fmt: skip
+        name = f"sweep_{preset}.png"
+        fig = sweep_figure(pts, f"{report['scenario']}, {preset} users: true positives "
+                           "against negatives accepted, one point per configuration")  # fmt: skip
+        save(fig, folder / name)
+        written.append(name)
+    return written

@@ -135,8 +135,11 @@ def main_users_table(args) -> int:
     print(f"gesturebot users-table: {args.users} '{args.preset}' users, seed {args.seed}, "
           f"{args.probes} probes per gesture, tracker with {mode}",
           file=out, flush=True)  # fmt: skip
-    table = cost_table(args.preset, args.users, args.seed, args.probes, args.render,
-                       progress=lambda m: print(f"  … {m}", file=out, flush=True))  # fmt: skip
+    from ..progress import bar
+
+    with bar(args.users, "users", unit="user") as progress:
+        table = cost_table(args.preset, args.users, args.seed, args.probes, args.render,
+                           progress=lambda m: progress.update(1, note=m))  # fmt: skip
     print("mean J (rows executed, columns known; the paper's Table II in brackets)", file=out)
     print("  " + " " * 22 + "".join(f"{i + 1:>14}" for i in range(4)), file=out)
     for i, name in enumerate(PAPER_GESTURES):

@@ -68,7 +68,8 @@ def replay_bag(path: str | Path, library: str | Path | None = None,
                topic: str = "/tf", rate: float = 30.0, config: LoopConfig | None = None,
                out: TextIO | None = None,
                ask: Callable[[list[str]], str | None] | None = None,
-               settings: Mapping[str, Any] | None = None) -> dict:  # fmt: skip
+               settings: Mapping[str, Any] | None = None,
+               rerun: str | Path | None = None) -> dict:  # fmt: skip
     """Replay the bag at ``path``; returns the events, the velocities sent and a summary
     (with the recogniser's settings).
 
@@ -76,7 +77,9 @@ def replay_bag(path: str | Path, library: str | Path | None = None,
     bag; when they run out, ``ask`` or — at a terminal — the console). ``settings``: the
     recogniser's (as :meth:`Recognizer.settings`, all or some): the ``library``'s must
     match them (else :class:`~gesturebot.recognition.SettingsMismatchError`, before the bag
-    is read); without a library, the fresh recogniser is built with them.
+    is read); without a library, the fresh recogniser is built with them. ``rerun``: an
+    ``.rrd`` path that receives the replay for rerun's viewer (:mod:`gesturebot.rerunlog`:
+    skeletons in the sensor frame, recognitions, events).
     """
     from ..recognition import Recognizer
     from ..recognition.configs import check_settings
@@ -109,11 +112,22 @@ def replay_bag(path: str | Path, library: str | Path | None = None,
     say = (lambda text: print(text, file=out, flush=True)) if out is not None else (lambda t: None)
     events: list[Event] = []
     t0, end = frames[0].stamp, frames[-1].stamp
+    viz = None
+    if rerun is not None:
+        from ..rerunlog import RerunLog
+
+        viz = RerunLog(rerun, recording_id=f"replay-{path.name}")
     k = 0
     while True:
         now = t0 + k / rate
         clock[0] = now
-        for e in loop.step(now, source.poll()):
+        polled = source.poll()
+        stepped = loop.step(now, polled)
+        if viz is not None:
+            viz.set_time(now - t0)
+            viz.skeletons(polled)
+            viz.events(stepped)
+        for e in stepped:
             events.append(e)
             fields = (("label", e.label), ("cost", e.cost), ("reason", e.reason))
             detail = " ".join(f"{key}={val:.3f}" if isinstance(val, float) else f"{key}={val}"
@@ -125,6 +139,8 @@ def replay_bag(path: str | Path, library: str | Path | None = None,
         if now > end + 60.0:  # a behaviour cannot outlast the watchdog: never reached
             break
     events += loop.shutdown(clock[0])
+    if viz is not None:
+        viz.close()
     kinds: dict[str, int] = {}
     for e in events:
         kinds[e.kind] = kinds.get(e.kind, 0) + 1
@@ -144,7 +160,8 @@ def main_replay(args) -> int:
     result = replay_bag(args.bag, library=args.library, answers=args.answer,
                         camera_frame=args.camera_frame, topic=args.topic,
                         out=None if args.quiet else sys.stdout,
-                        settings=recognizer_settings(args))  # fmt: skip
+                        settings=recognizer_settings(args),
+                        rerun=getattr(args, "rerun", None))  # fmt: skip
     if args.events:
         with open(args.events, "w") as fh:
             for e in result["events"]:

@@ -1,17 +1,15 @@
-"""``gesturebot picture``: a PNG of the simulated world and of what the robot sees.
+"""``gesturebot picture``: PNGs of the simulated world and of what the robot sees.
 
-Left: the scene from a third-person camera. Right: the robot's depth image (near is
-warm, far is cool, black is no reading) with each tracked user's skeleton drawn over
-it, joints coloured by confidence (green tracked, amber estimated, red lost). PNG is
-written with the standard library (zlib), so no imaging package is needed.
+Left: the scene from a third-person camera. Right: the robot's depth image (bright near,
+dark far, black no reading) with each tracked user's skeleton drawn over it, joints
+coloured by confidence (green tracked, amber estimated, red lost). The camera images are
+PyBullet's own; the skeletons are drawn with Pillow and every figure is laid out, titled
+and written by :mod:`gesturebot.figures` (matplotlib).
 """
 
 from __future__ import annotations
 
-import itertools
 import math
-import struct
-import zlib
 from pathlib import Path
 
 import numpy as np
@@ -19,76 +17,52 @@ import numpy as np
 from ..sensing.skeleton import BONES, JOINT_INDEX, SkeletonFrame
 from .camera import CameraSpec
 
-__all__ = ["BONES", "body_gesture_strips", "colorize_depth", "draw_skeleton", "line_plot",
-           "scene_picture", "write_png"]  # fmt: skip
+__all__ = ["BONES", "CONFIDENCE_COLOURS", "body_gesture_strips", "colorize_depth",
+           "draw_skeleton", "gesture_pictures", "scene_picture"]  # fmt: skip
 #: m: where the person of the gesture strip stands (a framing for the figure, closer than
 #: the standing distance of the studies so that the arms read at 160 px)
 _STRIP_X = 3.6
 
 
-def write_png(path: str | Path, rgb: np.ndarray) -> Path:
-    """Write an (H, W, 3) uint8 image as an 8-bit RGB PNG; returns the path."""
-    img = np.ascontiguousarray(rgb, dtype=np.uint8)
-    if img.ndim != 3 or img.shape[2] != 3:
-        raise ValueError(f"expected an (H, W, 3) image, got shape {img.shape}")
-    h, w, _ = img.shape
-    raw = b"".join(b"\x00" + img[row].tobytes() for row in range(h))
-
-    def chunk(kind: bytes, data: bytes) -> bytes:
-        return (struct.pack(">I", len(data)) + kind + data
-                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))  # fmt: skip
-
-    png = (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
-           + chunk(b"IDAT", zlib.compress(raw, 9)) + chunk(b"IEND", b""))  # fmt: skip
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_bytes(png)
-    return path
-
-
 def colorize_depth(depth: np.ndarray, near: float = 0.5, far: float = 4.5) -> np.ndarray:
-    """(H, W) depth in metres → (H, W, 3) uint8: warm near, cool far, black for 0."""
-    t = np.clip((np.asarray(depth, dtype=np.float64) - near) / (far - near), 0.0, 1.0)
-    # a short piecewise-linear ramp: yellow → orange → magenta → blue
-    stops = np.array([[255, 230, 80], [245, 120, 40], [190, 40, 120], [60, 60, 200]], float)
-    pos = t * (len(stops) - 1)
-    i = np.minimum(pos.astype(int), len(stops) - 2)
-    f = (pos - i)[..., None]
-    rgb = stops[i] * (1 - f) + stops[i + 1] * f
+    """(H, W) depth in metres → (H, W, 3) uint8 through matplotlib's ``magma`` colour map
+    (bright near, dark far); black where there is no reading (0)."""
+    from matplotlib import colormaps
+
+    depth = np.asarray(depth, dtype=np.float64)
+    t = np.clip((depth - near) / (far - near), 0.0, 1.0)
+    rgb = (colormaps["magma"](1.0 - 0.85 * t)[..., :3] * 255).astype(np.uint8)
     rgb[depth <= 0] = 0
-    return rgb.astype(np.uint8)
+    return rgb
 
 
-def _line(img: np.ndarray, a, b, colour, width: int = 1) -> None:
-    steps = int(max(abs(b[0] - a[0]), abs(b[1] - a[1]), 1)) * 2
-    for s in np.linspace(0.0, 1.0, steps + 1):
-        x = a[0] + (b[0] - a[0]) * s
-        y = a[1] + (b[1] - a[1]) * s
-        _dot(img, x, y, colour, width)
-
-
-def _dot(img: np.ndarray, x: float, y: float, colour, radius: int) -> None:
-    h, w, _ = img.shape
-    xi, yi = round(x), round(y)
-    y0, y1 = max(0, yi - radius), min(h, yi + radius + 1)
-    x0, x1 = max(0, xi - radius), min(w, xi + radius + 1)
-    if y0 < y1 and x0 < x1:
-        img[y0:y1, x0:x1] = colour
+#: joint colour by tracker confidence: tracked, estimated (occluded), lost
+CONFIDENCE_COLOURS = {1.0: (40, 220, 60), 0.5: (255, 176, 0), 0.0: (230, 30, 30)}
 
 
 def draw_skeleton(img: np.ndarray, frame: SkeletonFrame, camera: CameraSpec) -> None:
-    """Draw ``frame`` (sensor frame) over ``img``, an image of the camera's view at any
-    scale of the camera's resolution (in place)."""
+    """Draw ``frame`` (sensor frame) over ``img`` (H, W, 3) uint8, an image of the camera's
+    view at any scale of the camera's resolution, in place: bones white, joints coloured by
+    confidence (:data:`CONFIDENCE_COLOURS`). Drawn with Pillow."""
+    from PIL import Image, ImageDraw
+
     scale = img.shape[1] / camera.width
     u, v, _ = camera.project(frame.positions)
     pts = np.stack([u * scale, v * scale], axis=1)
-    line_w = max(1, round(scale))
+    ok = np.isfinite(pts).all(axis=1)
+    pil = Image.fromarray(np.ascontiguousarray(img, dtype=np.uint8))
+    draw = ImageDraw.Draw(pil)
+    width = max(1, round(scale))
     for a, b in BONES:
-        _line(img, pts[JOINT_INDEX[a]], pts[JOINT_INDEX[b]], (255, 255, 255), line_w)
-    colours = {1.0: (40, 220, 60), 0.5: (255, 176, 0), 0.0: (230, 30, 30)}
-    for j in range(len(pts)):
-        _dot(img, pts[j, 0], pts[j, 1], colours.get(float(frame.confidence[j]), (0, 0, 0)),
-             2 * line_w)  # fmt: skip
+        i, j = JOINT_INDEX[a], JOINT_INDEX[b]
+        if ok[i] and ok[j]:
+            draw.line([tuple(pts[i]), tuple(pts[j])], fill=(255, 255, 255), width=width)
+    r = 2 * width
+    for j in np.flatnonzero(ok):
+        x, y = pts[j]
+        colour = CONFIDENCE_COLOURS.get(float(frame.confidence[j]), (0, 0, 0))
+        draw.ellipse([x - r, y - r, x + r, y + r], fill=colour)
+    img[...] = np.asarray(pil)
 
 
 def scene_picture(path: str | Path, seed: int = 0) -> Path:
@@ -131,49 +105,22 @@ def scene_picture(path: str | Path, seed: int = 0) -> Path:
             latest[f.user_id] = f
         for f in latest.values():
             draw_skeleton(depth, f, camera)
-    gap = np.full((scene.shape[0], 12, 3), 255, dtype=np.uint8)
-    return write_png(path, np.concatenate([scene, gap, depth], axis=1))
+    from ..figures import image_figure, save
 
-
-def _between(items: list[np.ndarray], sep: np.ndarray) -> list[np.ndarray]:
-    """items with ``sep`` between each two."""
-    out: list[np.ndarray] = []
-    for item in items:
-        if out:
-            out.append(sep)
-        out.append(item)
-    return out
-
-
-def line_plot(series: np.ndarray, size=(200, 320), colours=None) -> np.ndarray:
-    """A bare line plot (H, W, 3) of ``series`` (N, K) against sample index: white ground,
-    grey zero line and frame, one colour per column."""
-    h, w = size
-    img = np.full((h, w, 3), 255, dtype=np.uint8)
-    colours = colours or [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40),
-                          (148, 103, 189), (140, 86, 75)]  # fmt: skip
-    lo, hi = -0.8, 0.8  # m: every hand-minus-torso coordinate of the gestures fits
-    pad = 8
-
-    def to_px(i, v):
-        x = pad + (w - 2 * pad) * i / max(len(series) - 1, 1)
-        y = pad + (h - 2 * pad) * (hi - v) / (hi - lo)
-        return x, y
-
-    _line(img, to_px(0, 0.0), to_px(len(series) - 1, 0.0), (200, 200, 200))
-    img[pad, pad : w - pad] = img[h - pad, pad : w - pad] = 120
-    img[pad : h - pad, pad] = img[pad : h - pad, w - pad] = 120
-    for k in range(series.shape[1]):
-        pts = [to_px(i, float(np.clip(v, lo, hi))) for i, v in enumerate(series[:, k])]
-        for a, b in itertools.pairwise(pts):
-            _line(img, a, b, colours[k % len(colours)], 1)
-    return img
+    fig = image_figure([(scene, "the scene: a TurtleBot 2, an adult waving, a child; a box "
+                                "hides the adult's left hand"),
+                        (depth, "the robot's depth image (bright near, dark far) and the "
+                                "skeletons:\njoints green tracked, amber estimated, red lost")],
+                       "gesturebot picture: the simulated world and what the robot sees",
+                       panel_inches=4.6)  # fmt: skip
+    return save(fig, path)
 
 
 def gesture_pictures(strip_path: str | Path, plot_path: str | Path, seed: int = 0) -> tuple:
     """The paper's four gestures by the ideal user: a strip of frames (rows: gestures;
     columns: five moments of the gesture, seen from in front of the person) and plots of
     the 6-D hand trajectories as the tracker saw them (one panel per gesture)."""
+    from ..figures import image_figure, save, trajectories_figure
     from .gestures import PAPER_GESTURES
     from .tracker import TrackerConfig
     from .users import SimUser
@@ -181,7 +128,7 @@ def gesture_pictures(strip_path: str | Path, plot_path: str | Path, seed: int = 
 
     user = SimUser()
     rng = np.random.default_rng(seed)
-    rows, panels = [], []
+    tiles_all, panels = [], []
     with World(seed=seed) as world:
         robot = world.add_turtlebot()
         human = world.add_humanoid(user.height, x=_STRIP_X, y=0.0)
@@ -208,16 +155,15 @@ def gesture_pictures(strip_path: str | Path, plot_path: str | Path, seed: int = 
             from ..sensing.features import hands_minus_torso
 
             feats = hands_minus_torso(mine, start + a, start + b)
-            sep = np.full((200, 4, 3), 255, dtype=np.uint8)
-            rows.append(np.concatenate(_between(tiles, sep), axis=1))
-            panels.append(line_plot(feats))
-    hsep = np.full((6, rows[0].shape[1], 3), 255, dtype=np.uint8)
-    strip = np.concatenate(_between(rows, hsep), axis=0)
-    vsep = np.full((200, 8, 3), 255, dtype=np.uint8)
-    top = np.concatenate([panels[0], vsep, panels[1]], axis=1)
-    bottom = np.concatenate([panels[2], vsep, panels[3]], axis=1)
-    grid = np.concatenate([top, np.full((8, top.shape[1], 3), 255, np.uint8), bottom], axis=0)
-    return write_png(strip_path, strip), write_png(plot_path, grid)
+            tiles_all += [(tile, f"{name}, t = {m - start - a:.2f} s")
+                          for tile, m in zip(tiles, moments, strict=True)]  # fmt: skip
+            panels.append((name, feats, 30.0))
+    strip = image_figure(tiles_all, "The paper's four gestures by the ideal user: five "
+                         "moments of each (t from the gesture's start)", columns=5,
+                         panel_inches=1.9)  # fmt: skip
+    plot = trajectories_figure(panels, "The hands relative to the torso as the tracker saw "
+                               "them (sensor frame: x depth, y left, z up)")  # fmt: skip
+    return save(strip, strip_path), save(plot, plot_path)
 
 
 _LIMBS = [JOINT_INDEX[j] for j in ("left_hand", "right_hand", "left_foot", "right_foot")]
@@ -234,6 +180,7 @@ def body_gesture_strips(folder: str | Path, seed: int = 0, names=None,
     before the blend back) is cut into ``frames`` equal parts, and each part shows its
     moment farthest from the idle pose (the hands and feet, relative to the torso, summed).
     Returns the paths written."""
+    from ..figures import image_figure, save
     from .bodygestures import BLEND_S, BODY_GESTURES
     from .users import SimUser
     from .world import World
@@ -259,12 +206,14 @@ def body_gesture_strips(folder: str | Path, seed: int = 0, names=None,
             away = np.array(away[1:])
             tiles = []
             for part in np.array_split(np.arange(len(inside)), frames):
-                human.set_angles(script(float(perf.times[inside[part[np.argmax(away[part])]]])))
-                tiles.append(world.render_view(eye=(_STRIP_X - 2.2, 2.6, 1.2),
+                t = float(perf.times[inside[part[np.argmax(away[part])]]])
+                human.set_angles(script(t))
+                tiles.append((t - perf.segment[0], world.render_view(eye=(_STRIP_X - 2.2, 2.6, 1.2),
                                                target=(_STRIP_X, 0.0, 0.9), width=width,
-                                               height=height, fov_deg=36.0))  # fmt: skip
+                                               height=height, fov_deg=36.0)))  # fmt: skip
             human.set_angles(script(0.0))
-            sep = np.full((height, 4, 3), 255, dtype=np.uint8)
-            written.append(write_png(folder / f"{name}.png",
-                                     np.concatenate(_between(tiles, sep), axis=1)))  # fmt: skip
+            fig = image_figure([(img, f"t = {t:.2f} s") for t, img in tiles],
+                               f"{name}: {frames} moments by the ideal user (t from the "
+                               "gesture's start)", panel_inches=1.5)  # fmt: skip
+            written.append(save(fig, folder / f"{name}.png"))
     return written
