@@ -86,9 +86,19 @@ def test_each_protocol_presents_what_it_says(folder):
     assert [t["truth"] for t in rounds[:6]] == ["circle", "lift", "swipe"] * 2
 
 
-def test_the_report_adds_up_and_shows_the_paper_and_the_peer(folder):
+def test_the_report_adds_up_and_shows_the_paper_and_the_peer(folder, tmp_path):
+    from gesturebot.experiments.evaluate import write_figures
+
+    from .test_sim_tools import read_png
+
     takes, _ = load_takes(folder)
     rep = evaluate_takes(takes, default_configs(), seed=0)
+    # every figure of every protocol: Pillow reads it back, none is blank
+    names = write_figures(rep, tmp_path)
+    assert {"fig4.png", "kth.png", "learning.png"} <= set(names)
+    assert sum(n.startswith("confusion_") for n in names) == len(rep["results"])
+    for name in names:
+        read_png(tmp_path / name)
     names = {r["config"] for r in rep["results"]}
     assert names == {"paper", "recommended", "jackknife"}
     protocols = [r["protocol"] for r in rep["results"] if r["config"] == "paper"]
