@@ -239,22 +239,25 @@ def build_parser() -> argparse.ArgumentParser:
 
     live = sub.add_parser(
         "live",
-        help="run on a real robot: the ROS 1 node (openni_tracker's /tf in, Twist out)",
-        description="Reads openni_tracker's skeletons, runs the interaction loop with the "
-        "gesture library on disk and publishes the behaviours' velocities. Flags not given "
-        "are read from the node's ~private parameters (same names, '_' for '-'); ROS "
-        "remappings (name:=value) are passed to rospy. See docs/hardware.md.",
+        help="run on a real robot: the ROS 1 node (--ros) or the ROS 2 node over DDS (--ros2)",
+        description="Reads the tracker's skeletons, runs the interaction loop with the "
+        "gesture library on disk and publishes the behaviours' velocities. ROS 1: flags not "
+        "given are read from the node's ~private parameters (same names, '_' for '-'), ROS "
+        "remappings (name:=value) are passed to rospy. ROS 2: a Cyclone DDS participant "
+        "with ROS 2's wire types, no ROS 2 install needed. See docs/hardware.md.",
     )
-    live.add_argument("--ros", action="store_true", required=True,
-                      help="use the ROS 1 adapter (the only one so far)")  # fmt: skip
+    which = live.add_mutually_exclusive_group(required=True)
+    which.add_argument("--ros", action="store_true", help="the ROS 1 node (rospy)")
+    which.add_argument("--ros2", action="store_true",
+                       help="the ROS 2 node (Cyclone DDS; Humble or Jazzy peers)")  # fmt: skip
     live.add_argument("--library", help="gesture library file (default gestures.gbl)")
     live.add_argument("--camera-frame", help="openni_tracker's frame (openni_depth_frame)")
     live.add_argument("--not-mirrored", action="store_true",
                       help="the tracker names the user's own sides "
                       "(openni_tracker mirrors them)")  # fmt: skip
     live.add_argument("--cmd-topic",
-                      help="Twist topic (default /cmd_vel_mux/input/navi, TurtleBot 2; "
-                      "/cmd_vel for most other bases)")  # fmt: skip
+                      help="Twist topic (ROS 1 default /cmd_vel_mux/input/navi, TurtleBot 2; "
+                      "/cmd_vel for most other bases and the ROS 2 default)")  # fmt: skip
     live.add_argument("--odom-topic", help="nav_msgs/Odometry topic (default /odom; "
                       "'' dead-reckons from the commands, open loop)")  # fmt: skip
     live.add_argument("--ask", choices=("console", "topic"),
@@ -278,6 +281,26 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument("--record", help="also write what the node sees and does to this bag")
     live.add_argument("--events", help="append every event as a JSON line to this file")
     live.add_argument("--node-name", default="gesturebot", help="ROS node name")
+    ros2 = live.add_argument_group("ROS 2 only (--ros2)")
+    ros2.add_argument("--skeletons", choices=("tf", "markers"), default="tf",
+                      help="tf: openni_tracker's conventions on /tf (default); markers: the "
+                      "Azure Kinect ROS driver's MarkerArray")  # fmt: skip
+    ros2.add_argument(
+        "--markers-topic",
+        default="/body_tracking_data",
+        help="the driver's MarkerArray topic (default /body_tracking_data)",
+    )
+    ros2.add_argument("--marker-axes", choices=("optical", "rep103"), default="optical",
+                      help="axes of the markers' positions: optical (x right, y down, z "
+                      "forward: the Azure driver's depth_camera_link, default) or "
+                      "rep103")  # fmt: skip
+    ros2.add_argument("--stamped", action="store_true",
+                      help="publish geometry_msgs/TwistStamped (Jazzy's nav2 default) "
+                      "instead of Twist")  # fmt: skip
+    ros2.add_argument("--domain-id", type=int, help="DDS domain (default: $ROS_DOMAIN_ID, else 0)")
+    ros2.add_argument("--distro", choices=("humble", "jazzy"), default="humble",
+                      help="the peers' ROS 2 distribution: how the node announces itself "
+                      "to `ros2 node list` (default humble)")  # fmt: skip
     from .hardware.settings import add_recognizer_options  # the standard library only
 
     add_recognizer_options(live, "Stored with a new library (the paper's defaults for any "
@@ -302,7 +325,15 @@ def build_parser() -> argparse.ArgumentParser:
                         help="behaviour of the next taught gesture (repeatable; default: "
                         "the node's answers recorded in the bag)")  # fmt: skip
     replay.add_argument("--camera-frame", default="openni_depth_frame")
-    replay.add_argument("--topic", default="/tf")
+    replay.add_argument("--topic", default="/tf",
+                        help="the skeletons' topic: /tf (openni_tracker), or a ROS 2 bag's "
+                        "MarkerArray of the Azure Kinect driver (/body_tracking_data)")  # fmt: skip
+    replay.add_argument(
+        "--marker-axes",
+        choices=("optical", "rep103"),
+        default="optical",
+        help="axes of a MarkerArray's positions (default optical)",
+    )
     replay.add_argument("--events", help="write the events as JSON lines to this file")
     replay.add_argument("--twists", help="write the velocities sent as CSV to this file")
     replay.add_argument("--json", action="store_true", help="print a JSON summary")
@@ -328,6 +359,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="CPU use of the ROS node at 30 Hz, one tracked user, a 20-example library",
     )
     bros.add_argument("--seconds", type=float, default=20.0, help="measured seconds (20)")
+    bros.add_argument(
+        "--ros2",
+        action="store_true",
+        help="the ROS 2 node over Cyclone DDS instead (no ROS needed)",
+    )
+    bros.add_argument(
+        "--markers",
+        action="store_true",
+        help="with --ros2: the Azure Kinect driver's MarkerArray instead of /tf",
+    )
     bros.set_defaults(func=_bench_ros)
 
     kill = sub.add_parser(
@@ -520,6 +561,10 @@ def _writers_test(args: argparse.Namespace) -> int:
 
 
 def _live(args: argparse.Namespace) -> int:
+    if args.ros2:
+        from .hardware.ros2 import main_live_ros2
+
+        return main_live_ros2(args)
     from .hardware.ros1 import main_live
 
     return main_live(args)
@@ -559,6 +604,10 @@ def _record_take(args: argparse.Namespace) -> int:
 
 
 def _bench_ros(args: argparse.Namespace) -> int:
+    if args.ros2:
+        from .experiments.bench_ros import main_bench_ros2
+
+        return main_bench_ros2(args)
     from .experiments.bench_ros import main_bench_ros
 
     return main_bench_ros(args)

@@ -25,7 +25,7 @@ from typing import Any, TextIO
 
 from ..interaction import CommandedBase, InteractionLoop, LoopConfig
 from ..interaction.controller import Event, ask_console
-from ..sensing.rosbag import read_tf_bag
+from ..sensing.rosbag import bag_topics, read_marker_bag, read_tf_bag
 from ..sensing.source import ReplaySource
 
 __all__ = ["recorded_answers", "replay_bag"]
@@ -69,7 +69,7 @@ def replay_bag(path: str | Path, library: str | Path | None = None,
                out: TextIO | None = None,
                ask: Callable[[list[str]], str | None] | None = None,
                settings: Mapping[str, Any] | None = None,
-               rerun: str | Path | None = None) -> dict:  # fmt: skip
+               rerun: str | Path | None = None, marker_axes: str = "optical") -> dict:  # fmt: skip
     """Replay the bag at ``path``; returns the events, the velocities sent and a summary
     (with the recogniser's settings).
 
@@ -77,7 +77,10 @@ def replay_bag(path: str | Path, library: str | Path | None = None,
     bag; when they run out, ``ask`` or — at a terminal — the console). ``settings``: the
     recogniser's (as :meth:`Recognizer.settings`, all or some): the ``library``'s must
     match them (else :class:`~gesturebot.recognition.SettingsMismatchError`, before the bag
-    is read); without a library, the fresh recogniser is built with them. ``rerun``: an
+    is read); without a library, the fresh recogniser is built with them. ``topic``: the
+    skeletons' topic: openni_tracker's ``/tf`` (the default), or a ROS 2 bag's
+    ``visualization_msgs/MarkerArray`` of the Azure Kinect driver (``marker_axes`` as
+    :mod:`gesturebot.sensing.markers`). ``rerun``: an
     ``.rrd`` path that receives the replay for rerun's viewer (:mod:`gesturebot.rerunlog`:
     skeletons in the sensor frame, recognitions, events).
     """
@@ -95,9 +98,15 @@ def replay_bag(path: str | Path, library: str | Path | None = None,
             recognizer = lib.load()
     else:
         recognizer = Recognizer(**settings)
-    frames = read_tf_bag(path, camera_frame=camera_frame, topic=topic)
-    if not frames:
-        raise ValueError(f"{path}: no openni_tracker skeletons on {topic} under {camera_frame}")
+    if bag_topics(path).get(topic) == "visualization_msgs/msg/MarkerArray":
+        frames = read_marker_bag(path, topic=topic, axes=marker_axes)  # the Azure driver's
+        if not frames:
+            raise ValueError(f"{path}: no complete bodies in the markers on {topic}")
+    else:
+        frames = read_tf_bag(path, camera_frame=camera_frame, topic=topic)
+        if not frames:
+            raise ValueError(f"{path}: no openni_tracker skeletons on {topic} under "
+                             f"{camera_frame}")  # fmt: skip
     pending: list[str | None] = list(answers) if answers is not None else recorded_answers(path)
     fallback = ask or (ask_console if sys.stdin.isatty() else (lambda options: None))
 
@@ -161,7 +170,8 @@ def main_replay(args) -> int:
                         camera_frame=args.camera_frame, topic=args.topic,
                         out=None if args.quiet else sys.stdout,
                         settings=recognizer_settings(args),
-                        rerun=getattr(args, "rerun", None))  # fmt: skip
+                        rerun=getattr(args, "rerun", None),
+                        marker_axes=getattr(args, "marker_axes", "optical"))  # fmt: skip
     if args.events:
         with open(args.events, "w") as fh:
             for e in result["events"]:

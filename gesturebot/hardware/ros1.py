@@ -49,6 +49,7 @@ from ..interaction import CommandedBase, InteractionLoop, LoopConfig
 from ..interaction.base import DriveLimits, Odometry
 from ..interaction.controller import Event, ask_console
 from ..sensing.openni import OpenNIAssembler, TfError, parse_tf_message
+from .nodecore import LoopTicker, answer_of, odometry_of
 
 __all__ = ["ROS_MODULES", "NodeConfig", "RosNode", "missing_ros", "publish_take"]
 
@@ -120,7 +121,7 @@ def _rotate(q: tuple[float, float, float, float], p: np.ndarray) -> np.ndarray:
     return p + 2.0 * np.cross(u, np.cross(u, p) + w * p)
 
 
-class RosNode:
+class RosNode(LoopTicker):
     """The running node (``rospy.init_node`` must have been called).
 
     Threads: rospy's ``/tf`` thread ticks the loop whenever it completes a skeleton; an
@@ -145,18 +146,9 @@ class RosNode:
         self.config = c = config
         # state first: callbacks may fire as soon as they are registered
         self.malformed = 0  # /tf messages that could not be parsed
-        self.slow_ticks = 0  # ticks that took over 0.1 s (logged)
-        self.stalls = 0  # ticks the watch timer had to stop the base for
         self._shut = False
         self._lock = threading.Lock()  # the bag and its queue
-        self._tick_lock = threading.Lock()  # one tick at a time
-        self._ticking = False
-        self._tick_started = 0.0
-        self._last_tick = rospy.get_time()
-        self._stalled = False
-        self._asked = False
-        self._in_ask = False
-        self._discard_until = -math.inf  # tracker time: frames stamped earlier are stale
+        self._init_ticks()  # one tick at a time, the stall watch (nodecore)
         self.assembler = OpenNIAssembler(camera_frame=c.camera_frame, mirrored=c.mirrored)
         self.buffer = tf2_ros.Buffer(cache_time=rospy.Duration(10.0))
         self._answers: queue.Queue[str] = queue.Queue()
@@ -257,13 +249,9 @@ class RosNode:
         self._answers.put(msg.data)
 
     def _on_odom(self, msg) -> None:
-        p, q = msg.pose.pose.position, msg.pose.pose.orientation
-        yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-        v, w = msg.twist.twist.linear.x, msg.twist.twist.angular.z
-        if not all(math.isfinite(x) for x in (p.x, p.y, yaw, v, w)):
-            return  # a broken message: ignored (odometry goes stale, behaviours stop)
-        self._odom = (self.rospy.get_time(), Odometry(msg.header.stamp.to_sec(), p.x, p.y,
-                                                      yaw, v, w))  # fmt: skip
+        odom = odometry_of(msg)
+        if odom is not None:  # a broken message is ignored: odometry goes stale
+            self._odom = (self.rospy.get_time(), odom)
 
     def _odometry(self) -> Odometry | None:
         got = self._odom
@@ -288,18 +276,21 @@ class RosNode:
             self.rospy.logerr(f"gesturebot: idle tick failed: {type(exc).__name__}: {exc}")
 
     def _on_watch(self, _event) -> None:
-        """Watch timer: a tick running for ``stall_timeout`` s while the base may move →
-        a zero ``Twist`` now, non-zero ones refused until that tick has cancelled the
-        behaviour. Never raises."""
-        try:
-            busy = self._ticking and not self._in_ask and not self._stalled
-            late = self.rospy.get_time() - self._tick_started > self.config.stall_timeout
-            if busy and late and (self.driver.moving or self.loop.busy):
-                self._stalled = True
-                self.stalls += 1
-                self._zero()
-        except Exception as exc:
-            self.rospy.logerr(f"gesturebot: watch timer: {type(exc).__name__}: {exc}")
+        """Watch timer: the stall watch (:meth:`LoopTicker._watch`). Never raises."""
+        self._watch()
+
+    # -- what LoopTicker needs -------------------------------------------------------------
+    def _now(self) -> float:
+        return self.rospy.get_time()
+
+    def _shutting(self) -> bool:
+        return self._shut
+
+    def _warn(self, text: str) -> None:
+        self.rospy.logwarn(text)
+
+    def _after_tick(self) -> None:
+        self._flush_bag()
 
     def _on_shutdown(self) -> None:
         if self._shut:
@@ -347,28 +338,11 @@ class RosNode:
     def _publish_event(self, e: Event) -> None:
         text = e.to_json()
         self.events_pub.publish(self._String(data=text))
-        if self._events_log is not None:
-            try:
-                self._events_log.write(text + "\n")
-                self._events_log.flush()
-            except (OSError, ValueError) as exc:  # a full disk: stop logging, go on
-                self.rospy.logerr(f"gesturebot: events log stopped: {exc}")
-                self._events_log = None
+        self._log_event_line(text)
         self._queue_bag(self._events_topic, self._String(data=text))
         fields = (("label", e.label), ("cost", e.cost), ("reason", e.reason))
         detail = " ".join(f"{k}={v}" for k, v in fields if v is not None)
         self.rospy.loginfo(f"gesturebot: {e.kind} {detail}".rstrip())
-
-    def _asking(self, ask):
-        def wrapped(options: list[str]) -> str | None:
-            self._in_ask = True
-            try:
-                return ask(options)
-            finally:
-                self._in_ask = False
-                self._asked = True
-
-        return wrapped
 
     def _ask_topic(self, options: list[str]) -> str | None:
         """The question on ``~question``; the answer from ``~answer`` (a name, a number,
@@ -382,16 +356,13 @@ class RosNode:
             if left <= 0:
                 return None
             try:
-                answer = self._answers.get(timeout=min(left, 0.2)).strip()
+                text = self._answers.get(timeout=min(left, 0.2))
             except queue.Empty:
                 continue
-            if answer in ("", "0"):
-                return None
-            if answer in options:
+            done, answer = answer_of(text, options)
+            if done:
                 return answer
-            if answer.isdigit() and 1 <= int(answer) <= len(options):
-                return options[int(answer) - 1]
-            self.rospy.logwarn(f"gesturebot: {answer!r} is not one of {options}; ask again")
+            self.rospy.logwarn(f"gesturebot: {text.strip()!r} is not one of {options}; ask again")
         return None
 
     def _queue_bag(self, topic: str, msg, raw: bool = False) -> None:
@@ -415,46 +386,7 @@ class RosNode:
                 self._bag = None
                 self._bag_queue.clear()
 
-    # -- the loop ------------------------------------------------------------------------
-    def tick(self, frames=()) -> list[Event]:
-        """One step of the loop with newly assembled frames (from the /tf thread, or the
-        idle timer with none). Never raises."""
-        if self._shut:
-            return []
-        with self._tick_lock:
-            if self._shut:
-                return []
-            try:
-                return self._tick_locked(list(frames))
-            except Exception as exc:  # the loop guards itself; this is the last resort
-                self._zero()
-                self.rospy.logerr(f"gesturebot: tick failed: {type(exc).__name__}: {exc}")
-                return []
-
-    def _tick_locked(self, frames: list) -> list[Event]:
-        now = self._tick_started = self.rospy.get_time()
-        self._ticking = True
-        try:
-            if frames and frames[0].stamp < self._discard_until:
-                frames = [f for f in frames if f.stamp >= self._discard_until]
-            events = self.loop.step(now, frames)
-            end = self.rospy.get_time()
-            if self._stalled:  # the watch timer stopped the base: the behaviour ends here
-                events += self.loop.cancel(end, f"the loop stalled for {end - now:.2f} s")
-                self._stalled = False
-            if self._asked:  # the loop waited for an answer: skeletons from then are stale
-                self._asked = False
-                self._discard_until = self.loop.tracker_time(end)
-            elif end - now > 0.1:
-                self.slow_ticks += 1
-                kinds = ", ".join(e.kind for e in events) or "no events"
-                self.rospy.logwarn(f"gesturebot: a loop tick took {end - now:.3f} s ({kinds})")
-            self._last_tick = end
-            self._flush_bag()
-            return events
-        finally:
-            self._ticking = False
-
+    # -- the loop: tick() and the rest are LoopTicker's (nodecore) ---------------------------
     def spin(self) -> None:
         """Run until ROS shuts down (ticks happen in rospy's threads)."""
         try:

@@ -28,7 +28,8 @@ import numpy as np
 
 from .skeleton import JOINT_INDEX, JOINTS, SkeletonFrame
 
-__all__ = ["OpenNIAssembler", "TfError", "mirror_name", "parse_child", "parse_tf_message"]
+__all__ = ["OpenNIAssembler", "TfError", "mirror_name", "parse_child", "parse_tf_cdr",
+           "parse_tf_message"]  # fmt: skip
 
 _CHILD = re.compile(r"^(?P<joint>[a-z_]+?)_(?P<user>\d+)$")
 _HEADER = struct.Struct("<4I")  # seq, sec, nsec, len(frame_id)
@@ -65,6 +66,47 @@ def parse_tf_message(buf: bytes | memoryview) -> list[tuple]:
             child = bytes(buf[off : off + n]).decode()
             off += n
             tx, ty, tz, qx, qy, qz, qw = _POSE.unpack_from(buf, off)
+            off += 56
+            out.append((sec + nsec * 1e-9, parent, child, (tx, ty, tz), (qx, qy, qz, qw)))
+    except (struct.error, UnicodeDecodeError) as exc:
+        raise TfError(f"malformed TFMessage: {exc}") from None
+    return out
+
+
+_CDR_TIME = struct.Struct("<iII")  # sec, nanosec, len(frame_id)
+
+
+def parse_tf_cdr(buf: bytes | memoryview) -> list[tuple]:
+    """The transforms of one ROS 2 serialized ``tf2_msgs/msg/TFMessage`` (XCDR1, as on the
+    wire and in ROS 2 bags: a 4-byte encapsulation header, then the message aligned from
+    its start). Returns what :func:`parse_tf_message` does; :class:`TfError` on a
+    malformed buffer, a big-endian one included (no ROS 2 middleware sends those here)."""
+    try:
+        if len(buf) < 8 or bytes(buf[:2]) != b"\x00\x01":
+            raise TfError("not a little-endian XCDR1 TFMessage")
+        body = memoryview(buf)[4:]
+        (count,) = _LEN.unpack_from(body, 0)
+        if count > len(body) // 80:  # every transform takes at least 80 bytes
+            raise TfError(f"TFMessage claims {count} transforms in {len(buf)} bytes")
+        off = 4
+        out = []
+        for _ in range(count):
+            off += -off % 4
+            sec, nsec, n = _CDR_TIME.unpack_from(body, off)
+            off += 12
+            if n < 1:
+                raise TfError("a frame_id without its terminating NUL")
+            parent = bytes(body[off : off + n - 1]).decode()
+            off += n
+            off += -off % 4
+            (n,) = _LEN.unpack_from(body, off)
+            off += 4
+            if n < 1:
+                raise TfError("a child_frame_id without its terminating NUL")
+            child = bytes(body[off : off + n - 1]).decode()
+            off += n
+            off += -off % 8
+            tx, ty, tz, qx, qy, qz, qw = _POSE.unpack_from(body, off)
             off += 56
             out.append((sec + nsec * 1e-9, parent, child, (tx, ty, tz), (qx, qy, qz, qw)))
     except (struct.error, UnicodeDecodeError) as exc:

@@ -25,7 +25,8 @@ from pathlib import Path
 from .openni import OpenNIAssembler, mirror_name
 from .skeleton import JOINTS, SkeletonFrame
 
-__all__ = ["mirror_name", "read_tf_bag", "typestore", "write_tf_bag"]
+__all__ = ["bag_topics", "mirror_name", "read_marker_bag", "read_tf_bag", "typestore",
+           "write_tf_bag"]  # fmt: skip
 
 _TF_MSG = "geometry_msgs/TransformStamped[] transforms"
 
@@ -136,5 +137,44 @@ def read_tf_bag(path: str | Path, camera_frame: str = "openni_depth_frame",
     if assembler.dropped:
         warnings.warn(f"{path}: {assembler.dropped} incomplete or non-finite skeletons skipped",
                       stacklevel=2)  # fmt: skip
+    frames.sort(key=lambda f: (f.stamp, f.user_id))
+    return frames
+
+
+def bag_topics(path: str | Path) -> dict[str, str]:
+    """Topic → message type of every connection in the bag at ``path``."""
+    from rosbags.highlevel import AnyReader
+
+    path = Path(path)
+    store = typestore("ros1" if path.is_file() else "mcap")
+    with AnyReader([path], default_typestore=store) as reader:
+        return {c.topic: c.msgtype for c in reader.connections}
+
+
+def read_marker_bag(path: str | Path, topic: str = "/body_tracking_data",
+                    axes: str = "optical") -> list[SkeletonFrame]:  # fmt: skip
+    """The Azure Kinect ROS driver's skeletons from a ROS 2 bag of its MarkerArray
+    (:mod:`gesturebot.sensing.markers`), in time order; damaged messages and incomplete
+    bodies are skipped, with one warning that counts them."""
+    from rosbags.highlevel import AnyReader
+
+    from .markers import MarkerAssembler, MarkerError, parse_marker_array_cdr
+
+    path = Path(path)
+    if path.is_file():
+        raise ValueError(f"{path}: MarkerArray skeletons are read from ROS 2 bags (a folder)")
+    assembler = MarkerAssembler(axes=axes)
+    frames: list[SkeletonFrame] = []
+    damaged = 0
+    with AnyReader([path], default_typestore=typestore("mcap")) as reader:
+        conns = [c for c in reader.connections if c.topic == topic]
+        for _, _, raw in reader.messages(connections=conns):
+            try:
+                frames += assembler.frames(parse_marker_array_cdr(raw))
+            except MarkerError:
+                damaged += 1
+    if damaged or assembler.dropped:
+        warnings.warn(f"{path}: {damaged} damaged MarkerArray messages and {assembler.dropped} "
+                      "incomplete bodies skipped", stacklevel=2)  # fmt: skip
     frames.sort(key=lambda f: (f.stamp, f.user_id))
     return frames
