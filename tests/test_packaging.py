@@ -204,6 +204,7 @@ def test_sensing_and_interaction_need_only_numpy(package):
                     "importers",
                     "takefolder",
                     "rosbag",
+                    "markers",
                     "poses",
                     "controller",
                     "behaviours",
