@@ -75,7 +75,7 @@ def _warmup(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(f"  compiling (or loading from cache): {step}", flush=True)
 
-    warm_up(storages, progress)
+    warm_up(storages, progress, job=args.job)
     if not args.quiet:
         print(f"kernels ready in {time.perf_counter() - start:.1f} s", flush=True)
     return 0
@@ -86,6 +86,14 @@ def _bench(args: argparse.Namespace) -> int:
 
     if args.queries < 1 or args.band < 0 or args.users < 1:
         raise SystemExit("gesturebot bench: --queries and --users must be ≥ 1, --band ≥ 0")
+    try:
+        args.api = tuple(tuple(int(v) for v in item.lower().split("x", 1))
+                         for item in args.api.split(",") if item.strip())  # fmt: skip
+    except ValueError:
+        raise SystemExit(f"gesturebot bench: --api wants GESTURESxEXAMPLES items like "
+                         f"1000x1, got {args.api!r}") from None  # fmt: skip
+    if any(len(a) != 2 or min(a) < 1 or a[0] < 2 for a in args.api):
+        raise SystemExit("gesturebot bench: --api needs ≥ 2 gestures and ≥ 1 example each")
     return main_bench(args)
 
 
@@ -116,10 +124,14 @@ def build_parser() -> argparse.ArgumentParser:
     warm = sub.add_parser(
         "warmup",
         help="compile the DTW kernels into numba's cache (a few seconds, once)",
-        description="Compiles every kernel a search can use, so that later processes load "
-        "machine code instead of compiling it.",
+        description="Compiles the kernels a job uses (on all cores), so that later "
+        "processes load machine code instead of compiling it.",
     )
     warm.add_argument("--all", action="store_true", help="also the float32-storage kernels")
+    warm.add_argument("--job", choices=("demo", "all"), default="all",
+                      help="what to compile: demo = the paper's study and robot-sized "
+                      "libraries (the reference kernel, ~2 s); all = also the batch engine "
+                      "(default; both cores, ~15 s)")  # fmt: skip
     warm.add_argument("--quiet", action="store_true")
     warm.set_defaults(func=_warmup)
 
@@ -144,6 +156,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--interleave", action="store_true",
                        help="time the methods round-robin per query (caches and threads "
                        "disturbed, as for sparse queries) instead of back to back")  # fmt: skip
+    bench.add_argument("--api", default="1000x1,10x100",
+                       help="libraries timed through Recognizer.classify, GESTURESxEXAMPLES "
+                       "comma-separated (default 1000x1,10x100; '' for none)")  # fmt: skip
     bench.add_argument("--json", help="also write the figures to this JSON file")
     bench.set_defaults(func=_bench)
 
@@ -187,7 +202,7 @@ def build_parser() -> argparse.ArgumentParser:
     table.add_argument("--probes", type=int, default=4, help="executions per gesture (4)")
     table.add_argument("--seed", type=int, default=0)
     table.add_argument("--no-render", dest="render", action="store_false",
-                       help="tracker from geometry (no depth rendering, no occlusion)")  # fmt: skip
+                       help="no occlusion: joints seen through anything")  # fmt: skip
     table.set_defaults(func=_users_table)
 
     run = sub.add_parser(
@@ -207,6 +222,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--rerun", metavar="FILE.rrd",
                      help="also log the run for rerun's 3-D viewer (skeletons, robot, depth, "
                      "recognitions, events; open with `rerun FILE.rrd`)")  # fmt: skip
+    run.add_argument("--profile", metavar="FILE.prof",
+                     help="profile the run (every user's process added in) into FILE.prof "
+                     "(pstats; open with `python -m pstats FILE.prof` or snakeviz)")  # fmt: skip
     run.add_argument(
         "--rerun-depth-hz",
         type=float,

@@ -110,6 +110,10 @@ class RerunLog:
             if f.user_id in self._windows and ok[_HANDS].all():
                 self._windows[f.user_id].append(p[_HANDS])
 
+    def depth_due(self, t: float) -> bool:
+        """Whether ``depth_hz`` wants a depth image at ``t`` (s): render one only then."""
+        return self.depth_hz > 0 and t >= self._next_depth
+
     def depth(self, t: float, depth: np.ndarray | None) -> None:
         """The depth image (H, W) m, if ``depth_hz`` says one is due at ``t``."""
         if depth is None or self.depth_hz <= 0 or t < self._next_depth:

@@ -6,7 +6,7 @@ name: paper_study
 description: Hamlet, Emami & Crane, section V.A, with simulated novices
 seed: 0
 world:
-  render: true          # depth + segmentation at 160 x 120: occlusion from the images
+  render: true          # occlusion: what stands in front of a joint (160 x 120 camera) hides it
   behaviours: true
 tracker:
   calibration_delay: 3.0

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import subprocess
 import sys
 
@@ -17,7 +18,7 @@ from gesturebot.experiments.bench import run_bench
 def test_a_small_bench_reports_every_method_and_they_agree_on_the_nearest():
     out = io.StringIO()
     report = run_bench(sizes=(10, 60), queries=3, band=10, realistic_users=5, startup=False,
-                       out=out, settle=0.01)  # fmt: skip
+                       out=out, settle=0.01, api=((80, 1), (4, 30)))  # fmt: skip
     text = out.getvalue()
     names = {m["name"] for case in report["cases"] for m in case["methods"]}
     assert {"gesturebot engine", "gesturebot engine, float32", "gesturebot, no pruning",
@@ -34,16 +35,29 @@ def test_a_small_bench_reports_every_method_and_they_agree_on_the_nearest():
         assert 0.0 < case["cells_share"] <= 1.0
     assert report["machine_limit_cells_per_s"] > 0
     assert "acceptance: 1000 templates of 100 x 6" in text
+    # the public API: the same gesture as the engine on every query, and as dtaidistance
+    # wherever the two bands give the deciding templates the same distances
+    assert [(c["gestures"], c["examples"]) for c in report["api_cases"]] == [(80, 1), (4, 30)]
+    for case in report["api_cases"]:
+        names = [m["name"] for m in case["methods"]]
+        assert names == ["Recognizer.classify", "engine search, the recogniser's store",
+                         "dtaidistance distance_matrix_fast"]  # fmt: skip
+        assert case["methods"][1]["agree"] == 1.0
+        dtai = case["methods"][2]
+        assert dtai["agree"] == 1.0 or math.isnan(dtai["agree"])
+    assert "classify / engine search" in text
+    assert report["calibration_s"]["gestures"] == 80
 
 
 def test_the_bench_command_line_writes_json(tmp_path):
     path = tmp_path / "bench.json"
     proc = subprocess.run(
         [sys.executable, "-m", "gesturebot", "bench", "--sizes", "10", "--queries", "2",
-         "--users", "3", "--no-startup", "--json", str(path)],
+         "--users", "3", "--no-startup", "--api", "30x1", "--json", str(path)],
         capture_output=True, text=True, timeout=900,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     report = json.loads(path.read_text())
     assert [c["templates"] for c in report["cases"]][:2] == [1000, 10]
     assert "median ms/query" in proc.stdout
+    assert report["api_cases"][0]["gestures"] == 30

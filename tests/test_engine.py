@@ -374,3 +374,67 @@ def test_a_store_grows_and_removes_templates():
     assert np.isinf(full[0])
     _, j = result.best(store.slots, 1)
     assert j == min(full[q] for q in live if store.slots[q] == 1)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    x=arrays(
+        np.float64,
+        st.tuples(st.integers(1, 60), st.integers(1, 3)),
+        elements=st.floats(-5, 5, allow_nan=False),
+    ),
+    m=st.integers(1, 60),
+    band=st.sampled_from([-1, 0, 1, 2, 5, 15]),
+)
+def test_the_input_boxes_equal_a_scan_of_each_band_column(x, m, band):
+    """The sparse-table envelope (two look-ups per column) gives exactly the min and max
+    of the input over every band column, as a scan of its rows does."""
+    from gesturebot.recognition.kernels import prepare
+
+    index, lower, upper, col_lo, col_hi, ok, _, _, _ = prepare(x, np.array([m]), band, 1 << 40)
+    e = index[m]
+    n = len(x)
+    for j in range(m):
+        lo, hi = band_columns(j, n, m, band)
+        if lo > hi:
+            assert not ok[e]
+            return
+        assert (col_lo[e, j], col_hi[e, j]) == (lo, hi)
+        assert np.array_equal(lower[e, :, j], x[lo : hi + 1].min(axis=0))
+        assert np.array_equal(upper[e, :, j], x[lo : hi + 1].max(axis=0))
+    assert ok[e]
+
+
+@pytest.mark.parametrize("examples", [1, 3])
+def test_a_library_of_many_gestures_gives_the_plain_answers_and_costs(examples):
+    """Hundreds of gestures (the grouped kernel and the lazy nearest mapping, the rule's
+    one-pass minimum): the same decision, nearest example and costs as the plain path,
+    including ties between gestures."""
+    rng = np.random.default_rng(40 + examples)
+    rec = Recognizer(pruning=True, max_examples=examples)
+    seqs = []
+    for g in range(150):
+        for e in range(examples):
+            seq = np.cumsum(rng.normal(0, 0.05, size=(int(rng.integers(30, 101)), 6)), axis=0)
+            if g % 50 == 7 and e == 0:  # a duplicate of another gesture: a tie
+                seq = seqs[0].copy()
+            (rec.teach if e == 0 else rec.learn)(f"g{g}", seq)
+            seqs.append(seq)
+    twin = plain_twin(rec)
+    queries = [s + rng.normal(0, 0.01, size=s.shape) for s in seqs[:: 7 * examples]]
+    queries += [seqs[0], np.cumsum(rng.normal(0, 0.05, size=(80, 6)), axis=0)]
+    for x in queries:
+        for exact_costs in (False, True):
+            rec._exact_costs = exact_costs
+            a, b = rec.classify(x), twin.classify(x)
+            assert (a.label, a.candidate, a.nearest, a.cost, a.distance) == (
+                b.label, b.candidate, b.nearest, b.cost, b.distance,
+            )  # fmt: skip
+            assert list(a.costs) == list(b.costs)
+            for label, cost in a.costs.items():
+                if label in a.exact:
+                    assert cost == b.costs[label]
+                else:
+                    assert a.cost <= cost <= b.costs[label]
+            assert len(a.exact) == (len(rec.gestures) if exact_costs else 1)
+    assert twin.classify(seqs[0]).candidate == "g0"  # ties go to the gesture taught first

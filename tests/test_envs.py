@@ -19,11 +19,21 @@ from gesturebot.sim.users import STANDING_DISTANCE_M
 BOT = "gesturebot/GestureBot-v0"
 REC = "gesturebot/GestureRecognition-v0"
 SHORT = {"commands": 2, "max_steps": 400}
-QUICK_REC = {"inputs": 6, "gestures": ["move_right", "rotate_in_circle"]}
+QUICK_REC = {"inputs": 6, "gestures": ["move_right", "rotate_in_circle"], "takes": "simulated"}
+# recorded takes: a small population, kept in this process only
+RECORDED = {
+    "inputs": 6,
+    "gestures": ["move_right", "rotate_in_circle"],
+    "pool_users": 2,
+    "takes_each": 1,
+    "cache": None,
+    "untaught": ["wave"],
+    "everyday": ["check_watch"],
+}
 GESTURES = ["move_right", "move_left", "turn_back_and_forth", "rotate_in_circle"]
 
 
-@pytest.mark.parametrize("env_id, config", [(BOT, SHORT), (REC, QUICK_REC)])
+@pytest.mark.parametrize("env_id, config", [(BOT, SHORT), (REC, QUICK_REC), (REC, RECORDED)])
 def test_check_env_passes_without_warnings(env_id, config):
     env = gym.make(env_id, config=config)
     with warnings.catch_warnings(record=True) as caught:
@@ -92,6 +102,47 @@ def test_the_recognition_env_segments_as_the_robot_does():
         assert round(float(obs[2]) * 100) == int(np.floor(rec.duration * 10 + 1e-9)) + 1
         obs, _, done, _, _ = env.step(1)  # accepted: learned as move_right
     assert done and len(env.recognizer.examples("move_right")) > 1
+
+
+def test_recorded_takes_replay_the_loop_s_segments_deterministically(tmp_path):
+    """Recorded takes: every user of the pool was taught and commanded through the loop
+    once; episodes draw a user and their takes (fresh tempo and noise), the same seed gives
+    the same episode, pickling replays, and the cache file gives the same pool in a new
+    process (here: a cleared memo) — or, damaged, is recorded again with a warning."""
+    from gesturebot.envs import recognition_env as renv
+
+    cfg = {**RECORDED, "cache": str(tmp_path)}
+    pool = renv.recorded_pool({**renv.default_config(), **cfg})
+    assert len(pool) == 2
+    for user in pool:
+        assert set(user["teach"]) == set(cfg["gestures"])
+        assert all(t.ndim == 2 and t.shape[1] == 6 for ts in user["takes"].values() for t in ts)
+    a, b = gym.make(REC, config=cfg), gym.make(REC, config=cfg)
+    oa, ia = a.reset(seed=3)
+    ob, ib = b.reset(seed=3)
+    assert oa.tobytes() == ob.tobytes() and ia == ib
+    actions = [1, 0, 2, 1, 0, 2]
+    ra = [a.step(k)[:4] for k in actions[:2]]
+    rb = [b.step(k)[:4] for k in actions[:2]]
+    assert [(o.tobytes(), *rest) for o, *rest in ra] == [(o.tobytes(), *rest) for o, *rest in rb]
+    copy = pickle.loads(pickle.dumps(a.unwrapped))
+    for k in actions[2:]:
+        x, y = a.step(k), copy.step(k)
+        assert x[0].tobytes() == y[0].tobytes() and x[1:4] == y[1:4]
+        if x[2]:
+            break
+    (cached,) = tmp_path.glob("recognition-pool-*.npz")
+    renv._POOLS.clear()  # a new process: read from the file
+    again = renv.recorded_pool({**renv.default_config(), **cfg})
+    assert all(np.array_equal(again[u]["teach"][g], pool[u]["teach"][g])
+               for u in range(2) for g in cfg["gestures"])  # fmt: skip
+    cached.write_bytes(cached.read_bytes()[:100])  # damaged
+    renv._POOLS.clear()
+    with pytest.warns(UserWarning, match="recording them again"):
+        renv.recorded_pool({**renv.default_config(), **cfg})
+    assert np.load(cached)  # written whole again
+    with pytest.raises(ValueError, match="takes must be"):
+        gym.make(REC, config={**cfg, "takes": "dreamt"}).reset(seed=0)
 
 
 def test_async_vector_envs_run():

@@ -286,6 +286,42 @@ def test_the_calibration_is_the_nearest_negative_and_follows_learning():
     assert rec.calibration() == pytest.approx(cal)
 
 
+def _calibration_by_hand(rec: Recognizer) -> dict[str, float]:
+    """The calibration as the definition reads: every pair of demonstrations listed, the
+    same deterministic choice of splices, one DTW per (negative, template)."""
+    from gesturebot.recognition import dtw_distance
+    from gesturebot.recognition.calibration import MAX_SPLICES
+
+    demos = [g.examples[0] for g in rec]
+    pairs = [(a, b) for a in demos for b in demos if a.label != b.label]
+    if len(pairs) > MAX_SPLICES:
+        pick = np.random.default_rng(len(pairs)).choice(len(pairs), MAX_SPLICES, False)
+        pairs = [pairs[i] for i in sorted(pick)]
+    negatives = [((e.label,), e.sequence) for g in rec for e in g.examples]
+    negatives += [((a.label, b.label), np.concatenate([a.sequence[: len(a.sequence) // 2],
+                                                         b.sequence[len(b.sequence) // 2 :]]))
+                  for a, b in pairs]  # fmt: skip
+    return {g.label: min((dtw_distance(q, e.sequence, 10) / rec.threshold_of(e)
+                          for src, q in negatives if g.label not in src for e in g.examples),
+                         default=math.inf) for g in rec}  # fmt: skip
+
+
+def test_a_big_library_calibrates_in_batches_to_the_definition_s_values():
+    """40 gestures × 3 examples (more than MAX_SPLICES pairs; the batch on all cores), then
+    one more learned example (only its column and row computed): exactly the values of
+    one DTW per pair."""
+    rng = np.random.default_rng(8)
+    rec = Recognizer(rule="calibrated", clock=lambda: 0.0, max_examples=3)
+    for g in range(40):
+        for k, seq in enumerate(_walks(rng, 3, frames=int(rng.integers(20, 40)))):
+            (rec.teach if k == 0 else rec.learn)(f"g{g}", seq)
+    assert rec.calibration() == _calibration_by_hand(rec)
+    rec.learn("g3", rec.examples("g7")[1].sequence + 0.001)  # g7's nearest negative falls
+    cal = rec.calibration()
+    assert cal == _calibration_by_hand(rec)
+    assert cal["g7"] < 0.01
+
+
 def test_the_calibrated_rule_rejects_what_the_paper_would_guess_or_stretch_to():
     """Two confusable gestures (b is a drifting copy of a): an input midway between them
     is guessed by the paper's rule, rejected by the calibrated one (the margin); an input

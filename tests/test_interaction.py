@@ -504,9 +504,22 @@ def test_the_run_command_writes_the_report(tmp_path, capsys):
         read_png(out / f)  # Pillow reads it, and it is not blank
     # the same seed again (on one process): byte for byte the same report and event log
     again = tmp_path / "again"
-    assert main(["run", str(path), "--out", str(again), "--workers", "1"]) == 0
+    prof = tmp_path / "run.prof"
+    assert main(["run", str(path), "--out", str(again), "--workers", "1", "--profile",
+                 str(prof)]) == 0  # fmt: skip
     for f in ("report.json", "report.md", "events.jsonl"):
         assert (again / f).read_bytes() == (out / f).read_bytes(), f
+    import pstats  # the profile opens with the standard library, the users' code in it
+
+    names = {func for _, _, func in pstats.Stats(str(prof)).stats}
+    assert {"run_user", "_capture", "classify"} <= names
+    assert "profile of the run" in capsys.readouterr().err
+    # users in worker processes: their profiles are added into the one file
+    prof2 = tmp_path / "two.prof"
+    assert main(["run", str(path), "--out", str(tmp_path / "two"), "--users", "2",
+                 "--workers", "2", "--profile", str(prof2)]) == 0  # fmt: skip
+    stats = pstats.Stats(str(prof2)).stats
+    assert sum(n for (_, _, func), (_, n, *_) in stats.items() if func == "run_user") == 2
     assert main(["run", str(tmp_path / "missing.yaml")]) == 2
 
 

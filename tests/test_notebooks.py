@@ -84,13 +84,13 @@ def test_02_intra_class_distance_grows_with_movement_and_the_line_separates(tmp_
 
 def test_03_reduced_study_has_no_false_positive(tmp_path, monkeypatch):
     r = _checked("03_user_study", tmp_path, monkeypatch)
-    assert r["users"] == (10 if FULL == "1" else 2) and r["commands"] == 16 * r["users"]
+    assert r["users"] == (10 if FULL == "1" else 4) and r["commands"] == 16 * r["users"]
     assert r["false_positive"] == 0.0
     assert r["true_positive"] >= 0.8
     # the structure of the paper's Table II: every gesture's own cost is under the threshold
     # and under every cross-class cost (the paper: 0.61 at most against 1.04 at least; the
     # fitted novices' nearest pair, move_right and the circle, is 1.02–1.13 at seeds 0–2 —
-    # docs/users.md — so a cross-class mean of the notebook's two users may dip under 1)
+    # docs/users.md — so a cross-class mean of the notebook's four users may dip under 1)
     assert r["intra_max"] < 1.0 and r["intra_max"] < r["inter_min"]
     assert r["fig4_last"] < r["fig4_first"]
 

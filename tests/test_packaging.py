@@ -98,12 +98,12 @@ import json, numpy as np
 from gesturebot.recognition import Recognizer, dtw_distance
 from gesturebot.recognition import engine
 from gesturebot.recognition.dtw import dtw_kernel
-from gesturebot.recognition.kernels import search_one
+from gesturebot.recognition.kernels import search_range
 dtw_distance(np.zeros((5, 3)), np.ones((7, 3)), 2)
 rec = Recognizer(pruning=True)
 rec.teach("a", np.cumsum(np.ones((20, 6)), axis=0) * 0.01)
 rec.classify(np.cumsum(np.ones((25, 6)), axis=0) * 0.01)
-kernels = [dtw_kernel, search_one]
+kernels = [dtw_kernel, search_range]
 print(json.dumps({"hits": sum(sum(k.stats.cache_hits.values()) for k in kernels),
                   "misses": sum(sum(k.stats.cache_misses.values()) for k in kernels)}))
 """
@@ -135,6 +135,23 @@ def test_the_demo_command_prints_decisions_and_the_papers_tables():
         capture_output=True, text=True, timeout=600, cwd=ROOT,
     )  # fmt: skip
     assert again.stdout == out  # seeded: replays exactly
+
+
+def test_the_demo_warmup_compiles_what_the_study_uses_and_nothing_else(tmp_path):
+    """``gesturebot warmup --job demo`` (what ``./run demo`` runs) compiles the reference
+    kernel, which robot-sized libraries use, and none of the batch engine."""
+    cache = tmp_path / "cache"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    cmd = [sys.executable, "-m", "gesturebot", "warmup", "--job"]
+    warm = subprocess.run([*cmd, "demo"], capture_output=True, text=True, timeout=900,
+                          cwd=ROOT, env=env)  # fmt: skip
+    assert warm.returncode == 0, warm.stderr
+    assert "reference kernel" in warm.stdout and "engine" not in warm.stdout
+    assert any(cache.rglob("*dtw_kernel*.nbi"))
+    assert not any(cache.rglob("*search_range*")) and not any(cache.rglob("*_visit*"))
+    bad = subprocess.run([*cmd, "every"], capture_output=True, text=True, timeout=900,
+                         cwd=ROOT, env=env)  # fmt: skip
+    assert bad.returncode == 2 and "--job" in bad.stderr
 
 
 def test_warmup_fills_the_cache_so_the_first_answer_compiles_nothing(tmp_path):

@@ -7,6 +7,8 @@ from collections.abc import Mapping
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from gesturebot.recognition import (
     Decision,
@@ -492,3 +494,17 @@ def test_the_learning_guard_acts_on_but_does_not_learn_inputs_accepted_with_litt
         assert again.settings()["learn_below"] == 0.3
     with pytest.raises(ValueError, match="learn_below"):
         Recognizer(learn_below=0.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.one_of(st.floats(0, 10), st.just(math.nan), st.just(math.inf)),
+                min_size=1, max_size=200))  # fmt: skip
+def test_the_lowest_cost_is_the_same_for_small_and_big_libraries(values):
+    """``lowest`` takes a numpy pass above 64 gestures: the same gesture (first of ties,
+    NaN as inf) and J as the plain loop."""
+    from gesturebot.recognition.rules import lowest
+
+    costs = {f"g{i}": v for i, v in enumerate(values)}
+    clean = [math.inf if math.isnan(v) else v for v in values]
+    best = min(clean)
+    assert lowest(costs) == (f"g{clean.index(best)}", best)

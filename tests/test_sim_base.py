@@ -217,3 +217,41 @@ def test_contact_with_a_person_is_detected():
             if world.people_touching(robot):
                 break
         assert world.people_touching(robot) == [human]
+
+
+def test_a_parked_robot_skips_physics_and_a_command_wakes_it():
+    """With every robot parked (no command, still), the World skips PyBullet's step: the
+    base stays exactly where it is (PyBullet's resting contacts would let it creep), time
+    goes on, and the next command moves it as before."""
+    from gesturebot.sim.world import World
+
+    with World(seed=0) as world:
+        robot = world.add_turtlebot()
+        world.run(1.0)  # settles, then parks
+        before, pose = world.physics_steps, robot.true_pose()
+        world.run(2.0)
+        assert world.physics_steps == before and world.steps == 720
+        assert robot.true_pose() == pose
+        robot.command(0.2, 0.0)
+        world.run(1.0)
+        assert world.physics_steps >= before + 230
+        assert robot.odometry().x > 0.1
+    with World(seed=0, skip_at_rest=False) as world:
+        world.add_turtlebot()
+        world.run(1.0)
+        assert world.physics_steps == world.steps == 240
+
+
+def test_a_person_walking_into_a_parked_robot_is_still_a_contact():
+    from gesturebot.sim.world import World
+
+    with World(seed=0) as world:
+        robot = world.add_turtlebot()
+        human = world.add_humanoid(1.75, x=1.5, y=0.0)
+        world.run(1.0)
+        parked = world.physics_steps
+        assert world.people_touching(robot) == []
+        human.place(0.15, 0.0, math.pi)  # into the base
+        world.run(0.1)
+        assert world.physics_steps == parked  # still parked: the step was skipped
+        assert world.people_touching(robot) == [human]

@@ -42,7 +42,7 @@ def test_picture_command_writes_the_scene_and_the_depth_view(tmp_path, capsys):
 
 
 def test_world_bench_reports_speed_and_frames():
-    result = run_case("no rendering", 0.5)
+    result = run_case("occlusion 160x120", 0.5)
     assert result.simulated == 0.5 and result.wall > 0 and result.speed > 0
     assert result.frames > 0  # the user was tracked: the scene is what it claims
 
@@ -50,7 +50,7 @@ def test_world_bench_reports_speed_and_frames():
 def test_bench_world_command_prints_every_case(capsys):
     assert main(["bench-world", "--seconds", "0.2", "--repeats", "1"]) == 0
     out = capsys.readouterr().out
-    for case in ("render 160x120", "render 320x240", "no rendering"):
+    for case in ("occlusion 160x120", "images 160x120", "images 320x240", "no occlusion"):
         assert case in out
     assert "sim s / wall s" in out
 

@@ -212,6 +212,34 @@ def test_an_occluder_between_camera_and_hand_drops_the_hands_confidence():
                                    atol=0.05)  # fmt: skip
 
 
+def test_occlusion_needs_no_image_and_drawing_images_changes_nothing_reported():
+    """Occlusion is one ray per joint through its pixel: a tracker that draws the depth
+    images at every capture reports bit for bit what one that draws none reports (same
+    seed), the occluded hand included; and the ray agrees with the image about what is
+    in front of the hand."""
+    runs = []
+    for render in (False, True):
+        world, robot, human, tracker = scene(seed=2, x=3.2, render=render)
+        with world:
+            human.set_angles({"left_shoulder_flexion": 0.5, "left_elbow_flexion": 1.0})
+            world.run(1.0)
+            cam, _ = robot.camera_pose()
+            hand = human.joint_positions()[HAND]
+            at = cam + 0.5 * (hand - cam)
+            box = world.add_box((0.1, 0.15, 0.15), x=float(at[0]), y=float(at[1]),
+                                z=float(at[2]))  # fmt: skip
+            world.run(0.5)
+            frames = tracker.poll()
+            runs.append([(f.stamp, f.user_id, f.positions.tobytes(), f.confidence.tobytes())
+                         for f in frames])  # fmt: skip
+            assert frames[-1].confidence[HAND] < CONFIDENCE_TRACKED
+            if render:  # the image shows the box at the hand's pixel, nearer than the hand
+                u, v, _ = tracker.camera.project(sensor_truth(robot, human)[HAND : HAND + 1])
+                img = tracker.image
+                assert img.body[round(v[0]), round(u[0])] == box
+    assert runs[0] == runs[1]
+
+
 def test_a_hand_hidden_by_the_users_own_trunk_loses_confidence():
     world, _robot, human, tracker = scene(seed=2, x=3.2)
     with world:
@@ -382,8 +410,6 @@ def test_without_rendering_the_tracker_works_from_geometry():
 def test_the_tracker_refuses_bad_configurations():
     with World() as world:
         robot = world.add_turtlebot()
-        with pytest.raises(ValueError, match="occlusion"):
-            world.add_tracker(robot, TrackerConfig(), render=False)
         with World() as other:
             with pytest.raises(ValueError, match="belong"):
                 other.add_tracker(robot)

@@ -160,11 +160,23 @@ def main_bench_env(args) -> int:
             {"config": {"render_depth": True}},
         ),
         ("GestureBot-v0, no rendering, 2 async", "gesturebot/GestureBot-v0", 2, {}),
-        ("GestureRecognition-v0", "gesturebot/GestureRecognition-v0", 0, {}),
-        ("GestureRecognition-v0, 2 async", "gesturebot/GestureRecognition-v0", 2, {}),
-    ]
+        ("GestureRecognition-v0, recorded takes", "gesturebot/GestureRecognition-v0", 0, {}),
+        ("GestureRecognition-v0, recorded, 2 async", "gesturebot/GestureRecognition-v0", 2,
+         {}),
+        ("GestureRecognition-v0, simulated takes", "gesturebot/GestureRecognition-v0", 0,
+         {"config": {"takes": "simulated"}}),
+    ]  # fmt: skip
+    goals = {"GestureBot-v0, no rendering": "  (goal ≥ 800 on one core; 200 until issue 26)",
+             "GestureRecognition-v0, recorded takes": "  (goal ≥ 1000 on one core)"}  # fmt: skip
+    # the recorded takes are recorded once (a minute or two) into the user's cache, before
+    # anything is timed; later runs read them
+    from .recognition_env import default_config, recorded_pool
+
+    recorded_pool(default_config())
     for label, env_id, vec, kw in cases:
-        sps = _steps_per_second(env_id, n, vec, **kw)
-        goal = "  (goal ≥ 200 on one core)" if label == "GestureBot-v0, no rendering" else ""
-        print(f"  {label:<40}{sps:9.0f} steps/s{goal}", flush=True)
+        # simulated takes: the cost is in the resets (each performs an episode's takes, some
+        # seconds), so time three episodes, two resets included
+        steps = n if "simulated" not in label else 3 * default_config()["inputs"]
+        sps = _steps_per_second(env_id, steps, vec, **kw)
+        print(f"  {label:<42}{sps:9.0f} steps/s{goals.get(label, '')}", flush=True)
     return 0

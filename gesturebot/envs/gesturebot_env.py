@@ -218,12 +218,12 @@ class GestureBotEnv(gym.Env):
         image = self.tracker.image
         if image is None:  # no rendering in the tracker: render one depth frame now, with
             # a throwaway generator, so that looking never changes what happens next
-            saved = self.tracker._rng
-            self.tracker._rng = np.random.default_rng(0)
+            saved = self.tracker._image_rng
+            self.tracker._image_rng = np.random.default_rng(0)
             try:
                 image = self.tracker._render(self._world.time, *self.robot.camera_pose())
             finally:
-                self.tracker._rng = saved
+                self.tracker._image_rng = saved
         rgb = colorize_depth(image.depth)
         if self._last_frame is not None:
             draw_skeleton(rgb, self._last_frame, self.tracker.camera)

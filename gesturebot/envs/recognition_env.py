@@ -29,10 +29,26 @@ gesture or a non-gesture. The paper's rule for comparison: accept the lowest J i
 
 Observation: float32 vector of G + 2 values: the G costs J (capped at 10), the input's
 duration / 10 s, and its movement / 10 m.
+
+**Recorded takes** (``takes: "recorded"``, the default). Performing every input through
+PyBullet makes an episode cost seconds; an agent that learns a rule needs hundreds of
+thousands of steps. So, as the sweep does, each population is recorded once: ``pool_users``
+simulated users (seeded by ``pool_seed``) each teach the gestures and perform every input
+name ``takes_each`` times through the same world, tracker and loop as above, and the
+segments the loop cut are kept (in memory per process, and as one ``.npz`` in ``cache``:
+the user's cache folder by default, any folder, or None for none; keyed by everything that
+shapes them, so a changed config records afresh; a damaged file is recorded again). An
+episode then draws one of those users, teaches their demonstrations, and presents their
+recorded takes of the drawn inputs, each at a fresh tempo (×0.85–1.15, resampled) with
+5 mm of fresh noise: thousands of steps per second, the same decisions to make.
+``takes: "simulated"`` performs every episode afresh, as before.
 """
 
 from __future__ import annotations
 
+import os
+import warnings
+import zipfile
 from copy import deepcopy
 from typing import ClassVar
 
@@ -61,7 +77,19 @@ def default_config() -> dict:
         "known_share": 0.6,  # share of inputs that are taught gestures
         "false_positive": -3.0,
         "distance": STANDING_DISTANCE_M,  # m between robot and user
+        "takes": "recorded",  # or "simulated": every episode performed through PyBullet
+        "pool_users": 10,  # recorded takes: users recorded per population
+        "takes_each": 3,  # recorded takes: takes per user of every input name
+        "pool_seed": 0,  # recorded takes: the seed of the recorded population
+        # recorded takes: the folder keeping them between processes ("default": the user's
+        # cache, $XDG_CACHE_HOME/gesturebot or ~/.cache/gesturebot; None: this process only)
+        "cache": "default",
     }
+
+
+#: Recorded populations of this process, by cache key (see the module docstring).
+_POOLS: dict[str, list[dict]] = {}
+_POOL_VERSION = 1  # bump when what a recording holds changes
 
 
 def paper_rule(obs: np.ndarray, n_gestures: int) -> int:
@@ -275,6 +303,41 @@ class GestureRecognitionEnv(gym.Env):
         return np.asarray(costs + extra, dtype=np.float32)
 
     def _make_episode(self, seed: int) -> None:
+        if self.config["takes"] == "recorded":
+            self._replay_episode(seed)
+        elif self.config["takes"] == "simulated":
+            self._simulate_episode(seed)
+        else:
+            raise ValueError(f"takes must be 'recorded' or 'simulated', got "
+                             f"{self.config['takes']!r}")  # fmt: skip
+
+    def _replay_episode(self, seed: int) -> None:
+        """An episode from the recorded population: one recorded user, their
+        demonstrations, their takes of the drawn inputs at a fresh tempo and noise."""
+        from ..recognition import Recognizer
+
+        cfg = self.config
+        pool = recorded_pool(cfg)
+        rng = np.random.default_rng(seed)
+        user = pool[int(rng.integers(len(pool)))]
+        self.recognizer = Recognizer(exact_costs=True)
+        for g in cfg["gestures"]:
+            self.recognizer.teach(g, user["teach"][g])
+        self._inputs, self.recorded, self.unsegmented, self.events = [], [], [], []
+        names = [n for n in [*cfg["untaught"], *cfg["everyday"]] if user["takes"].get(n)]
+        known = [g for g in cfg["gestures"] if user["takes"].get(g)]
+        if not known:
+            raise RuntimeError("the recorded user has no segmented take of any taught gesture")
+        while len(self._inputs) < cfg["inputs"]:
+            if rng.random() < cfg["known_share"] or not names:
+                name = known[int(rng.integers(len(known)))]
+            else:
+                name = names[int(rng.integers(len(names)))]
+            takes = user["takes"][name]
+            take = takes[int(rng.integers(len(takes)))]
+            self._inputs.append((name, _vary(take, rng)))
+
+    def _simulate_episode(self, seed: int) -> None:
         from ..recognition import Recognizer
         from ..sim.users import Population
         from ..sim.world import World
@@ -322,3 +385,132 @@ class GestureRecognitionEnv(gym.Env):
             self._i = 0
             for a in actions:
                 self.step(a)
+
+
+def _vary(take: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A recorded segment (N, D) at a fresh tempo (×0.85–1.15: resampled by linear
+    interpolation to round(N / tempo) frames, kept within the recogniser's frame limits)
+    with 5 mm of fresh Gaussian noise on every value (m)."""
+    from ..recognition import DEFAULT_MAX_FRAMES, DEFAULT_MIN_FRAMES
+
+    n = len(take)
+    frames = int(np.clip(round(n / rng.uniform(0.85, 1.15)), DEFAULT_MIN_FRAMES,
+                         DEFAULT_MAX_FRAMES))  # fmt: skip
+    at = np.linspace(0.0, n - 1.0, frames)
+    out = np.stack([np.interp(at, np.arange(n), take[:, d]) for d in range(take.shape[1])], 1)
+    return out + rng.normal(0.0, 0.005, out.shape)
+
+
+def _pool_key(cfg: dict) -> str:
+    import hashlib
+    import json
+
+    what = {k: cfg[k] for k in ("preset", "gestures", "untaught", "everyday", "distance",
+                                "pool_users", "takes_each", "pool_seed")}  # fmt: skip
+    what["version"] = _POOL_VERSION
+    return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def recorded_pool(cfg: dict, progress=None) -> list[dict]:
+    """The recorded population of ``cfg`` (see the module docstring): per user, ``teach``
+    (gesture -> the demonstration's segment) and ``takes`` (input name -> the segments the
+    loop cut of its takes; a take the loop did not segment in three tries is missing).
+    Recorded on first use, then kept in this process and, with ``cfg["cache"]``, in a
+    ``.npz`` file there (no pickle). ``progress(done, total)`` follows the recording."""
+    from pathlib import Path
+
+    key = _pool_key(cfg)
+    folder = cfg["cache"]
+    if folder == "default":
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        folder = os.path.join(base, "gesturebot")
+    path = None if folder is None else Path(folder) / f"recognition-pool-{key}.npz"
+    pool = _POOLS.get(key)
+    on_disk = path is not None and path.is_file()
+    if pool is None and on_disk:
+        try:
+            pool = _read_pool(path)
+        except (OSError, ValueError, KeyError, IndexError, zipfile.BadZipFile) as exc:
+            warnings.warn(f"{path}: unreadable recorded takes ({exc}); recording them again",
+                          stacklevel=2)  # fmt: skip
+    if pool is None:
+        on_disk = False  # absent or damaged: (re)written below
+        if progress is None:
+            from ..progress import Bar
+
+            with Bar(cfg["pool_users"], "recording GestureRecognition-v0's takes",
+                     unit="user") as bar:  # fmt: skip
+                pool = _record_pool(cfg, bar)
+        else:
+            pool = _record_pool(cfg, progress)
+    if path is not None and not on_disk:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
+        np.savez_compressed(tmp, **_pool_arrays(pool))
+        tmp.replace(path)  # whole or not at all, whoever writes last
+    _POOLS[key] = pool
+    return pool
+
+
+def _record_pool(cfg: dict, progress=None) -> list[dict]:
+    from ..recognition import Recognizer
+    from ..sim.users import Population
+    from ..sim.world import World
+
+    names = [*cfg["gestures"], *cfg["untaught"], *cfg["everyday"]]
+    users = Population(cfg["preset"], seed=cfg["pool_seed"]).draw(cfg["pool_users"])
+    pool = []
+    for u, user in enumerate(users):
+        seed = cfg["pool_seed"] * 100_003 + u
+        rng = np.random.default_rng(seed)
+        recognizer = Recognizer(exact_costs=True)
+        with World(seed=seed) as world:
+            robot = _Robot(world, user, cfg["distance"], _Deferring(recognizer),
+                           list(cfg["gestures"]), rng)  # fmt: skip
+            robot.run(1.0)
+            for g in cfg["gestures"]:
+                robot.teach(g)
+            teach = {g: recognizer.examples(g)[0].sequence for g in cfg["gestures"]}
+            takes: dict[str, list[np.ndarray]] = {n: [] for n in names}
+            for _ in range(cfg["takes_each"]):
+                for name in names:
+                    got = robot.command(name)
+                    if got is not None:
+                        takes[name].append(got[0])
+        pool.append({"teach": teach, "takes": takes})
+        if progress:
+            progress(u + 1, len(users))
+    return pool
+
+
+def _pool_arrays(pool: list[dict]) -> dict[str, np.ndarray]:
+    out = {}
+    for u, user in enumerate(pool):
+        for g, seq in user["teach"].items():
+            out[f"u{u}/teach/{g}"] = seq
+        for name, takes in user["takes"].items():
+            out[f"u{u}/count/{name}"] = np.array(len(takes))
+            for k, seq in enumerate(takes):
+                out[f"u{u}/take/{name}/{k}"] = seq
+    return out
+
+
+def _read_pool(path) -> list[dict]:
+    """The pool :func:`_pool_arrays` wrote; raises on a damaged or incomplete file."""
+    with np.load(path, allow_pickle=False) as z:
+        users: dict[int, dict] = {}
+        for key in z.files:
+            u, kind, name, *rest = key.split("/")
+            user = users.setdefault(int(u[1:]), {"teach": {}, "takes": {}})
+            if kind == "teach":
+                user["teach"][name] = z[key]
+            elif kind == "count":
+                user["takes"].setdefault(name, [None] * int(z[key]))
+        for key in z.files:
+            u, kind, name, *rest = key.split("/")
+            if kind == "take":
+                users[int(u[1:])]["takes"][name][int(rest[0])] = z[key]
+    pool = [users[u] for u in sorted(users)]
+    if not pool or any(t is None for user in pool for ts in user["takes"].values() for t in ts):
+        raise ValueError("incomplete recording")
+    return pool

@@ -26,7 +26,12 @@ to a robot that recognises one gesture every few seconds.
 4. **A realistic library** — many simulated users' executions of the paper's gestures
    (:mod:`gesturebot.synthetic`), where most templates are far from any input: the share
    of full DTW evaluations and of DTW cells that pruning skips.
-5. **Startup** — import to first answer in a new process, cold (empty numba cache) and
+5. **The public API** — ``Recognizer.classify`` (the recogniser's defaults, the paper's
+   rule) on 1000 gestures × 1 example and 10 gestures × 100 examples of 30–100 frames,
+   queries of 100 frames: beside the engine's own search on the recogniser's store (the
+   API's overhead) and dtaidistance's parallel block; the same nearest gesture as the
+   engine on every query, and as dtaidistance where the bands agree.
+6. **Startup** — import to first answer in a new process, cold (empty numba cache) and
    warm (cache filled by the cold run).
 
 dtw-python is slow (~1 ms per pair); above ``--dtw-python-max`` templates it is timed on
@@ -277,6 +282,117 @@ def run_case(
     return result
 
 
+def _api_library(rng: np.random.Generator, gestures: int, examples: int):
+    """A recogniser taught ``gestures`` random-walk gestures of 30–100 frames, each with
+    ``examples`` examples (the first taught, the rest learned), and its templates in
+    store order with their gesture index and threshold."""
+    from ..recognition import Recognizer
+
+    rec = Recognizer(max_examples=max(5, examples))
+    templates, owners = [], []
+    for g in range(gestures):
+        for e in range(examples):
+            seq = _walk(rng, int(rng.integers(30, 101)))
+            (rec.teach if e == 0 else rec.learn)(f"g{g}", seq)
+            templates.append(seq)
+            owners.append(g)
+    thr = np.array([rec.threshold_of(e) for g in rec for e in g.examples])
+    return rec, templates, np.array(owners), thr
+
+
+def run_api_case(
+    title: str,
+    gestures: int,
+    examples: int,
+    rng: np.random.Generator,
+    queries: int,
+    peers: dict[str, object],
+    interleave: bool = False,
+    settle: float = _SETTLE_S,
+) -> CaseResult:
+    """The public API on a big library: ``Recognizer.classify`` (the paper's rule, the
+    recogniser's defaults) against the engine's own search on the recogniser's store and
+    against dtaidistance's parallel block, queries of 100 frames.
+
+    Answers are gesture indices. The engine must name the same gesture on every query.
+    dtaidistance's band is wider than ours for unequal lengths, so it is held to agree only
+    on the queries where the bands agree: where both methods' nearest templates have the
+    same DTW distance under either band (then the two answers must coincide)."""
+    rec, templates, owners, thr = _api_library(rng, gestures, examples)
+    qs = [_walk(rng, 100) for _ in range(queries)]
+    labels = {f"g{g}": g for g in range(gestures)}
+    rec.classify(qs[0])  # builds the store
+    store = rec._template_store()[0]
+    band = rec._kernel_band
+    K = len(templates)
+    order = np.argsort(store.ranks, kind="stable")  # templates in teaching order
+    result = CaseResult(title, K, len(qs))
+
+    def classify(q):
+        return labels[rec.classify(q).candidate]
+
+    def engine(q):
+        return int(store.slots[store.search(q, band, per_slot=False).best(store.scope_all, 0)[0]])
+
+    methods: list[tuple[str, Callable[[np.ndarray], int], str]] = [
+        ("Recognizer.classify", classify, "the public API, paper's rule"),
+        ("engine search, the recogniser's store", engine, "what classify calls"),
+    ]
+    if "dtaidistance" in peers:
+        dtw_ndim = peers["dtaidistance"]
+
+        def dtai(q):
+            d = dtw_ndim.distance_matrix_fast(
+                [q, *templates], window=band + 1, inner_dist="euclidean",
+                block=((0, 1), (1, K + 1)), parallel=True, compact=True,
+            )  # fmt: skip
+            return int(owners[np.argmin(np.asarray(d).ravel() / thr)])
+
+        methods.append(("dtaidistance distance_matrix_fast", dtai, "block, parallel=True"))
+    timed = _timed_ms([fn for _, fn, _ in methods], qs, interleave, settle)
+    reference = timed[0][1]
+    for (name, _, note), (ms, answers) in zip(methods, timed, strict=True):
+        same = [a == b for a, b in zip(answers, reference, strict=True)]
+        if name.startswith("dtaidistance"):
+            comparable = []
+            for q, a, b in zip(qs, answers, reference, strict=True):
+                ours = store.distances(q, band)[order]
+                theirs = np.asarray(dtw_ndim.distance_matrix_fast(
+                    [q, *templates], window=band + 1, inner_dist="euclidean",
+                    block=((0, 1), (1, K + 1)), parallel=True, compact=True)).ravel()  # fmt: skip
+                picks = [int(np.argmin(np.where(owners == g, v / thr, np.inf)))
+                         for g, v in ((a, theirs), (b, ours))]  # fmt: skip
+                comparable.append(bool(np.allclose(ours[picks], theirs[picks], rtol=1e-9)))
+            same = [s for s, c in zip(same, comparable, strict=True) if c]
+            note += f"; bands agree on {sum(comparable)} of {len(qs)} queries"
+        agree = float(np.mean(same)) if same else float("nan")
+        if agree < 1.0:
+            note += "; DISAGREES on the nearest gesture"
+        result.methods.append(MethodTiming(name, ms, agree, False, note))
+    stats = [store.search(q, band, per_slot=False) for q in qs]
+    result.pruned_share = float(np.mean([1 - s.evaluated / K for s in stats]))
+    result.cells_share = float(np.mean([s.cells / s.full_cells for s in stats]))
+    return result
+
+
+def time_calibration(gestures: int, rng: np.random.Generator) -> tuple[float, float, int]:
+    """Seconds to calibrate a library of ``gestures`` × 1 example (every negative against
+    every template), seconds to recalibrate after one learned example, and the DTW pairs
+    of the first calibration."""
+    from ..recognition.calibration import MAX_SPLICES
+
+    rec, _, _, _ = _api_library(rng, gestures, 1)
+    t0 = time.perf_counter()
+    rec.calibration()
+    first = time.perf_counter() - t0
+    rec.learn("g0", _walk(rng, 60))
+    t0 = time.perf_counter()
+    rec.calibration()
+    again = time.perf_counter() - t0
+    pairs = (gestures + min(MAX_SPLICES, gestures * (gestures - 1))) * (gestures - 1)
+    return first, again, pairs
+
+
 def _startup(cache_dir: str, engine: bool) -> float:
     """Seconds from the start of a new process to its first recognition (4 gestures)."""
     code = (
@@ -316,10 +432,12 @@ def run_bench(
     out: TextIO | None = None,
     interleave: bool = False,
     settle: float = _SETTLE_S,
+    api: tuple[tuple[int, int], ...] = ((1000, 1), (10, 100)),
 ) -> dict:
     """Run everything, print the tables to ``out``, return the figures as a dict.
 
-    ``settle``: seconds of pause before each method is timed (back-to-back mode)."""
+    ``settle``: seconds of pause before each method is timed (back-to-back mode); ``api``:
+    the (gestures, examples each) libraries timed through ``Recognizer.classify``."""
     out = sys.stdout if out is None else out
     rng = np.random.default_rng(seed)
     peers = _peers()
@@ -371,6 +489,35 @@ def run_bench(
         report["cases"].append(row)
     report["machine_limit_cells_per_s"] = limit
 
+    report["api_cases"] = []
+    for gestures, examples in api:
+        title = (f"the public API: {gestures} gestures x {examples} example"
+                 f"{'s' if examples > 1 else ''} of 30-100 x 6, queries of 100 frames")  # fmt: skip
+        say(f"\n== {title}")
+        case = run_api_case(title, gestures, examples, rng, queries, peers, interleave, settle)
+        api_ms = case.methods[0].median_ms
+        say(f"  {'method':<38} {'median ms/query':>16} {'x classify':>11} {'same gesture':>13}")
+        for m in case.methods:
+            say(f"  {m.name:<38} {m.median_ms:>12.3f}    {m.median_ms / api_ms:>11.2f} "
+                f"{m.agree:>12.0%}{'  (' + m.note + ')' if m.note else ''}")  # fmt: skip
+        engine_ms = case.methods[1].median_ms
+        line = f"  classify / engine search: {api_ms / engine_ms:.2f}x"
+        if len(case.methods) > 2:
+            line += f"; dtaidistance block / classify: {case.methods[2].median_ms / api_ms:.1f}x"
+        say(line)
+        say(f"  pruning: {case.pruned_share:.1%} of templates without a full DTW, "
+            f"{case.cells_share:.1%} of band cells computed")  # fmt: skip
+        row = asdict(case)
+        row["gestures"], row["examples"] = gestures, examples
+        report["api_cases"].append(row)
+    if api:
+        gestures = max(g for g, _ in api)
+        first, again, pairs = time_calibration(gestures, rng)
+        say(f"  calibration (calibrated rules) of {gestures} gestures: {first:.2f} s "
+            f"(~{pairs:,} DTWs, {pairs / first / 1e3:,.0f} k DTW/s), after one learned "
+            f"example {again * 1e3:.1f} ms")  # fmt: skip
+        report["calibration_s"] = {"gestures": gestures, "first": first, "after_learn": again}
+
     if startup:
         say("\nstartup, import to first answer in a new process (cold: empty numba cache)")
         report["startup_s"] = {}
@@ -392,7 +539,8 @@ def main_bench(args) -> int:
     sizes = tuple(int(s) for s in args.sizes.split(",") if s)
     report = run_bench(sizes=sizes, queries=args.queries, band=args.band, seed=args.seed,
                        dtw_python_max=args.dtw_python_max, realistic_users=args.users,
-                       startup=not args.no_startup, interleave=args.interleave)  # fmt: skip
+                       startup=not args.no_startup, interleave=args.interleave,
+                       api=args.api)  # fmt: skip
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(report, fh, indent=2)

@@ -3,9 +3,15 @@
 The scene of every case: a TurtleBot 2 backing away slowly (0.05 m/s, so the wheels and
 contacts are simulated) from one 1.75 m humanoid 2.8 m ahead, who waves the right arm
 (pose updates at 30 Hz); the skeleton tracker at 30 Hz, physics at 240 Hz, one process
-pinned to one core. Cases: depth and
-segmentation rendered at 160 × 120 and at 320 × 240 (occlusion from the images), and no
-rendering (the tracker from geometry and the noise model, occlusion off).
+pinned to one core. Cases:
+
+- ``occlusion 160x120`` — the study's tracker: a 160 × 120 depth camera, occlusion by one
+  ray per joint through its pixel (no image drawn);
+- ``images 160x120`` — the same, and the depth and segmentation images drawn at every
+  capture as well (what every capture cost before occlusion moved to rays: the baseline
+  the first case is measured against, in the same run);
+- ``images 320x240`` — the same at 320 × 240;
+- ``no occlusion`` — the tracker from geometry and the noise model alone.
 """
 
 from __future__ import annotations
@@ -17,8 +23,9 @@ from dataclasses import dataclass
 
 __all__ = ["WorldBenchResult", "main_world_bench", "run_world_bench"]
 
-#: Goals of issue 4, in simulated seconds per wall second.
-GOALS = {"render 160x120": 5.0, "render 320x240": None, "no rendering": 50.0}
+#: Goals (issues 4 and 26), in simulated seconds per wall second.
+GOALS = {"occlusion 160x120": 25.0, "images 160x120": 5.0, "images 320x240": None,
+         "no occlusion": 50.0}  # fmt: skip
 
 
 @dataclass
@@ -48,13 +55,10 @@ def run_case(case: str, seconds: float, seed: int = 0) -> WorldBenchResult:
         robot = world.add_turtlebot()
         person = world.add_humanoid(1.75, x=2.8, y=0.0)
         person.script = _wave
-        if case == "no rendering":
-            config = TrackerConfig(occlusion=False, calibration_delay=0.5)
-            tracker = world.add_tracker(robot, config, render=False)
-        else:
-            w, h = (160, 120) if "160" in case else (320, 240)
-            tracker = world.add_tracker(robot, TrackerConfig(calibration_delay=0.5),
-                                        CameraSpec(width=w, height=h))  # fmt: skip
+        config = TrackerConfig(occlusion=case != "no occlusion", calibration_delay=0.5)
+        w, h = (320, 240) if "320" in case else (160, 120)
+        tracker = world.add_tracker(robot, config, CameraSpec(width=w, height=h),
+                                    render=case.startswith("images"))  # fmt: skip
         robot.command(-0.05, 0.0)  # backs away slowly: the user stays in view
         world.run(0.2)  # warm-up: first render, caches
         tracker.poll()
@@ -103,4 +107,7 @@ def main_world_bench(args) -> int:
         mark = "" if goal is None else ("  meets" if r.speed >= goal else "  BELOW GOAL")
         goal_s = "" if goal is None else f"≥ {goal:g}x"
         print(f"  {r.case:<18} {r.speed:>14.1f}x {goal_s:>8} {r.frames:>7}{mark}")
+    by = {r.case: r for r in results}
+    print(f"  occlusion by rays / images at every capture (160 x 120): "
+          f"{by['occlusion 160x120'].speed / by['images 160x120'].speed:.1f}x")  # fmt: skip
     return 0  # a benchmark reports; it does not judge (the machine may be slow or busy)

@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -213,6 +215,30 @@ def _figures(rep: dict, out: Path) -> list[str]:
     return written
 
 
+def _write_profile(parent, prof_dir: str, path: str) -> None:
+    """The run's profile (this process's and every user's, added) into ``path``, and the
+    functions that took the most time, on stderr."""
+    import glob
+    import io
+    import shutil
+
+    from .pool import merge_profiles
+
+    parent.disable()
+    own = os.path.join(prof_dir, "parent.prof")
+    parent.dump_stats(own)
+    stats = merge_profiles([own, *sorted(glob.glob(os.path.join(prof_dir, "task*.prof")))], path)
+    shutil.rmtree(prof_dir, ignore_errors=True)
+    text = io.StringIO()
+    stats.stream = text
+    stats.sort_stats("tottime").print_stats(12)
+    lines = [ln for ln in text.getvalue().splitlines() if ln.strip()]
+    print(f"profile of the run (this process and every user's) in {path}; open it with "
+          f"`python -m pstats {path}` or `snakeviz {path}`. The most time spent in:",
+          file=sys.stderr)  # fmt: skip
+    print("\n".join(lines[-13:]), file=sys.stderr)
+
+
 def main_run(args) -> int:
     from .scenario import ScenarioError, load_scenario
 
@@ -243,10 +269,19 @@ def main_run(args) -> int:
 
     from ..progress import bar
 
+    profile = getattr(args, "profile", None)
+    prof_dir = tempfile.mkdtemp(prefix="gesturebot-profile-") if profile else None
+    parent = None
+    if profile:
+        import cProfile
+
+        parent = cProfile.Profile()
+        parent.enable()
     with bar(n, "users", unit="user") as progress:
         result = run_study(scenario, out, progress, workers=args.workers,
                            rerun=getattr(args, "rerun", None),
-                           rerun_depth_hz=getattr(args, "rerun_depth_hz", 1.0))  # fmt: skip
+                           rerun_depth_hz=getattr(args, "rerun_depth_hz", 1.0),
+                           profile_dir=prof_dir)  # fmt: skip
     wall = time.perf_counter() - start
     rep = report_dict(result, list(scenario["protocol"]["teach"]))
     out.mkdir(parents=True, exist_ok=True)
@@ -257,6 +292,8 @@ def main_run(args) -> int:
               "simulated_seconds": rep["simulated_seconds"]}  # fmt: skip
     (out / "timing.json").write_text(json.dumps(timing, indent=1, sort_keys=True) + "\n")
     figures = _figures(rep, out)
+    if parent is not None:
+        _write_profile(parent, prof_dir, profile)
     # the console gets Table I and Table II
     text = md.split("## Fig. 4")[0]
     print(text.rstrip() + "\n")

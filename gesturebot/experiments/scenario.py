@@ -34,7 +34,14 @@ SCHEMA: dict[str, dict[str, tuple]] = {
     },
     "world": {
         "physics_hz": (float, 240.0, lambda v: 30 <= v <= 2000, "physics steps per second"),
-        "render": (bool, True, None, "render depth + segmentation (occlusion) or not"),
+        "render": (
+            bool,
+            True,
+            None,
+            "occlusion: joints hidden by what is in front of them "
+            "(rays through their pixels against the scene) or not; depth images are "
+            "drawn only for --rerun",
+        ),
         "camera_width": (int, 160, lambda v: 8 <= v <= 1024, "depth image width, px"),
         "camera_height": (int, 120, lambda v: 8 <= v <= 1024, "depth image height, px"),
         "behaviours": (bool, True, None, "run the recognised behaviours (the robot moves)"),

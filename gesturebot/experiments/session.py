@@ -102,7 +102,8 @@ class UserSession:
             errors=TRACKER_ERRORS[t["errors"]](),
         )
         camera = CameraSpec(width=w["camera_width"], height=w["camera_height"])
-        self.tracker = self.world.add_tracker(self.robot, config, camera, render=w["render"])
+        # occlusion (world.render) is ray casts: no image is drawn unless a log asks for one
+        self.tracker = self.world.add_tracker(self.robot, config, camera, render=False)
         self.recognizer = scenario_recognizer(sc, clock=lambda: self.world.time)
         p = sc["protocol"]
         self.behaviour_of = {g: p["behaviour_of"].get(g, g) for g in p["teach"]}
@@ -257,8 +258,8 @@ class UserSession:
         v.set_time(t)
         v.skeletons(frames, self.robot.camera_pose())
         v.robot(t, *self.robot.true_pose())
-        image = self.tracker.image
-        v.depth(t, None if image is None else image.depth)
+        if v.depth_due(t):
+            v.depth(t, self.tracker.render_image().depth)
         v.events(events)
 
     def _sway(self) -> None:

@@ -35,13 +35,15 @@ __all__ = ["CommandResult", "StudyResult", "run_study"]
 
 def run_study(scenario: Scenario, out_dir: str | Path | None = None, progress=None,
               workers: int | None = None, rerun: str | Path | None = None,
-              rerun_depth_hz: float = 1.0) -> StudyResult:  # fmt: skip
+              rerun_depth_hz: float = 1.0,
+              profile_dir: str | None = None) -> StudyResult:  # fmt: skip
     """Run ``scenario``, one user per process on up to ``workers`` cores (default: all this
     process may use). Users are independent (each has its own world and seeds), so the
     result does not depend on how many run at once. If ``out_dir`` is given, the event
     log goes to ``out_dir/events.jsonl`` (in user order). ``rerun``: an ``.rrd`` path that
     receives the whole study for rerun's viewer (each user under ``user_NN``, depth images
-    ``rerun_depth_hz`` times per simulated second; :mod:`gesturebot.rerunlog`)."""
+    ``rerun_depth_hz`` times per simulated second; :mod:`gesturebot.rerunlog`).
+    ``profile_dir``: each user runs under cProfile and leaves its profile there."""
     sc = scenario
     users = Population(sc["users"]["preset"], sc.seed, dict(sc["users"]["overrides"])).draw(
         sc["users"]["count"]
@@ -55,7 +57,7 @@ def run_study(scenario: Scenario, out_dir: str | Path | None = None, progress=No
                  for u, user in enumerate(users)]  # fmt: skip
     else:
         tasks = [(run_user, (sc, user, u)) for u, user in enumerate(users)]
-    outs = pool_map(tasks, workers or available_workers(), progress)
+    outs = pool_map(tasks, workers or available_workers(), progress, profile_dir)
     if rerun is not None:
         from ..rerunlog import merge_recordings
 

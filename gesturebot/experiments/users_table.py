@@ -63,7 +63,8 @@ def user_stages(preset: str, users: int, seed: int, render: bool, stream: int, o
         world = World(seed=seed * 1000 + u)
         robot = world.add_turtlebot()
         human = world.add_humanoid(user.height, x=distance, y=0.0)
-        tracker = world.add_tracker(robot, config, render=render)
+        # occlusion is ray casts: no image is drawn (it would change nothing reported)
+        tracker = world.add_tracker(robot, config, render=False)
         human.set_angles(user.pose("idle", rng))
         world.run(config.calibration_delay + 0.5)
         yield u, user, rng, (world, human, tracker)
@@ -131,7 +132,7 @@ def gesture_takes(gestures, preset: str = "novice", users: int = 3, executions: 
 
 def main_users_table(args) -> int:
     out = sys.stdout
-    mode = "depth rendered at 160 x 120, occlusion on" if args.render else "no rendering"
+    mode = "a 160 x 120 camera, occlusion on" if args.render else "occlusion off"
     print(f"gesturebot users-table: {args.users} '{args.preset}' users, seed {args.seed}, "
           f"{args.probes} probes per gesture, tracker with {mode}",
           file=out, flush=True)  # fmt: skip

@@ -10,12 +10,12 @@ only the distances that involve new examples or splices are computed again.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 
 from .dtw import dtw_kernel
+from .engine import pair_distances
 from .values import Example
 
 __all__ = ["MAX_SPLICES", "Calibration", "splices"]
@@ -34,32 +34,48 @@ def splices(memory: Mapping[str, Sequence[Example]]) -> list[Negative]:
     ``memory`` maps each gesture, in teaching order, to its examples (the demonstration
     first). At most :data:`MAX_SPLICES` ordered pairs of demonstrations, chosen by a
     generator seeded with the number of pairs (so the same gestures give the same
-    splices); each is keyed ``("s", first id, second id)``.
+    splices); each is keyed ``("s", first id, second id)``. The pairs are counted, not
+    listed (pair p is demonstration p // (G − 1) with the p % (G − 1)-th of the others),
+    so a library of thousands of gestures costs no more than one of ten.
     """
     demos = [exs[0] for exs in memory.values()]
-    pairs = [(a, b) for a in demos for b in demos if a.label != b.label]
-    if len(pairs) > MAX_SPLICES:
-        rng = np.random.default_rng(len(pairs))  # deterministic for a set of gestures
-        pairs = [pairs[i] for i in sorted(rng.choice(len(pairs), MAX_SPLICES, False))]
+    g = len(demos)
+    count = g * (g - 1)
+    if count > MAX_SPLICES:
+        rng = np.random.default_rng(count)  # deterministic for a set of gestures
+        chosen = sorted(int(p) for p in rng.choice(count, MAX_SPLICES, False))
+    else:
+        chosen = range(count)
     out = []
-    for a, b in pairs:
+    for p in chosen:
+        first, other = divmod(p, g - 1)
+        a, b = demos[first], demos[other if other < first else other + 1]
         seq = np.concatenate([a.sequence[: max(1, len(a.sequence) // 2)],
                               b.sequence[len(b.sequence) // 2 :]])  # fmt: skip
         out.append((("s", a.id, b.id), (a.label, b.label), seq))
     return out
 
 
+#: Below this many DTWs to compute, one kernel call each; above, one batch on all cores.
+_BATCH_MIN = 64
+
+
 class Calibration:
     """The calibration of one recogniser's memory, recomputed only when memory changed.
 
     Holds the last result with the memory version it was computed for, and the DTW
-    distances (negative key, template id) -> distance of the last computation, which the
-    next one reuses.
+    distances of every (negative, template) pair of the last computation — a matrix with
+    its row keys and column ids — which the next one reuses: after learning one example
+    only its column and its own row are computed, in one batch on all cores
+    (:func:`~.engine.pair_distances`). Everything else is array work, so a library of a
+    thousand gestures calibrates without a Python loop over its pairs.
     """
 
     def __init__(self) -> None:
         self._result: tuple[int, dict[str, float]] | None = None
-        self._distances: dict[tuple, float] = {}
+        self._rows: dict[tuple, int] = {}
+        self._cols: dict[int, int] = {}
+        self._matrix = np.empty((0, 0))
 
     def of(
         self,
@@ -78,24 +94,41 @@ class Calibration:
         """
         if self._result is not None and self._result[0] == version:
             return self._result[1]
-        negatives = [(("e", e.id), (e.label,), e.sequence)
-                     for exs in memory.values() for e in exs]  # fmt: skip
+        labels = list(memory)
+        if not labels:
+            self._result = (version, {})
+            return {}
+        position = {label: g for g, label in enumerate(labels)}
+        templates = [e for exs in memory.values() for e in exs]
+        owner = np.array([position[e.label] for e in templates], dtype=np.int64)
+        threshold = np.array([thresholds[e.id] for e in templates])
+        negatives = [(("e", e.id), (e.label,), e.sequence) for e in templates]
         negatives += splices(memory)
-        old, fresh = self._distances, {}
-        result: dict[str, float] = {}
-        for label, templates in memory.items():
-            best = math.inf
-            for key, source, seq in negatives:
-                if label in source:  # its own examples, and splices holding half of it
-                    continue
-                for t in templates:
-                    k = (key, t.id)
-                    d = old.get(k)
-                    if d is None:
-                        d = float(dtw_kernel(seq, t.sequence, band))
-                    fresh[k] = d
-                    best = min(best, d / thresholds[t.id])
-            result[label] = best
-        self._distances = fresh
+        first = np.array([position[src[0]] for _, src, _ in negatives], dtype=np.int64)
+        second = np.array([position[src[-1]] for _, src, _ in negatives], dtype=np.int64)
+        # a negative is never compared with its own gestures' templates
+        own = (owner[None, :] == first[:, None]) | (owner[None, :] == second[:, None])
+        matrix = np.full(own.shape, np.nan)
+        old_rows = np.array([self._rows.get(key, -1) for key, _, _ in negatives], dtype=np.int64)
+        old_cols = np.array([self._cols.get(e.id, -1) for e in templates], dtype=np.int64)
+        r, c = np.flatnonzero(old_rows >= 0), np.flatnonzero(old_cols >= 0)
+        if r.size and c.size:
+            matrix[np.ix_(r, c)] = self._matrix[np.ix_(old_rows[r], old_cols[c])]
+        rows, cols = np.nonzero(np.isnan(matrix) & ~own)
+        if rows.size >= _BATCH_MIN:
+            matrix[rows, cols] = pair_distances([q for _, _, q in negatives],
+                                                [e.sequence for e in templates], rows, cols,
+                                                band)  # fmt: skip
+        else:
+            for a, b in zip(rows.tolist(), cols.tolist(), strict=True):
+                matrix[a, b] = float(dtw_kernel(negatives[a][2], templates[b].sequence, band))
+        self._rows = {key: k for k, (key, _, _) in enumerate(negatives)}
+        self._cols = {e.id: k for k, e in enumerate(templates)}
+        self._matrix = matrix
+        costs = np.where(own, np.inf, matrix / threshold[None, :])
+        per_template = costs.min(axis=0) if costs.shape[0] else np.full(len(templates), np.inf)
+        starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+        per_gesture = np.minimum.reduceat(per_template, starts)
+        result = dict(zip(labels, per_gesture.tolist(), strict=True))
         self._result = (version, result)
         return result

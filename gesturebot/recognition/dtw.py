@@ -114,6 +114,34 @@ def dtw_kernel(x: np.ndarray, y: np.ndarray, band: int) -> float:
 
 
 @nb.njit(cache=True, nogil=True)
+def dtw_pairs(
+    first: int,
+    stop: int,
+    inputs: np.ndarray,
+    input_offsets: np.ndarray,
+    templates: np.ndarray,
+    template_offsets: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    band: int,
+    out: np.ndarray,
+) -> None:
+    """:func:`dtw_kernel` of many pairs in one call: ``out[p]`` for ``first <= p < stop``
+    is the distance of input ``rows[p]`` to template ``cols[p]``.
+
+    ``inputs`` (ΣN, D) and ``templates`` (ΣM, D) are sequences stacked along the frames
+    (C-contiguous float64), sequence q holding frames ``offsets[q]:offsets[q + 1]``. The
+    values are bit-for-bit those of one :func:`dtw_kernel` call per pair; releases the GIL,
+    so threads can share the pairs (:func:`.engine.pair_distances`)."""
+    for p in range(first, stop):
+        a = rows[p]
+        b = cols[p]
+        x = inputs[input_offsets[a] : input_offsets[a + 1]]
+        y = templates[template_offsets[b] : template_offsets[b + 1]]
+        out[p] = dtw_kernel(x, y, band)
+
+
+@nb.njit(cache=True, nogil=True)
 def _dtw_full_kernel(x: np.ndarray, y: np.ndarray, band: int) -> np.ndarray:
     """Accumulated cost matrix (N, M) with ``inf`` outside the band (for paths and plots)."""
     n = x.shape[0]

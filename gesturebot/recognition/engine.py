@@ -28,10 +28,11 @@ exactly while computing as few DTW cells as it can:
    (the LB_Keogh terms of the columns after j) and (the reverse terms of the rows after
    i) is a lower bound of the final distance: a path through (i, j) visits both. Once
    it, divided by the threshold, is above the best J so far, the template is abandoned.
-5. **Both cores.** One numba parallel region per query: each thread bounds, sorts and
-   visits its share of the templates; each writes only its own best-so-far and reads the
-   others', so there are no write races and a stale read only prunes less. See
-   docs/engine.md for why, and for the guards (a lock, no parallel search after fork).
+5. **Both cores.** One kernel call per worker and query (the calling thread and a pool
+   thread; the kernel releases the GIL): each bounds, sorts and visits its share of the
+   templates; each writes only its own best-so-far and reads the others', so there are
+   no write races and a stale read only prunes less. See docs/engine.md for why, and for
+   the guards (a lock, no parallel search after fork).
 
 Pruning is exact: a template is skipped only when its bound exceeds the cutoff by more
 than a 1e-9 relative margin that covers floating-point rounding, so a template that could
@@ -43,7 +44,8 @@ Two cutoff scopes (``per_slot``): one shared slot gives the lowest J overall (en
 the paper's rule); one slot per gesture gives every gesture's exact best J.
 
 This module is the Python side (:class:`TemplateStore`, :class:`SearchResult`, the thread
-pool, :func:`warm_up`); the numba kernels are in :mod:`.kernels`.
+pool, :func:`pair_distances` for the calibration's batches, :func:`warm_up`); the numba
+kernels are in :mod:`.kernels`.
 """
 
 from __future__ import annotations
@@ -55,7 +57,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numba as nb
 import numpy as np
 
-from .dtw import dtw_kernel
+from .dtw import dtw_kernel, dtw_pairs
 from .kernels import (
     ABANDONED,
     EXACT,
@@ -65,9 +67,11 @@ from .kernels import (
     REMOVED,
     ROUND_DOWN,
     distances_range,
+    group_best,
+    inner_kernels,
+    outputs,
     prepare,
-    search_many,
-    search_one,
+    search_range,
     template_envelopes,
 )
 
@@ -81,6 +85,7 @@ __all__ = [
     "SearchResult",
     "TemplateStore",
     "available_workers",
+    "pair_distances",
     "warm_up",
 ]
 
@@ -128,27 +133,131 @@ def _run_split(fn, count: int, workers: int, *args) -> None:
         f.result()
 
 
-def warm_up(storages: tuple[str, ...] = ("float64",), progress=None) -> None:
-    """Compile (or load from numba's cache) every kernel a search can use.
+def pair_distances(
+    inputs: list[np.ndarray],
+    templates: list[np.ndarray],
+    rows: np.ndarray,
+    cols: np.ndarray,
+    band: int,
+) -> np.ndarray:
+    """DTW distances of the pairs (``inputs[rows[p]]``, ``templates[cols[p]]``), (P,), on
+    all cores: each bit-for-bit :func:`~.dtw.dtw_kernel`'s. Sequences are (N, D) float64;
+    ``band`` is R in frames (-1: none)."""
+    rows = np.ascontiguousarray(rows, dtype=np.int64)
+    cols = np.ascontiguousarray(cols, dtype=np.int64)
+    out = np.empty(rows.shape[0])
+    if rows.shape[0] == 0:
+        return out
 
-    The first search in a fresh install otherwise pays a few seconds of compilation; after
-    this, each later process only loads the cached machine code. ``progress`` is called with
-    a short description before each step.
-    """
+    def stacked(seqs):
+        offsets = np.zeros(len(seqs) + 1, dtype=np.int64)
+        offsets[1:] = np.cumsum([len(q) for q in seqs])
+        return np.ascontiguousarray(np.concatenate(seqs, axis=0), dtype=np.float64), offsets
+
+    x, x_off = stacked(inputs)
+    y, y_off = stacked(templates)
+    workers = available_workers() if os.getpid() == _IMPORT_PID else 1
+    workers = min(workers, max(1, rows.shape[0] // 16))
+    _run_split(dtw_pairs, rows.shape[0], workers, x, x_off, y, y_off, rows, cols, band, out)
+    return out
+
+
+def _warm_args(storage: str):
+    """Small arrays of exactly the types a search passes its kernels (C-contiguous,
+    int64 indices, ``storage`` frames): (x, store, prepared, outputs)."""
     rng = np.random.default_rng(0)
     x = np.cumsum(rng.normal(0.0, 0.05, size=(12, 3)), axis=0)
     seqs = [np.cumsum(rng.normal(0.0, 0.05, size=(10 + k, 3)), axis=0) for k in range(4)]
-    if progress:
-        progress("reference kernel")
-    dtw_kernel(x, seqs[0], 3)
+    store = TemplateStore(seqs, np.ones(4), np.array([0, 0, 1, 1]), storage, band=3)
+    return x, store, prepare(x, store.unique_lengths, 3, store.radius), outputs(4, 1, 2)
+
+
+def _inner_signatures(storage: str) -> list[tuple]:
+    """The numba signatures of the search's two big kernels for a store of ``storage``
+    frames — its inner loop (:func:`.kernels._visit`) and the per-worker search
+    (:func:`.kernels.search_range`) — built from the arrays a search passes them."""
+    x, store, prep, out = _warm_args(storage)
+    index, lower, upper, col_lo, col_hi, ok, _, centre, rev_ok = prep
+    kim, keogh, bests, costs, distances, states, cells = out
+    x_t = np.ascontiguousarray(x.T)
+    visit = (0, x, x_t, store.frames_t, store.offsets, store.thresholds, store.slots,
+             store.live, np.arange(4), kim, keogh, index, lower, upper, col_lo, col_hi,
+             store.env_lo_t, store.env_hi_t, centre, rev_ok, bests, costs, distances, states,
+             cells, 13)  # fmt: skip
+    ranged = (0, 4, 0, x, x_t, store.frames_t, store.offsets, store.thresholds, store.slots,
+              store.live, kim, keogh, index, lower, upper, ok, col_lo, col_hi,
+              store.env_lo_t, store.env_hi_t, centre, rev_ok, bests, costs, distances,
+              states, cells, 13)  # fmt: skip
+    kernels = ((inner_kernels()["visit"], visit), (search_range, ranged))
+    return [(kernel, tuple(nb.typeof(a) for a in args)) for kernel, args in kernels]
+
+
+def warm_inner(storages: tuple[str, ...], which: str = "visit") -> None:
+    """Compile the search's inner loop (``which="visit"``), or it and the per-worker
+    kernel (``"all"``), for each storage: the longest compilations, which
+    :func:`warm_up` starts in a process of its own."""
     for storage in storages:
-        store = TemplateStore(seqs, np.ones(4), np.array([0, 0, 1, 1]), storage, band=3)
-        for parallel in (False, True):
-            if progress:
-                progress(f"{storage} search, {'both cores' if parallel else 'one thread'}")
-            store.search(x, 3, per_slot=False, parallel=parallel)
-            store.search(x, 3, per_slot=True, parallel=parallel)
-        store.distances(x, 3)
+        for kernel, signature in _inner_signatures(storage)[: 1 if which == "visit" else 2]:
+            kernel.compile(signature)
+
+
+def warm_up(storages: tuple[str, ...] = ("float64",), progress=None, job: str = "all") -> None:
+    """Compile (or load from numba's cache) the kernels a job uses, on all cores.
+
+    ``job="demo"``: what the paper's study and a robot-sized library use (the reference
+    kernel: a library below :data:`~.recognizer.ENGINE_MIN_EXAMPLES` examples never
+    reaches the engine); ``"all"``: also the batch engine (bounds, search, grouping, the
+    calibration's batches) for every ``storage``. The search's two big kernels compile in
+    a second process while this one compiles the rest; then one search of each kind
+    checks that everything loads from the cache. (The unpruned batch,
+    :meth:`TemplateStore.distances`, a benchmark's reference, compiles on first use.)
+    ``progress`` is called with a short description before each step. Later processes
+    only load the cached machine code.
+    """
+    import subprocess
+    import sys
+
+    if job not in ("demo", "all"):
+        raise ValueError(f"job must be 'demo' or 'all', got {job!r}")
+    rng = np.random.default_rng(0)
+    x = np.cumsum(rng.normal(0.0, 0.05, size=(12, 3)), axis=0)
+    if job == "demo":
+        if progress:
+            progress("reference kernel (robot-sized libraries)")
+        dtw_kernel(x, x[:10], 3)
+        return
+    inner = None
+    if available_workers() > 1:
+        if progress:
+            progress("the search's inner loop, in a second process")
+        code = (f"from gesturebot.recognition.engine import warm_inner; "
+                f"warm_inner({tuple(storages)!r})")  # fmt: skip
+        inner = subprocess.Popen([sys.executable, "-c", code])
+    try:
+        if progress:
+            progress("reference kernel, pairs, bounds, grouping")
+        dtw_kernel(x, x[:10], 3)
+        pair_distances([x] * 40, [x[:10]], np.arange(40), np.zeros(40, dtype=np.int64), 3)
+        for storage in storages:
+            xs, store, prep, out = _warm_args(storage)  # stores and prepare
+            index, lower, upper, _, _, ok, *_ = prep
+            kim, keogh, _, costs, _, states, _ = out
+            group_best(costs, states, kim, store.scope_all, 1, store.slots, store.ranks, 2)
+            inner_kernels()["bounds"](0, 4, xs, store.frames_t, store.offsets,
+                                      store.thresholds, index, lower, upper, ok, store.live,
+                                      kim, keogh, 13)  # fmt: skip
+        inner_kernels()["argsort"](np.arange(5.0))
+    finally:
+        if inner is not None and inner.wait() != 0:
+            raise RuntimeError("compiling the engine's inner loop failed (see above)")
+    if inner is None:
+        warm_inner(storages)
+    for storage in storages:
+        if progress:
+            progress(f"{storage} search (one thread and both cores)")
+        xs, store, _, _ = _warm_args(storage)
+        store.search(xs, 3, per_slot=False, parallel=False).best(store.scope_all, 0)
+        store.search(xs, 3, per_slot=True, parallel=True)
 
 
 class SearchResult:
@@ -184,16 +293,24 @@ class SearchResult:
         """Template index and exact J of the lowest J among templates with
         ``scope == slot``; ties go to the lowest (slot, rank), i.e. the gesture taught
         first, then its oldest example — the plain path's order."""
-        members = np.flatnonzero(scope == slot)
-        exact = members[self.states[members] == EXACT]
-        if exact.size == 0:  # cannot happen: the best of a slot is never pruned
+        winners, _ = self.grouped(scope, slot + 1)
+        k = int(winners[slot])
+        if k < 0:  # cannot happen: the best of a slot is never pruned
             raise RuntimeError("search left a slot without an exact cost")
-        costs = self.costs[exact]
-        ties = exact[costs == costs.min()]
-        if ties.size > 1:
-            ties = ties[np.lexsort((self.ranks[ties], self.slots[ties]))]
-        k = int(ties[0])
         return k, float(self.costs[k])
+
+    def grouped(self, scope: np.ndarray, n_scope: int) -> tuple[np.ndarray, np.ndarray]:
+        """Every group's winner and every gesture's floor, in one pass (numba).
+
+        ``scope`` (K,) gives each template's group (< ``n_scope``, -1: none). Returns
+        ``winners`` (n_scope,): per group, the template of lowest exact J (ties as in
+        :meth:`best`), -1 where a group has no exact cost; and ``floors`` (n_slots,):
+        per slot (gesture), the lowest stage-1 bound (as J) of its live templates.
+        """
+        n_slots = int(self.slots.max()) + 1 if self.slots.size else 0
+        return group_best(self.costs, self.states, self.bounds,
+                          np.ascontiguousarray(scope, dtype=np.int64), int(n_scope),
+                          self.slots, self.ranks, max(n_slots, 0))  # fmt: skip
 
 
 class TemplateStore:
@@ -344,10 +461,10 @@ class TemplateStore:
         if parallel is None:
             approx_cells = x.shape[0] * (2 * band + 1 if band >= 0 else 60) * self.count
             parallel = approx_cells >= _PARALLEL_MIN_CELLS
-        # One parallel search at a time, and none in a forked child: numba's threading
-        # layers differ in what they allow (workqueue aborts on concurrent launches, GNU
-        # OpenMP hangs after fork). Anyone else runs the serial kernel (it drops the GIL).
-        threads = nb.get_num_threads() if parallel and os.getpid() == _IMPORT_PID else 1
+        # One parallel search at a time (two would only fight over the cores), and none in
+        # a forked child (the pool's threads did not survive the fork). Anyone else runs
+        # on its own thread (the kernel drops the GIL).
+        threads = available_workers() if parallel and os.getpid() == _IMPORT_PID else 1
         if threads > 1 and _PARALLEL_LOCK.acquire(blocking=False):
             try:
                 return self._search(x, band, slots, n_slots, threads)
@@ -356,14 +473,25 @@ class TemplateStore:
         return self._search(x, band, slots, n_slots, 1)
 
     def _search(self, x, band, slots, n_slots, workers) -> SearchResult:
+        index, lower, upper, col_lo, col_hi, ok, per_length, centre, rev_ok = prepare(
+            x, self.unique_lengths, band, self.radius
+        )
+        K = self.count
+        kim, keogh, bests, costs, distances, states, cells = outputs(K, workers, n_slots)
         args = (x, np.ascontiguousarray(x.T), self.frames_t, self.offsets, self.thresholds,
-                slots, self.live, self.env_lo_t, self.env_hi_t, self.unique_lengths, band,
-                self.radius, n_slots, self._max_length)  # fmt: skip
-        out = search_one(*args) if workers == 1 else search_many(*args, workers)
-        costs, distances, states, cells, kim, keogh, per_length = out
+                slots, self.live, kim, keogh, index, lower, upper, ok, col_lo, col_hi,
+                self.env_lo_t, self.env_hi_t, centre, rev_ok, bests, costs, distances, states,
+                cells, self._max_length)  # fmt: skip
+        size = (K + workers - 1) // workers
+        # one call per worker: the others in the pool's threads, the first in this one
+        futures = [_pool().submit(search_range, w * size, min(K, (w + 1) * size), w, *args)
+                   for w in range(1, workers) if w * size < K]  # fmt: skip
+        search_range(0, min(K, size), 0, *args)
+        for f in futures:
+            f.result()
         bounds = np.maximum(kim, keogh) * ROUND_DOWN
         full = int((per_length * self._length_counts).sum())
-        return SearchResult(costs, distances, states, cells, full, bounds, self.slots,
+        return SearchResult(costs, distances, states, cells.sum(), full, bounds, self.slots,
                             self.ranks)  # fmt: skip
 
     def distances(self, x: np.ndarray, band: int) -> np.ndarray:

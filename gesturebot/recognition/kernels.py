@@ -1,15 +1,18 @@
 """The numba kernels of the batch engine (:mod:`.engine`): bounds, banded DTW, search.
 
-Everything here is compiled by numba (``@njit(cache=True, nogil=True)``; one function,
-:func:`search_many`, also ``parallel=True``). :mod:`.engine` holds the Python side: the
+Everything here is compiled by numba (``@njit(cache=True, nogil=True)``); none is
+``parallel=True``: a search runs :func:`search_range` once per worker, in threads
+(:meth:`.engine.TemplateStore.search`). :mod:`.engine` holds the Python side: the
 :class:`~.engine.TemplateStore` whose arrays these kernels read, the result type, the
 thread pool and :func:`~.engine.warm_up`. The algorithm (storage, lower bounds, best
 first, early abandoning, both cores) is described in :mod:`.engine`'s docstring and in
 docs/engine.md.
 
 Public entry points (used by :mod:`.engine`): :func:`band_columns`,
-:func:`template_envelopes`, :func:`prepare`, :func:`search_one`, :func:`search_many`,
-:func:`distances_range`, the template states (:data:`EXACT` …) and :data:`ROUND_DOWN`.
+:func:`template_envelopes`, :func:`prepare`, :func:`outputs`, :func:`search_range`,
+:func:`group_best`, :func:`distances_range`, the template states (:data:`EXACT` …) and
+:data:`ROUND_DOWN`.
+
 Conventions: the input ``x`` is (N, D) float64 and ``x_t`` its transpose (D, N); the
 templates are stored dimension-major, ``frames_t`` (D, T), template k holding columns
 ``offsets[k]:offsets[k + 1]``; ``band`` is R in frames, -1 for no band (see
@@ -35,9 +38,11 @@ __all__ = [
     "ROUND_DOWN",
     "band_columns",
     "distances_range",
+    "group_best",
+    "inner_kernels",
+    "outputs",
     "prepare",
-    "search_many",
-    "search_one",
+    "search_range",
     "template_envelopes",
 ]
 
@@ -83,10 +88,39 @@ def band_columns(j: int, n: int, m: int, band: int) -> tuple[int, int]:
 
 
 @nb.njit(cache=True, nogil=True)
+def _range_tables(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sparse tables of the input's per-dimension minima and maxima over windows of
+    2^level frames: ``lows[level, k, i] = min(x[i : i + 2**level, k])`` (and ``highs``
+    for max), with ``levels[w]`` the level of a window of w frames. Built once per query
+    (O(N log N · D)); then the min or max of any window is two look-ups."""
+    n, d = x.shape
+    levels = np.zeros(n + 1, dtype=np.int64)
+    for w in range(2, n + 1):
+        levels[w] = levels[w // 2] + 1
+    count = levels[n] + 1
+    lows = np.empty((count, d, n))
+    highs = np.empty((count, d, n))
+    for k in range(d):
+        for i in range(n):
+            lows[0, k, i] = x[i, k]
+            highs[0, k, i] = x[i, k]
+    for lv in range(1, count):
+        half = 1 << (lv - 1)
+        for k in range(d):
+            for i in range(n - (1 << lv) + 1):
+                a, b = lows[lv - 1, k, i], lows[lv - 1, k, i + half]
+                lows[lv, k, i] = a if a < b else b
+                a, b = highs[lv - 1, k, i], highs[lv - 1, k, i + half]
+                highs[lv, k, i] = a if a > b else b
+    return levels, lows, highs
+
+
+@nb.njit(cache=True, nogil=True)
 def _envelope(
-    x: np.ndarray,
+    n: int,
     m: int,
     band: int,
+    tables: tuple[np.ndarray, np.ndarray, np.ndarray],
     lower: np.ndarray,
     upper: np.ndarray,
     col_lo: np.ndarray,
@@ -95,23 +129,25 @@ def _envelope(
     """Per template frame j < m: the band column's input rows, and the input's min and max
     over them. Fills ``col_lo``/``col_hi`` (m,) and ``lower``/``upper`` (D, m); returns
     False when some column is empty (then no path exists).
+
+    ``tables`` are the input's :func:`_range_tables` (the input has ``n`` frames): each
+    column's min and max are two look-ups each, the same values as a scan of its rows.
     """
-    n, d = x.shape
+    levels, lows, highs = tables
+    d = lows.shape[1]
     for j in range(m):
         lo, hi = band_columns(j, n, m, band)
         col_lo[j] = lo
         col_hi[j] = hi
         if lo > hi:
             return False
+        lv = levels[hi - lo + 1]
+        b = hi - (1 << lv) + 1
         for k in range(d):
-            mn = x[lo, k]
-            mx = mn
-            for i in range(lo + 1, hi + 1):
-                v = x[i, k]
-                mn = v if v < mn else mn
-                mx = v if v > mx else mx
-            lower[k, j] = mn
-            upper[k, j] = mx
+            p, q = lows[lv, k, lo], lows[lv, k, b]
+            lower[k, j] = p if p < q else q
+            p, q = highs[lv, k, lo], highs[lv, k, b]
+            upper[k, j] = p if p > q else q
     return True
 
 
@@ -487,10 +523,11 @@ def prepare(
     cells = np.zeros(count, dtype=np.int64)
     centre = np.zeros((count, n), dtype=np.int64)
     rev_ok = np.ones(count, dtype=np.bool_)
+    tables = _range_tables(x)
     for e in range(count):
         m = unique_lengths[e]
         index[m] = e
-        ok[e] = _envelope(x, m, band, lower[e], upper[e], col_lo[e], col_hi[e])
+        ok[e] = _envelope(n, m, band, tables, lower[e], upper[e], col_lo[e], col_hi[e])
         for i in range(n):
             lo, hi = band_rows(i, n, m, band)
             if hi >= lo:
@@ -798,57 +835,30 @@ def _search_range(
 
 
 @nb.njit(cache=True, nogil=True)
-def _outputs(K: int, workers: int, n_slots: int) -> tuple[np.ndarray, ...]:
-    """Per-search arrays: bounds, cutoffs (a row per worker), costs, distances, states."""
+def outputs(K: int, workers: int, n_slots: int) -> tuple[np.ndarray, ...]:
+    """Per-search arrays for K templates: ``kim``, ``keogh`` (K,) the stage-1 bounds,
+    ``bests`` (workers, n_slots) the cutoffs (a row per worker), ``costs`` (K,),
+    ``distances`` (K,) NaN until computed, ``states`` (K,) int8, ``cells`` (workers,)."""
     bests = np.full((workers, n_slots), np.inf)
     states = np.empty(K, dtype=np.int8)
     cells = np.zeros(workers, dtype=np.int64)
     return np.empty(K), np.empty(K), bests, np.empty(K), np.full(K, np.nan), states, cells
 
 
-@nb.njit(cache=True, nogil=True)
-def search_one(x, x_t, frames_t, offsets, thresholds, slots, live, env_lo, env_hi,
-                unique_lengths, band, radius, n_slots, max_m):  # fmt: skip
-    """A whole search on one thread, in one call (no Python between the stages).
-
-    The arrays are a :class:`~.engine.TemplateStore`'s (K templates, T stored frames):
-    ``x`` (N, D) and ``x_t`` (D, N) the input; ``frames_t``, ``env_lo``, ``env_hi``
-    (D, ≥ T); ``offsets`` (K + 1,); ``thresholds`` (K,) in distance units; ``slots`` (K,)
-    each template's cutoff slot (< ``n_slots``, -1: none); ``live`` (K,) bool;
-    ``unique_lengths`` the live lengths, ascending; ``band`` R in frames (-1: none);
-    ``radius`` the envelopes' radius; ``max_m`` the longest template. Returns ``costs``
-    (K,) J or a lower bound of it, ``distances`` (K,) DTW distances (NaN where not
-    computed), ``states`` (K,) int8 (:data:`EXACT` …), the cells computed, the two
-    stage-1 bounds ``kim`` and ``keogh`` (K,) as J, and the full DTW's cells per length."""
-    index, lower, upper, col_lo, col_hi, ok, per_length, centre, rev_ok = prepare(
-        x, unique_lengths, band, radius
-    )
-    K = offsets.shape[0] - 1
-    kim, keogh, bests, costs, distances, states, cells = _outputs(K, 1, n_slots)
-    _search_range(0, K, 0, x, x_t, frames_t, offsets, thresholds, slots, live, kim, keogh,
-                  index, lower, upper, ok, col_lo, col_hi, env_lo, env_hi, centre, rev_ok,
-                  bests, costs, distances, states, cells, max_m)  # fmt: skip
-    return costs, distances, states, cells.sum(), kim, keogh, per_length
-
-
-@nb.njit(cache=True, nogil=True, parallel=True)
-def search_many(x, x_t, frames_t, offsets, thresholds, slots, live, env_lo, env_hi,
-                 unique_lengths, band, radius, n_slots, max_m, workers):  # fmt: skip
-    """A whole search on ``workers`` threads, in one call: one parallel region in which
-    each thread bounds, sorts and visits its share. Arguments and result as
-    :func:`search_one`."""
-    index, lower, upper, col_lo, col_hi, ok, per_length, centre, rev_ok = prepare(
-        x, unique_lengths, band, radius
-    )
-    K = offsets.shape[0] - 1
-    kim, keogh, bests, costs, distances, states, cells = _outputs(K, workers, n_slots)
-    size = (K + workers - 1) // workers
-    for w in nb.prange(workers):
-        _search_range(w * size, min(K, (w + 1) * size), w, x, x_t, frames_t, offsets,
-                      thresholds, slots, live, kim, keogh, index, lower, upper, ok, col_lo,
-                      col_hi, env_lo, env_hi, centre, rev_ok, bests, costs, distances, states,
-                      cells, max_m)  # fmt: skip
-    return costs, distances, states, cells.sum(), kim, keogh, per_length
+#: The kernel a search runs once per worker (see :meth:`.engine.TemplateStore.search`):
+#: ``search_range(first, stop, t, x, x_t, frames_t, offsets, thresholds, slots, live,
+#: kim, keogh, index, lower, upper, ok, col_lo, col_hi, env_lo, env_hi, centre, rev_ok,
+#: bests, costs, distances, states, cells, max_m)`` bounds templates first..stop-1 and
+#: visits them best first, as worker t. The arrays are a
+#: :class:`~.engine.TemplateStore`'s (K templates, T stored frames): ``x`` (N, D) and
+#: ``x_t`` (D, N) the input; ``frames_t``, ``env_lo``, ``env_hi`` (D, ≥ T); ``offsets``
+#: (K + 1,); ``thresholds`` (K,) in distance units; ``slots`` (K,) each template's cutoff
+#: slot (-1: none); ``live`` (K,) bool; then :func:`prepare`'s and :func:`outputs`'
+#: arrays; ``max_m`` the longest template. Workers write disjoint ranges and their own
+#: row of ``bests``, and read every row, so several may run at once in threads (the
+#: kernel releases the GIL): one compiled function serves one core and many, which
+#: halves what a fresh install compiles.
+search_range = _search_range
 
 
 @nb.njit(cache=True, nogil=True)
@@ -876,3 +886,43 @@ def distances_range(
         dist, _, _ = _dtw_columns(x_t, frames_t, a, m, col_lo[e], col_hi[e], np.inf, 1.0,
                                   np.inf, zeros, zeros, prev, curr, scratch)  # fmt: skip
         out[k] = dist
+
+
+@nb.njit(cache=True, nogil=True)
+def group_best(costs, states, bounds, scope, n_scope, slots, ranks, n_slots):
+    """One pass over a search's templates, grouped: the winners and every slot's floor.
+
+    ``costs``, ``states`` and ``bounds`` (K,) are a search's outputs (J, states, stage-1
+    bounds as J); ``scope`` (K,) the group of each template (groups outside 0..``n_scope`` - 1
+    are left out); ``slots`` (K,) each template's gesture (< ``n_slots``, -1: removed) and
+    ``ranks`` (K,) its tie-break order. Returns ``winners`` (n_scope,): per group, the
+    template of lowest exact J, ties to the lowest (slot, rank), -1 where none; and
+    ``floors`` (n_slots,): per slot, the lowest bound of its live templates (``inf``
+    where none). The Python loop over gestures this replaces grew with the library.
+    """
+    winners = np.full(n_scope, -1, dtype=np.int64)
+    floors = np.full(n_slots, np.inf)
+    for k in range(costs.shape[0]):
+        s = slots[k]
+        if 0 <= s < n_slots and bounds[k] < floors[s]:
+            floors[s] = bounds[k]
+        g = scope[k]
+        if g < 0 or g >= n_scope or states[k] != EXACT:
+            continue
+        b = winners[g]
+        if b < 0:
+            winners[g] = k
+            continue
+        c, cb = costs[k], costs[b]
+        if c < cb or (
+            c == cb and (slots[k] < slots[b] or (slots[k] == slots[b] and ranks[k] < ranks[b]))
+        ):
+            winners[g] = k
+    return winners, floors
+
+
+def inner_kernels() -> dict:
+    """The search's inner kernels by name — ``visit`` (:func:`_visit`), ``bounds``
+    (:func:`_bounds_range`), ``argsort`` (:func:`_argsort`) — which
+    :func:`.engine.warm_up` compiles one by one, in two processes."""
+    return {"visit": _visit, "bounds": _bounds_range, "argsort": _argsort}

@@ -42,7 +42,10 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from itertools import islice
 from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
 
 from ._validate import finite_float
 
@@ -89,6 +92,11 @@ def lowest(costs: Mapping[str, float]) -> tuple[str | None, float]:
 
     A NaN cost counts as ``inf``, so it can never hide a finite one.
     """
+    if len(costs) > 64:  # a big library: one numpy pass (argmin keeps the first of ties)
+        values = np.fromiter(costs.values(), dtype=float, count=len(costs))
+        values[np.isnan(values)] = math.inf
+        i = int(np.argmin(values))
+        return next(islice(costs, i, None)), float(values[i])
     best_label: str | None = None
     best = math.inf
     for label, cost in costs.items():

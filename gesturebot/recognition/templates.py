@@ -158,32 +158,64 @@ class TemplateIndex:
         store, refs, _ = self.store(memory, thresholds)
         result = store.search(seq, band, per_slot=per_gesture)
         labels = list(memory)
-        costs: dict[str, float] = {}
-        nearest: dict[str, Nearest] = {}
-
-        def nearest_of(k: int) -> Nearest:
-            example = refs[k]
-            assert example is not None  # a removed template is never the best
-            distance = float(result.distances[k])
-            return memory[example.label].index(example), example, distance
-
         if per_gesture:
-            for g, label in enumerate(labels):
-                k, j = result.best(store.slots, g)
-                costs[label] = j
-                nearest[label] = nearest_of(k)
+            winners, _ = result.grouped(store.slots, len(labels))
+            if (winners < 0).any():  # cannot happen: the best of a slot is never pruned
+                raise RuntimeError("search left a gesture without an exact cost")
+            costs = dict(zip(labels, result.costs[winners].tolist(), strict=True))
+            nearest = _LazyNearest(memory, labels, refs, result.distances, winners)
             return (costs, nearest, frozenset(labels)), result
-        k, best = result.best(store.scope_all, 0)
-        winner = store.slots[k]
-        for g, label in enumerate(labels):
-            if g == winner:
-                costs[label] = best
-                nearest[label] = nearest_of(k)
-                continue
-            # Not computed exactly: report a lower bound of its true best J that keeps the
-            # winner first. A gesture taught before the winner lost the tie-break, so its J
-            # is strictly above the best; one taught after may equal it.
-            bound = float(result.bounds[store.slots == g].min())
-            floor = best if g > winner else math.nextafter(best, math.inf)
-            costs[label] = max(bound, floor)
+        winners, floors = result.grouped(store.scope_all, 1)
+        k = int(winners[0])
+        if k < 0:
+            raise RuntimeError("search left no exact cost")
+        best = float(result.costs[k])
+        winner = int(store.slots[k])
+        # The others are not computed exactly: each reports a lower bound of its true best
+        # J that keeps the winner first. A gesture taught before the winner lost the
+        # tie-break, so its J is strictly above the best; one taught after may equal it.
+        values = np.maximum(floors[: len(labels)], best)
+        values[:winner] = np.maximum(values[:winner], math.nextafter(best, math.inf))
+        values[winner] = best
+        costs = dict(zip(labels, values.tolist(), strict=True))
+        nearest = _LazyNearest(memory, labels, refs, result.distances, winners, only=winner)
         return (costs, nearest, frozenset((labels[winner],))), result
+
+
+class _LazyNearest(Mapping[str, Nearest]):
+    """``label -> (index among the gesture's examples, example, distance)`` for the
+    gestures whose cost is exact, worked out only for the labels asked for (a decision
+    needs one), so a search's Python work does not grow with the number of gestures.
+
+    ``winners[g]`` is gesture g's best template, or, with ``only``, ``winners[0]`` is
+    the one exact gesture ``only``'s."""
+
+    __slots__ = ("_distances", "_labels", "_memory", "_only", "_refs", "_winners")
+
+    def __init__(self, memory, labels, refs, distances, winners, only: int | None = None):
+        self._memory, self._labels, self._refs = memory, labels, refs
+        self._distances, self._winners, self._only = distances, winners, only
+
+    def _slot(self, label: str) -> int:
+        if self._only is not None:
+            if label != self._labels[self._only]:
+                raise KeyError(label)
+            return 0
+        try:
+            return self._labels.index(label)
+        except ValueError:
+            raise KeyError(label) from None
+
+    def __getitem__(self, label: str) -> Nearest:
+        k = int(self._winners[self._slot(label)])
+        example = self._refs[k]
+        assert example is not None  # a removed template is never the best
+        examples = self._memory[example.label]
+        index = next(i for i, e in enumerate(examples) if e is example)
+        return index, example, float(self._distances[k])
+
+    def __iter__(self):
+        return iter(self._labels if self._only is None else (self._labels[self._only],))
+
+    def __len__(self) -> int:
+        return len(self._labels) if self._only is None else 1

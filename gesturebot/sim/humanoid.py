@@ -323,6 +323,7 @@ class Humanoid:
         self.visible_bodies = [frozenset(self.bodies[s] for s in VISIBLE_AS[j]) for j in JOINTS]
         self._base = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
         self._joints_world: np.ndarray | None = None
+        self._placed: dict[int, tuple] = {}  # body id -> the frame it was last reset to
         self.place(x, y, yaw)
 
     # -- placement and pose -------------------------------------------------------------
@@ -397,8 +398,10 @@ class Humanoid:
                 frame = p.multiplyTransforms(parent[0], parent[1], seg.offset, rot)
             frames[seg.name] = frame
             body = self.bodies.get(seg.name)
-            if body is not None:
+            # a segment that did not move is not reset (a wave moves one arm's three)
+            if body is not None and self._placed.get(body) != frame:
                 p.resetBasePositionAndOrientation(body, frame[0], frame[1], physicsClientId=cid)
+                self._placed[body] = frame
         out = np.empty((len(self._points), 3))
         for row, (seg, offset) in enumerate(self._points):
             pos, orn = frames[seg]

@@ -6,11 +6,15 @@ Per capture (30 Hz by default) and per person in the world:
    transformed into the sensor frame (REP 103: x along the optical axis).
 2. **In view.** A joint is in view when it projects inside the image and its depth is
    within the camera's range (0.5–4.5 m).
-3. **Occlusion** (needs the rendered images). At the joint's pixel the segmentation image
-   says what the camera sees. The joint is hidden when a surface nearer than the joint
-   by more than ``occlusion_tolerance`` is seen there and that surface is not one of the
-   joint's own links (a hand is seen through its own hand or forearm): another person, an
-   object, or another part of the user's own body (a hand behind the back).
+3. **Occlusion.** The joint's pixel is looked through: one ray from the camera through
+   that pixel's centre, cast against every body's shape in the world (PyBullet's
+   ``rayTestBatch``; the people's, robots' and objects' collision shapes are the shapes
+   the depth image draws). The joint is hidden when a surface nearer than the joint by
+   more than ``occlusion_tolerance`` is hit first and that surface is not one of the
+   joint's own links (a hand is seen through its own hand or forearm): another person,
+   an object, or another part of the user's own body (a hand behind the back). Exact
+   geometry, 15 rays a person: no depth image is needed (see docs/bench.md for how this
+   compares with reading the rendered segmentation image, which it replaced: docs/simulation.md).
 4. **Users.** A person is *in view* while at least ``min_joints_seen`` joints are seen. A
    person who comes into view is tracked only after ``calibration_delay`` seconds of
    being in view continuously, and then gets a new id (ids count up from 1 and are never
@@ -30,6 +34,10 @@ Per capture (30 Hz by default) and per person in the world:
    moment; two hands (or feet) close together are now and then *swapped*; crossed legs
    are lost (knees and feet held where they were, confidence 0). These draws come from a
    generator of their own, so switching them on leaves every other draw as it was.
+
+Depth images (``render=True``, or :meth:`SkeletonTracker.render_image` on demand) are for
+whoever looks at them — the environments' observations, pictures, rerun logs: they change
+nothing the tracker reports, and their noise comes from a generator of their own.
 
 Every effect has a parameter; :meth:`TrackerConfig.ideal` switches them all off.
 Randomness comes from the World's seeded generators, and noise is drawn for every joint
@@ -140,7 +148,7 @@ class TrackerConfig:
     rate_hz: float = 30.0
     noise: DepthNoise = field(default_factory=DepthNoise)
     field_of_view: bool = True  # False: every joint is in view, whatever the camera sees
-    occlusion: bool = True  # needs rendering
+    occlusion: bool = True  # by ray casts against the scene's shapes
     occlusion_tolerance: float = 0.10
     min_joints_seen: int = 6
     calibration_delay: float = 3.0
@@ -203,20 +211,21 @@ class SkeletonTracker:
 
     def __init__(self, world: World, robot: SimTurtleBot, config: TrackerConfig,
                  camera: CameraSpec, render: bool, rng: np.random.Generator) -> None:  # fmt: skip
-        if config.occlusion and not render:
-            raise ValueError("occlusion is decided from the rendered segmentation image: "
-                             "use render=True, or TrackerConfig(occlusion=False)")  # fmt: skip
         self.world = world
         self.robot = robot
         self.config = config
         self.camera = camera
         self.render = render
         self._rng = rng
-        # the body-tracker errors' own generator, derived from the tracker's seed without
-        # drawing from its stream: switching them on changes no other draw
+        # the body-tracker errors' and the depth images' own generators, derived from the
+        # tracker's seed without drawing from its stream: switching either on changes no
+        # other draw
         seq = rng.bit_generator.seed_seq
         self._err_rng = np.random.default_rng(
             np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, 0xE220))
+        )
+        self._image_rng = np.random.default_rng(
+            np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, 0x1A6E))
         )
         self._frames: list[SkeletonFrame] = []
         self._users: dict[int, UserState] = {}
@@ -224,6 +233,7 @@ class SkeletonTracker:
         self._owners: dict[int, Humanoid] = {}
         self.image: DepthImage | None = None
         self._rays: np.ndarray | None = None
+        self._pose: tuple[np.ndarray, np.ndarray] | None = None  # the camera at the capture
         self.captures = 0
         self._period = 1.0 / config.rate_hz
         self._next_time = world.time + self._period  # the first capture one period in
@@ -258,6 +268,7 @@ class SkeletonTracker:
         self._next_time += self._period
         self.captures += 1
         cam_pos, cam_rot = self.robot.camera_pose()
+        self._pose = (cam_pos, cam_rot)
         if self.render:
             self.image = self._render(now, cam_pos, cam_rot)
         self._sync_users()
@@ -304,17 +315,17 @@ class SkeletonTracker:
         link = np.where(seg >= 0, (seg >> 24) - 1, -1).astype(np.int32)
         self._fill_ground(depth, body, link, cam_pos, cam_rot)
         valid = (depth >= cam.min_range) & (depth <= cam.max_range) & (body >= 0)
-        # occlusion is decided on the clean geometry; only the published image is noisy
-        self._clean_depth = np.where(body >= 0, depth, np.inf)
-        self._seg_body = body
-        self._seg_link = link
+        noise = self._image_rng.standard_normal(depth.shape)  # one draw a pixel, used or not
         if self.config.noise.enabled:
-            sigma = self.config.noise.axial_sigma(depth)
-            depth = depth + sigma * self._rng.standard_normal(depth.shape)
-        else:
-            self._rng.standard_normal(depth.shape)  # keep the stream aligned
+            depth = depth + self.config.noise.axial_sigma(depth) * noise
         depth = np.where(valid, depth, 0.0).astype(np.float32)
         return DepthImage(now, depth, body, link)
+
+    def render_image(self) -> DepthImage:
+        """Render the depth and segmentation images now (for a picture or a log, whatever
+        ``render`` says); kept as :attr:`image`. Changes nothing the tracker reports."""
+        self.image = self._render(self.world.time, *self.robot.camera_pose())
+        return self.image
 
     def _fill_ground(self, depth, body, link, cam_pos, cam_rot) -> None:
         """Where the image shows nothing, put the ground plane (z = 0) if the pixel's ray
@@ -339,17 +350,38 @@ class SkeletonTracker:
         u, v, inside = cam.project(truth)
         x = truth[:, 0]
         seen = inside & (x >= cam.min_range) & (x <= cam.max_range)
-        if cfg.occlusion and self.image is not None:
-            true_depth = self._clean_depth
-            for j in np.flatnonzero(seen):
-                col, row = round(u[j]), round(v[j])
-                surface = true_depth[row, col]
-                if surface >= x[j] - cfg.occlusion_tolerance:
-                    continue  # nothing (or only the joint's own surface) in front
-                if self._seg_body[row, col] in humanoid.visible_bodies[j]:
-                    continue  # the joint's own segments, seen from the front
-                seen[j] = False
+        if cfg.occlusion and seen.any():
+            self._occlude(humanoid, u, v, x, seen)
         return seen
+
+    def _occlude(self, humanoid: Humanoid, u: np.ndarray, v: np.ndarray, x: np.ndarray,
+                 seen: np.ndarray) -> None:  # fmt: skip
+        """Hide, in ``seen`` (15,), the joints in view whose pixel (``u``, ``v``) shows a
+        surface more than ``occlusion_tolerance`` nearer than the joint's depth ``x`` (m)
+        that is not one of the joint's own links: one ray per joint through its pixel's
+        centre, from the camera to the tolerance before the joint, cast against every body
+        of the world."""
+        cam, tol = self.camera, self.config.occlusion_tolerance
+        if self._rays is None:
+            self._rays = cam.pixel_rays()
+        cam_pos, cam_rot = self._pose
+        joints = np.flatnonzero(seen)
+        cols = np.rint(u[joints]).astype(np.int64)
+        rows = np.rint(v[joints]).astype(np.int64)
+        # per metre of depth, in the world frame: the ray's parameter is the linear depth.
+        # Each ray stops short of its joint by the tolerance: only a surface nearer than
+        # that can hide it, and the nearest surface is the first hit either way.
+        reach = np.maximum(x[joints] - tol, 0.0)
+        ends = cam_pos + reach[:, None] * (self._rays[rows, cols] @ cam_rot.T)
+        starts = np.broadcast_to(cam_pos, ends.shape)
+        hits = self.world.p.rayTestBatch(starts, ends, numThreads=1,
+                                         physicsClientId=self.world.client)  # fmt: skip
+        for j, (body, *_) in zip(joints.tolist(), hits, strict=True):
+            if body < 0:
+                continue  # nothing in front
+            if body in humanoid.visible_bodies[j]:
+                continue  # the joint's own segments, seen from the front
+            seen[j] = False
 
     def _advance(self, user: UserState, in_view: bool, now: float, rotation_lost: bool) -> None:
         cfg = self.config

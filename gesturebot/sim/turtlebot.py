@@ -31,6 +31,9 @@ WHEEL_SEPARATION = 0.230  # m
 TICKS_PER_TURN = 2578.33  # Kobuki encoder ticks per wheel revolution
 WHEEL_TORQUE = 1.5  # N·m, more than the ramps ever ask for (≈ 0.1 N·m)
 CONTROL_HZ = 50.0  # the Kobuki's control and odometry rate
+_SETTLE_STEPS = 24  # physics steps (0.1 s at 240 Hz) a parked base must be still for
+_STILL_SPEED = 1e-3  # m/s and rad/s: a base slower than this is still
+_STILL_WHEEL = 2e-2  # rad/s (0.7 mm/s at the rim)
 
 
 @dataclass(frozen=True, slots=True)
@@ -109,6 +112,7 @@ class SimTurtleBot(BaseDriver):
         self._next_control = world.time
         self._last_control: float | None = None
         self._motors_set = False
+        self._still = 0  # physics steps the parked base has been still for (_at_rest)
         self._odom = Odometry(world.time, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     # -- BaseDriver -------------------------------------------------------------------
@@ -145,6 +149,33 @@ class SimTurtleBot(BaseDriver):
                                      physicsClientId=self.world.client)  # fmt: skip
         rot = np.array(self._p.getMatrixFromQuaternion(state[5])).reshape(3, 3)
         return np.array(state[4]), rot
+
+    def _at_rest(self) -> bool:
+        """Whether the base is parked: no command to move, the wheels' motors set to zero
+        and the base and wheels still (below ``_STILL_SPEED`` m/s and rad/s, wheels below
+        ``_STILL_WHEEL`` rad/s) for the last ``_SETTLE_STEPS`` physics steps. Then a
+        physics step changes nothing that matters and the World may skip it
+        (:attr:`World.skip_at_rest`)."""
+        target = self._target
+        if self.command_timeout is not None and self.world.time - self._last_command > (
+            self.command_timeout
+        ):
+            target = (0.0, 0.0)
+        if target != (0.0, 0.0) or self._limiter.v != 0.0 or self._limiter.omega != 0.0:
+            self._still = 0
+            return False
+        if not self._motors_set:
+            return False
+        if self._still < _SETTLE_STEPS:
+            p, cid = self._p, self.world.client
+            lin, ang = p.getBaseVelocity(self.body, physicsClientId=cid)
+            wheels = p.getJointStates(self.body, self._wheels, physicsClientId=cid)
+            # PyBullet's resting contacts let a parked base creep (measured: 0.16 mm/s and
+            # 0.013 °/s, wheels 5e-3 rad/s); a parked Kobuki does not: below these, still
+            still = (max(map(abs, (*lin, *ang))) < _STILL_SPEED
+                     and max(abs(wheels[0][1]), abs(wheels[1][1])) < _STILL_WHEEL)  # fmt: skip
+            self._still = self._still + 1 if still else 0
+        return self._still >= _SETTLE_STEPS
 
     # -- called by the World before each physics step ----------------------------------
     def _before_step(self, dt: float) -> None:

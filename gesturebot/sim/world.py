@@ -9,7 +9,11 @@ One :meth:`step` is one physics step of ``1/physics_hz`` seconds:
 
 1. each robot whose control tick is due (50 Hz) reads its encoders, integrates odometry
    and sets its wheel motors;
-2. PyBullet steps;
+2. PyBullet steps — unless every robot is parked (no command, motors at zero, still for
+   0.1 s) and ``skip_at_rest`` is on: then nothing in the world would move (people and
+   obstacles are kinematic, posed by resetting their bodies), so the step is skipped and
+   time advances all the same. A person walking into a parked robot does not shove it;
+   :meth:`people_touching` still sees the contact;
 3. humanoid scripts are applied if a pose tick is due (``pose_hz``, 30 Hz by default:
    motion capture's rate, and the tracker's), with the time at the end of the step;
 4. each tracker whose capture is due captures (every 1/30 s from its creation by
@@ -64,10 +68,14 @@ class World:
         Open PyBullet's GUI window instead of running headless.
     solver_iterations : int
         PyBullet's constraint-solver iterations per step (default 10).
+    skip_at_rest : bool
+        Skip the physics step while every robot is parked (default True; see the module
+        docstring): in the paper's study the robot stands still two thirds of the time.
     """
 
     def __init__(self, seed: int = 0, physics_hz: float = 240.0, pose_hz: float = 30.0,
-                 gui: bool = False, solver_iterations: int = 10) -> None:  # fmt: skip
+                 gui: bool = False, solver_iterations: int = 10,
+                 skip_at_rest: bool = True) -> None:  # fmt: skip
         if not (isinstance(seed, int | np.integer) and seed >= 0):
             raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
         if not (math.isfinite(physics_hz) and 30.0 <= physics_hz <= 2000.0):
@@ -86,6 +94,10 @@ class World:
         self.dt = 1.0 / self.physics_hz
         self.pose_hz = float(pose_hz)
         self.steps = 0
+        self.skip_at_rest = bool(skip_at_rest)
+        #: physics steps PyBullet actually took (``steps`` minus those skipped at rest)
+        self.physics_steps = 0
+        self._contacts_stale = False
         self._seeds = np.random.SeedSequence(self.seed)
         self.robots: list[SimTurtleBot] = []
         self.humanoids: list[Humanoid] = []
@@ -128,7 +140,12 @@ class World:
         """Advance one physics step (see the module docstring for the order)."""
         for r in self.robots:
             r._before_step(self.dt)
-        self.p.stepSimulation(physicsClientId=self.client)
+        if self.skip_at_rest and all(r._at_rest() for r in self.robots):
+            self._contacts_stale = True  # people may move: contacts need a fresh look
+        else:
+            self.p.stepSimulation(physicsClientId=self.client)
+            self.physics_steps += 1
+            self._contacts_stale = False
         self.steps += 1
         now = self.time
         if now >= self._pose_ticks / self.pose_hz - 1e-9:
@@ -194,6 +211,9 @@ class World:
     def people_touching(self, robot: SimTurtleBot) -> list[Humanoid]:
         """The people whose body the robot touches now (PyBullet's contact points of the
         last step: a collision, for the safety checks of every scenario)."""
+        if self._contacts_stale:  # steps skipped at rest: contacts as the bodies are now
+            self.p.performCollisionDetection(physicsClientId=self.client)
+            self._contacts_stale = False
         touched = {c[2] for c in self.p.getContactPoints(bodyA=robot.body,
                                                          physicsClientId=self.client)}  # fmt: skip
         return [h for h in self.humanoids if touched & h._body_set]
@@ -228,9 +248,10 @@ class World:
         camera: CameraSpec | None = None,
         render: bool = True,
     ) -> SkeletonTracker:
-        """A skeleton tracker on ``robot``'s depth camera. ``render=False`` skips the
-        depth and segmentation images (then occlusion must be off: the tracker works
-        from geometry and the noise model alone)."""
+        """A skeleton tracker on ``robot``'s depth camera. ``render=True`` also renders
+        the depth and segmentation images at every capture (:attr:`SkeletonTracker.image`,
+        for observations and pictures); they change nothing the tracker reports, since
+        occlusion is decided by ray casts either way (``config.occlusion``)."""
         if robot not in self.robots:
             raise ValueError("the tracker's robot must belong to this world")
         tracker = SkeletonTracker(self, robot, config or TrackerConfig(), camera or CameraSpec(),
