@@ -81,6 +81,13 @@ def test_the_table_has_a_row_per_set_up_that_adds_up_best_first(local):
     assert [u["user"] for u in cell["users"]] == [1, 2]
     kinds = [a["kind"] for a in cell["users"][0]["acts"]]
     assert kinds[:3] == ["teach"] * 3 and kinds.count("everyday") == 2
+    # throughput: every act recorded once, every variant's commands and negatives scored
+    tp = report["throughput"]
+    assert tp["workers"] == 2 and tp["record_s"] > 0 and tp["replay_s"] > 0
+    first = report["cells"][0]
+    assert tp["acts_recorded"] == first["commands"] + first["negatives"] + first["demonstrations"]
+    assert tp["commands_scored"] == sum(r["commands"] + r["negatives"] for r in table)
+    assert tp["commands_scored_per_s"] == tp["commands_scored"] / tp["replay_s"]
 
 
 def test_the_named_configurations_stand_beside_the_grid_without_twins(scenario, local):

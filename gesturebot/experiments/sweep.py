@@ -243,20 +243,26 @@ def run_sweep(scenario, bands: Iterable[int | None], feature_sets: Iterable[str]
 
     from ..progress import bar
 
+    phases: dict[str, float] = {}
     if ray:
         parts = _run_ray(ray, scenarios, jobs, by_pop, say)
+        phases["record_and_replay"] = time.perf_counter() - start
     else:
         folder = str(cache) if cache is not None else tempfile.mkdtemp(prefix="gb-sweep-")
         try:
             say("recording every user's session through the simulated study (a dry run)")
+            t0 = time.perf_counter()
             with bar(len(jobs), "sessions recorded", unit="user") as tick:
                 paths = pool_map([(_record_file, (scenarios[pop], u, folder))
                                   for pop, u in jobs], workers, tick)  # fmt: skip
+            phases["record"] = time.perf_counter() - t0
             say("replaying them through the robot's loop, once per variant")
+            t0 = time.perf_counter()
             with bar(len(jobs), "sessions replayed", unit="user") as tick:
                 parts = pool_map([(_replay_file, (scenarios[pop], path, by_pop[pop]))
                                   for (pop, _), path in zip(jobs, paths, strict=True)],
                                  workers, tick)  # fmt: skip
+            phases["replay"] = time.perf_counter() - t0
         finally:
             if cache is None:
                 shutil.rmtree(folder, ignore_errors=True)
@@ -267,8 +273,46 @@ def run_sweep(scenario, bands: Iterable[int | None], feature_sets: Iterable[str]
         for i, _v in enumerate(by_pop[pop]):
             results.append(_sum_cells([m[i] for m in mine]))
     table = _table(results)
+    throughput = _throughput(results, by_pop, populations, phases,
+                             "Ray" if ray else workers)  # fmt: skip
+    for line in throughput["lines"]:
+        say(line)
     return {"scenario": scenario.name, "users": n_users,
-            "seconds": time.perf_counter() - start, "cells": results, "table": table}  # fmt: skip
+            "seconds": time.perf_counter() - start, "cells": results, "table": table,
+            "throughput": {k: v for k, v in throughput.items() if k != "lines"}}  # fmt: skip
+
+
+def _throughput(results: list[dict], by_pop: dict, populations, phases: dict[str, float],
+                workers) -> dict[str, Any]:  # fmt: skip
+    """Acts recorded and commands scored per second of each phase (wall time, ``workers``
+    processes or "Ray"): the figures a sweep's scaling is judged by."""
+    acts = scored = 0
+    k = 0
+    for pop in populations:
+        cells = results[k : k + len(by_pop[pop])]
+        k += len(by_pop[pop])
+        if cells:  # every variant replays the same recorded acts
+            c = cells[0]
+            acts += c["commands"] + c["negatives"] + c["demonstrations"]
+        scored += sum(c["commands"] + c["negatives"] for c in cells)
+    out: dict[str, Any] = {"workers": workers, "acts_recorded": acts, "commands_scored": scored}
+    out.update({f"{name}_s": seconds for name, seconds in phases.items()})
+    lines = []
+    if "record" in phases:
+        rate = acts / phases["record"] if phases["record"] > 0 else math.inf
+        out["acts_recorded_per_s"] = rate
+        lines.append(f"  recording: {acts} acts in {phases['record']:.1f} s ({rate:.2f} acts/s, "
+                     f"{workers} workers; 0 s when every session came from the cache)")  # fmt: skip
+    if "replay" in phases:
+        rate = scored / phases["replay"] if phases["replay"] > 0 else math.inf
+        out["commands_scored_per_s"] = rate
+        lines.append(f"  replay: {scored} commands and negatives scored in "
+                     f"{phases['replay']:.1f} s ({rate:.1f} per s, {workers} workers)")  # fmt: skip
+    if "record_and_replay" in phases:
+        lines.append(f"  Ray: {acts} acts recorded and {scored} scored in "
+                     f"{phases['record_and_replay']:.1f} s")  # fmt: skip
+    out["lines"] = lines
+    return out
 
 
 def _run_ray(address: str, scenarios, jobs, by_pop, say):
