@@ -329,10 +329,7 @@ class GestureRecognitionEnv(gym.Env):
         if not known:
             raise RuntimeError("the recorded user has no segmented take of any taught gesture")
         while len(self._inputs) < cfg["inputs"]:
-            if rng.random() < cfg["known_share"] or not names:
-                name = known[int(rng.integers(len(known)))]
-            else:
-                name = names[int(rng.integers(len(names)))]
+            name = _draw_input(rng, known, names, cfg["known_share"])
             takes = user["takes"][name]
             take = takes[int(rng.integers(len(takes)))]
             self._inputs.append((name, _vary(take, rng)))
@@ -348,17 +345,10 @@ class GestureRecognitionEnv(gym.Env):
         self.recognizer = Recognizer(exact_costs=True)
         self._inputs, self.recorded, self.unsegmented = [], [], []
         with World(seed=seed) as world:
-            robot = _Robot(world, user, cfg["distance"], _Deferring(self.recognizer),
-                           list(cfg["gestures"]), rng)  # fmt: skip
-            robot.run(1.0)
-            for g in cfg["gestures"]:
-                robot.teach(g)
+            robot = _taught_robot(world, user, cfg, self.recognizer, rng)
             others = list(cfg["untaught"]) + list(cfg["everyday"])
             while len(self._inputs) < cfg["inputs"]:
-                if rng.random() < cfg["known_share"] or not others:
-                    name = cfg["gestures"][int(rng.integers(len(cfg["gestures"])))]
-                else:
-                    name = others[int(rng.integers(len(others)))]
+                name = _draw_input(rng, cfg["gestures"], others, cfg["known_share"])
                 got = robot.command(name)
                 if got is None:  # the robot never saw it: it is no decision to make
                     self.unsegmented.append(name)
@@ -385,6 +375,26 @@ class GestureRecognitionEnv(gym.Env):
             self._i = 0
             for a in actions:
                 self.step(a)
+
+
+def _taught_robot(world, user, cfg: dict, recognizer, rng: np.random.Generator) -> _Robot:
+    """``user`` before the robot of ``world``, one second in, having taught every gesture
+    of ``cfg`` through the loop into ``recognizer``."""
+    robot = _Robot(world, user, cfg["distance"], _Deferring(recognizer), list(cfg["gestures"]),
+                   rng)  # fmt: skip
+    robot.run(1.0)
+    for g in cfg["gestures"]:
+        robot.teach(g)
+    return robot
+
+
+def _draw_input(rng: np.random.Generator, known: list[str], others: list[str],
+                share: float) -> str:  # fmt: skip
+    """One input's name: a taught gesture with probability ``share`` (always when there
+    are no others), else one of ``others``."""
+    if rng.random() < share or not others:
+        return known[int(rng.integers(len(known)))]
+    return others[int(rng.integers(len(others)))]
 
 
 def _vary(take: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -465,11 +475,7 @@ def _record_pool(cfg: dict, progress=None) -> list[dict]:
         rng = np.random.default_rng(seed)
         recognizer = Recognizer(exact_costs=True)
         with World(seed=seed) as world:
-            robot = _Robot(world, user, cfg["distance"], _Deferring(recognizer),
-                           list(cfg["gestures"]), rng)  # fmt: skip
-            robot.run(1.0)
-            for g in cfg["gestures"]:
-                robot.teach(g)
+            robot = _taught_robot(world, user, cfg, recognizer, rng)
             teach = {g: recognizer.examples(g)[0].sequence for g in cfg["gestures"]}
             takes: dict[str, list[np.ndarray]] = {n: [] for n in names}
             for _ in range(cfg["takes_each"]):

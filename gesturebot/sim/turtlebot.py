@@ -150,17 +150,20 @@ class SimTurtleBot(BaseDriver):
         rot = np.array(self._p.getMatrixFromQuaternion(state[5])).reshape(3, 3)
         return np.array(state[4]), rot
 
+    def _driven_target(self, now: float) -> tuple[float, float]:
+        """The (v, ω) the base drives toward at ``now``: the last command, or zero once it
+        is older than ``command_timeout`` (like the Kobuki: no fresh command, stop)."""
+        if self.command_timeout is not None and now - self._last_command > self.command_timeout:
+            return (0.0, 0.0)
+        return self._target
+
     def _at_rest(self) -> bool:
         """Whether the base is parked: no command to move, the wheels' motors set to zero
         and the base and wheels still (below ``_STILL_SPEED`` m/s and rad/s, wheels below
         ``_STILL_WHEEL`` rad/s) for the last ``_SETTLE_STEPS`` physics steps. Then a
         physics step changes nothing that matters and the World may skip it
         (:attr:`World.skip_at_rest`)."""
-        target = self._target
-        if self.command_timeout is not None and self.world.time - self._last_command > (
-            self.command_timeout
-        ):
-            target = (0.0, 0.0)
+        target = self._driven_target(self.world.time)
         if target != (0.0, 0.0) or self._limiter.v != 0.0 or self._limiter.omega != 0.0:
             self._still = 0
             return False
@@ -189,9 +192,7 @@ class SimTurtleBot(BaseDriver):
         period = now - self._last_control if self._last_control is not None else 1.0 / CONTROL_HZ
         self._last_control = now
         self._integrate_odometry(now, period)
-        target = self._target
-        if self.command_timeout is not None and now - self._last_command > self.command_timeout:
-            target = (0.0, 0.0)  # like the Kobuki: no fresh command, stop
+        target = self._driven_target(now)
         before = (self._limiter.v, self._limiter.omega)
         v, omega = self._limiter.step(target[0], target[1], period)
         if (v, omega) != before or not self._motors_set:
