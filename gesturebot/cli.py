@@ -500,8 +500,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="another configuration beside paper, recommended and jackknife: a "
                     "name, or label:setting=value;setting=value (e.g. "
                     "'bv:features=body_velocity;rule=calibrated:factor=1,ratio=0.9')")  # fmt: skip
-    ev.add_argument("--protocol", help="protocols, e.g. one-shot,stream (default: all three: "
-                    "one-shot, stream, paper)")  # fmt: skip
+    ev.add_argument("--protocol", help="protocols, e.g. one-shot,stream (default: one-shot, "
+                    "stream, paper; ceiling — every other take of the person stored — only "
+                    "when named)")  # fmt: skip
     ev.add_argument("--seed", type=int, default=0, help="seed of the stream's order")
     ev.add_argument("--strict", action="store_true",
                     help="refuse to evaluate when any file is damaged or unlabelled")  # fmt: skip

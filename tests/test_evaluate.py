@@ -86,6 +86,30 @@ def test_each_protocol_presents_what_it_says(folder):
     assert [t["truth"] for t in rounds[:6]] == ["circle", "lift", "swipe"] * 2
 
 
+@pytest.mark.parametrize("name", ["paper", "jackknife"])
+def test_the_ceiling_stores_every_other_take_of_the_person_and_never_the_query(folder, name):
+    takes, _ = load_takes(folder)
+    config = Config(name, configuration(name))  # jackknife keeps one example: raised here
+    trials = run_protocol("ceiling", config, takes)
+    commands = [t for t in trials if not t["negative"]]
+    # every command once (its k-th showing), the negatives once
+    assert len(commands) == 2 * 3 * (TAKES - 1)
+    assert sorted(t["source"] for t in commands) == sorted(
+        t.source for t in takes if not t.label.startswith("negative") and t.source.endswith(
+            tuple(f"t{k}.csv" for k in range(1, TAKES))))  # fmt: skip
+    assert sum(t["negative"] for t in trials) == 2 * 2
+    assert {t["kth"] for t in commands} == set(range(1, TAKES))
+    # the demonstration and every other command stored, the query itself not (its J > 0)
+    assert all(t["stored"] == TAKES - 1 for t in commands)
+    assert all(t["true_cost"] > 0 for t in commands)
+    assert not any(t["learned"] for t in trials)
+    with pytest.raises(ValueError, match="ceiling"):
+        run_protocol("no-such", config, takes)
+    rep = evaluate_takes(takes, [config], ["ceiling"])
+    assert "operating_point" in rep["results"][0]["summary"]  # it learns nothing
+    assert f"| {name} | ceiling | {len(commands)} |" in report_markdown(rep)
+
+
 def test_the_report_adds_up_and_shows_the_paper_and_the_peer(folder, tmp_path):
     from gesturebot.experiments.evaluate import write_figures
 

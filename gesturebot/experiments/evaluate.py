@@ -3,7 +3,7 @@
 Given takes labelled with the person and the gesture (a folder,
 :func:`gesturebot.sensing.takefolder.load_takes`; or the simulated people of a scenario,
 :func:`simulated_takes`), each configuration of the recogniser is run through three
-protocols, per person, each person with a fresh recogniser:
+protocols (a fourth, ``ceiling``, when asked for), per person, each person with a fresh recogniser:
 
 * **one-shot** — teach the first take of each gesture; classify its second take (one
   command per gesture and person) and every negative, learning nothing;
@@ -13,7 +13,14 @@ protocols, per person, each person with a fresh recogniser:
   control (``stream, no learning``);
 * **paper** — the paper's §V: teach the first take of each gesture, then up to four more of
   each, round by round (every gesture's next take in teaching order), learning online; no
-  negatives.
+  negatives;
+* **ceiling** (only when asked for) — what online learning could give at most: the k-th
+  command of every gesture is classified with the person's demonstration *and every other
+  command* of every gesture already stored (one library per k, each take learned through
+  ``learn``, ``max_examples`` raised to hold them all), learning nothing; the negatives
+  once, against the library of k = 1. No learning policy can store more of the person's
+  own takes than this, so its "another cut-off of J" table bounds what any policy on that
+  matcher reaches at few accepted negatives.
 
 A command is a **true positive** when its own gesture is accepted, a **false positive**
 when another gesture is, a **false negative** when nothing is; a negative is **accepted**
@@ -33,6 +40,7 @@ learning), one line per configuration.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import re
@@ -50,11 +58,13 @@ from ..recognition import Recognizer, configuration
 from ..sensing.features import features as compute_features
 from ..sensing.takefolder import LabelledTake, is_negative, load_takes
 
-__all__ = ["NEGATIVES_RATE", "PROTOCOLS", "Config", "default_configs", "evaluate_takes",
-           "main_evaluate", "operating_point", "report_markdown", "simulated_takes",
-           "summarise"]  # fmt: skip
+__all__ = ["DEFAULT_PROTOCOLS", "NEGATIVES_RATE", "PROTOCOLS", "Config", "default_configs",
+           "evaluate_takes", "main_evaluate", "operating_point", "report_markdown",
+           "simulated_takes", "summarise"]  # fmt: skip
 
-PROTOCOLS = ("one-shot", "stream", "paper")
+#: Every protocol; :data:`DEFAULT_PROTOCOLS` are run unless others are asked for.
+PROTOCOLS = ("one-shot", "stream", "paper", "ceiling")
+DEFAULT_PROTOCOLS = ("one-shot", "stream", "paper")
 #: The share of negatives the report's other cut-off of J may accept (issue 23's target).
 NEGATIVES_RATE = 0.02
 #: Commands per gesture the paper's protocol presents after the demonstration (§V).
@@ -72,8 +82,11 @@ class Config:
     def features(self) -> str:
         return str(self.settings.get("features", "paper"))
 
-    def recognizer(self) -> Recognizer:
+    def recognizer(self, max_examples: int | None = None) -> Recognizer:
+        """A fresh recogniser of these settings (``max_examples`` at least this if given)."""
         kw = dict(self.settings)
+        if max_examples is not None:
+            kw["max_examples"] = max(int(kw.get("max_examples", max_examples)), max_examples)
         kw["exact_costs"] = True  # J of the true gesture, for Fig. 4
         kw["clock"] = _Clock()
         return Recognizer(**kw)
@@ -164,6 +177,9 @@ def run_protocol(protocol: str, config: Config, takes: Sequence[LabelledTake], s
     cache = {} if cache is None else cache
     trials = []
     for person, gestures in _by_person(takes).items():
+        if protocol == "ceiling":
+            trials += _ceiling(config, person, gestures, cache)
+            continue
         rec = config.recognizer()
         taught = _teach(rec, gestures, config.features, cache)
         negatives = [t for label, ts in gestures.items() if is_negative(label) for t in ts]
@@ -190,6 +206,32 @@ def run_protocol(protocol: str, config: Config, takes: Sequence[LabelledTake], s
             trials.append(_trial(rec, take, seq, learn_now, shown[take.label], position))
         for t in trials[len(trials) - len(order) :]:
             t["length"] = len(order)
+    return trials
+
+
+def _ceiling(config: Config, person: str, gestures: Mapping[str, list[LabelledTake]],
+             cache: dict) -> list[dict[str, Any]]:  # fmt: skip
+    """The ceiling protocol's trials of one person (module docstring)."""
+    commands = {label: ts for label, ts in gestures.items() if not is_negative(label)}
+    negatives = [t for label, ts in gestures.items() if is_negative(label) for t in ts]
+    showings = max((len(ts) - 1 for ts in commands.values()), default=0)
+    trials: list[dict[str, Any]] = []
+    for k in range(1, showings + 1):
+        rec = config.recognizer(max_examples=max(len(ts) for ts in commands.values()))
+        taught = set(_teach(rec, commands, config.features, cache))
+        for label in taught:
+            for j, take in enumerate(commands[label][1:], start=1):
+                seq = _features(take, config.features, cache)
+                if j != k and seq is not None:
+                    with contextlib.suppress(ValueError):  # too long or too short
+                        rec.learn(label, seq)
+        queries = [ts[k] for label, ts in commands.items() if label in taught and len(ts) > k]
+        queries += negatives if k == 1 else []
+        for take in queries:
+            seq = _features(take, config.features, cache)
+            trials.append(_trial(rec, take, seq, False, k, len(trials)))
+    for t in trials:
+        t["length"] = len(trials)
     return trials
 
 
@@ -270,7 +312,7 @@ def operating_point(trials: Sequence[Mapping[str, Any]],
 
 
 def evaluate_takes(takes: Sequence[LabelledTake], configs: Sequence[Config],
-                   protocols: Sequence[str] = PROTOCOLS, seed: int = 0,
+                   protocols: Sequence[str] = DEFAULT_PROTOCOLS, seed: int = 0,
                    progress: Callable[[str], None] | None = None,
                    timing: dict[str, float] | None = None) -> dict[str, Any]:  # fmt: skip
     """Run every protocol for every configuration; the report as a dict (report.json: the
@@ -288,7 +330,8 @@ def evaluate_takes(takes: Sequence[LabelledTake], configs: Sequence[Config],
         trials = run_protocol(p, c, takes, seed, learn, cache)
         name = p if learn or p != "stream" else "stream, no learning"
         summary = summarise(trials)
-        if p == "one-shot" or not learn:  # nothing learned: another cut-off changes nothing else
+        # nothing learned: another cut-off changes nothing else
+        if p in ("one-shot", "ceiling") or not learn:
             summary["operating_point"] = operating_point(trials)
         results.append({"config": c.name, "settings": dict(c.settings), "protocol": name,
                         "summary": summary, "trials": trials})  # fmt: skip
@@ -325,7 +368,7 @@ def report_markdown(rep: Mapping[str, Any], title: str = "Evaluation on recorded
         s = r["summary"]
         # one-shot shows the commands, then the negatives: its halves would compare the two
         first, second = s["false_positives_first_half"], s["false_positives_second_half"]
-        halves = "—" if r["protocol"] == "one-shot" else f"{first} → {second}"
+        halves = "—" if r["protocol"] in ("one-shot", "ceiling") else f"{first} → {second}"
         out.append(f"| {r['config']} | {r['protocol']} | {s['commands']} | {_pct(s['tp_rate'])} "
                    f"({s['tp']}) | {_pct(s['fp_rate'])} ({s['fp']}) | {_pct(s['fn_rate'])} | "
                    f"{s['negatives_accepted']}/{s['negatives']} ({_pct(s['negatives_rate'])}) | "
@@ -519,7 +562,7 @@ def main_evaluate(args) -> int:
     for text in args.config or []:
         label, settings = config_from_text(text)
         configs.append(Config(label, settings))
-    protocols = args.protocol.split(",") if args.protocol else list(PROTOCOLS)
+    protocols = args.protocol.split(",") if args.protocol else list(DEFAULT_PROTOCOLS)
     say(
         f"{len(takes)} takes of {len({t.person for t in takes})} people from {source}; "
         f"{len(configs)} configurations × {len(protocols)} protocols"
