@@ -4,6 +4,7 @@ the suite runs GESTUREBOT_KILLS, default 30.)"""
 
 from __future__ import annotations
 
+import ctypes
 import json
 import os
 import subprocess
@@ -77,11 +78,31 @@ print("DONE", done, before, len(rec.examples("a")))
 """
 
 
-def _child(path: Path, mode: str) -> str:
+def _child(path: Path, mode: str, as_user: bool = False) -> str:
+    """Run the child on ``path``; ``as_user``: when this is root, the child runs without
+    the capabilities by which root ignores file permissions (:func:`_as_a_user`)."""
+    pre = _as_a_user if as_user and os.geteuid() == 0 else None
     r = subprocess.run([sys.executable, "-c", _CHILD, str(path), mode], capture_output=True,
-                       text=True, timeout=120)  # fmt: skip
+                       text=True, timeout=120, preexec_fn=pre)  # fmt: skip
     assert r.returncode == 0, r.stderr
     return r.stdout
+
+
+#: Linux capabilities by which root passes file permissions (linux/capability.h):
+#: CAP_DAC_OVERRIDE, CAP_DAC_READ_SEARCH, CAP_FOWNER; and prctl's PR_CAPBSET_DROP.
+_FILE_POWERS = (1, 2, 3)
+_PR_CAPBSET_DROP = 24
+_prctl = ctypes.CDLL(None, use_errno=True).prctl  # resolved here, not in the forked child
+
+
+def _as_a_user() -> None:
+    """``preexec_fn``: drop root's file powers from the bounding set. The exec that follows
+    gives root the bounding set's capabilities only, so the child, still uid 0, obeys file
+    permissions as any user does. It needs CAP_SETPCAP (in a container's default set), no
+    mount and no CAP_SYS_ADMIN."""
+    for cap in _FILE_POWERS:
+        if _prctl(_PR_CAPBSET_DROP, cap, 0, 0, 0) != 0:
+            raise OSError(ctypes.get_errno(), f"prctl(PR_CAPBSET_DROP, {cap}) failed")
 
 
 def _library_with_a(path: Path, learned: int = 2, **settings) -> None:
@@ -109,25 +130,17 @@ def test_a_full_disk_gives_a_clear_error_and_keeps_the_last_good_state(tmp_path)
 
 @contextmanager
 def _read_only(folder: Path):
-    """``folder``, read-only for this process: by permissions, or — for root, whom
-    permissions do not stop — through a read-only bind mount."""
-    if os.geteuid() != 0:
-        for p in folder.iterdir():
-            p.chmod(0o444)
-        folder.chmod(0o555)
-        try:
-            yield folder
-        finally:
-            folder.chmod(0o755)
-        return
-    ro = folder.parent / (folder.name + "_ro")
-    ro.mkdir()
-    subprocess.run(["mount", "--bind", str(folder), str(ro)], check=True)
+    """``folder`` and its files, read-only by permissions (for root, run the child with
+    ``as_user``: root ignores permissions otherwise)."""
+    for p in folder.iterdir():
+        p.chmod(0o444)
+    folder.chmod(0o555)
     try:
-        subprocess.run(["mount", "-o", "remount,bind,ro", str(ro)], check=True)
-        yield ro
+        yield folder
     finally:
-        subprocess.run(["umount", str(ro)], check=True)
+        folder.chmod(0o755)
+        for p in folder.iterdir():
+            p.chmod(0o644)
 
 
 def test_a_read_only_file_gives_a_clear_error_and_keeps_the_last_good_state(tmp_path):
@@ -136,7 +149,7 @@ def test_a_read_only_file_gives_a_clear_error_and_keeps_the_last_good_state(tmp_
     _library_with_a(folder / "lib.gbl")
     digest = (folder / "lib.gbl").read_bytes()
     with _read_only(folder) as ro:
-        out = _child(ro / "lib.gbl", "plain")
+        out = _child(ro / "lib.gbl", "plain", as_user=True)
     error = next(line for line in out.splitlines() if line.startswith("ERROR"))
     assert "cannot write" in error and "readonly" in error.replace("read-only", "readonly"), error
     assert out.split("DONE")[1].split()[0] == "0"
