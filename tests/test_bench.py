@@ -43,6 +43,7 @@ def test_a_small_bench_reports_every_method_and_they_agree_on_the_nearest():
         assert names == ["Recognizer.classify", "engine search, the recogniser's store",
                          "dtaidistance distance_matrix_fast"]  # fmt: skip
         assert case["methods"][1]["agree"] == 1.0
+        assert case["overhead"] > 0  # classify's time over the engine's, query by query
         dtai = case["methods"][2]
         assert dtai["agree"] == 1.0 or math.isnan(dtai["agree"])
     assert "classify / engine search" in text

@@ -79,6 +79,9 @@ class CaseResult:
     cells_share: float = float("nan")  # share of band cells computed
     computed_cells_per_s: float = float("nan")
     effective_cells_per_s: float = float("nan")
+    # the public API's cases: median over queries of classify's time / the engine's on the
+    # same query, the two timed in turn (see _paired_ms)
+    overhead: float = float("nan")
 
 
 def _walk(rng: np.random.Generator, frames: int, dims: int = 6) -> np.ndarray:
@@ -92,6 +95,29 @@ def _thresholds(templates: list[np.ndarray]) -> np.ndarray:
 
 #: Pause before each method is timed, so no other method's threads still hold a core.
 _SETTLE_S = 0.3
+
+
+def _paired_ms(
+    fns: list[Callable[[np.ndarray], int]], queries: list[np.ndarray], settle: float = _SETTLE_S
+) -> tuple[list[tuple[float, list[int]]], float]:
+    """Two methods timed in turn on every query (the first first on even queries, the
+    second first on odd ones): their median ms and answers as :func:`_timed_ms`, and the
+    median over queries of the first's time / the second's. The two run within a few
+    milliseconds of each other on the same input, so a VM whose speed drifts over seconds
+    (this one's does, up to 2x) moves both alike: the ratio of one method's cost to the
+    other's, not of two moments of the machine."""
+    times: list[list[float]] = [[], []]
+    answers: list[list[int]] = [[], []]
+    time.sleep(settle)
+    for fn in fns:
+        fn(queries[0])  # warm-up: compilation and caches are not what is measured
+    for i, q in enumerate(queries):
+        for m in (0, 1) if i % 2 == 0 else (1, 0):
+            t0 = time.perf_counter()
+            answers[m].append(int(fns[m](q)))
+            times[m].append(time.perf_counter() - t0)
+    ratio = float(np.median(np.asarray(times[0]) / np.asarray(times[1])))
+    return [(float(np.median(t) * 1e3), a) for t, a in zip(times, answers, strict=True)], ratio
 
 
 def _timed_ms(
@@ -317,7 +343,10 @@ def run_api_case(
     Answers are gesture indices. The engine must name the same gesture on every query.
     dtaidistance's band is wider than ours for unequal lengths, so it is held to agree only
     on the queries where the bands agree: where both methods' nearest templates have the
-    same DTW distance under either band (then the two answers must coincide)."""
+    same DTW distance under either band (then the two answers must coincide).
+
+    ``classify`` and the engine are timed in turn on each query (:func:`_paired_ms`:
+    ``overhead`` is what the public API adds); dtaidistance alone."""
     rec, templates, owners, thr = _api_library(rng, gestures, examples)
     qs = [_walk(rng, 100) for _ in range(queries)]
     labels = {f"g{g}": g for g in range(gestures)}
@@ -349,7 +378,10 @@ def run_api_case(
             return int(owners[np.argmin(np.asarray(d).ravel() / thr)])
 
         methods.append(("dtaidistance distance_matrix_fast", dtai, "block, parallel=True"))
-    timed = _timed_ms([fn for _, fn, _ in methods], qs, interleave, settle)
+    # classify and the engine in turn on each query (their ratio is the case's question);
+    # dtaidistance alone, its threads settled (see _timed_ms)
+    timed, result.overhead = _paired_ms([methods[0][1], methods[1][1]], qs, settle)
+    timed += _timed_ms([fn for _, fn, _ in methods[2:]], qs, interleave, settle)
     reference = timed[0][1]
     for (name, _, note), (ms, answers) in zip(methods, timed, strict=True):
         same = [a == b for a, b in zip(answers, reference, strict=True)]
@@ -501,7 +533,8 @@ def run_bench(
             say(f"  {m.name:<38} {m.median_ms:>12.3f}    {m.median_ms / api_ms:>11.2f} "
                 f"{m.agree:>12.0%}{'  (' + m.note + ')' if m.note else ''}")  # fmt: skip
         engine_ms = case.methods[1].median_ms
-        line = f"  classify / engine search: {api_ms / engine_ms:.2f}x"
+        line = (f"  classify / engine search: {case.overhead:.2f}x (median over queries, the "
+                f"two in turn on each; of the medians {api_ms / engine_ms:.2f}x)")  # fmt: skip
         if len(case.methods) > 2:
             line += f"; dtaidistance block / classify: {case.methods[2].median_ms / api_ms:.1f}x"
         say(line)
