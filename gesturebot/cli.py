@@ -484,6 +484,29 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--out", help="folder for sweep.md and sweep.json")
     sweep.set_defaults(func=_sweep)
 
+    lib = sub.add_parser(
+        "library",
+        help="a robot's gesture memory: list, show how close gestures are, forget, undo, "
+        "export to and import from JSON",
+        description="Read or change a gesture library file (docs/recognition.md, 'Managing "
+        "a robot's memory'). list, show and export open it read-only; forget and undo ask "
+        "first (--yes to skip); import fills a new or empty library only.",
+    )
+    lib.add_argument("path", help="the library file (e.g. gestures.gbl)")
+    acts = lib.add_subparsers(dest="action", metavar="ACTION", required=True)
+    acts.add_parser("list", help="settings and gestures with their example counts")
+    acts.add_parser("show", help="list, and J between every pair of demonstrations")
+    forget = acts.add_parser("forget", help="remove a gesture and all its examples")
+    forget.add_argument("label", help="the gesture to forget")
+    undo = acts.add_parser("undo", help="take back the most recently learned example")
+    for p in (forget, undo):
+        p.add_argument("--yes", action="store_true", help="do it without asking")
+    export = acts.add_parser("export", help="write the memory as portable JSON")
+    export.add_argument("file", help="the JSON file to write")
+    imp = acts.add_parser("import", help="read a JSON export into a new or empty library")
+    imp.add_argument("file", help="the JSON file to read")
+    lib.set_defaults(func=_library)
+
     ev = sub.add_parser(
         "evaluate",
         help="recognisers on recorded takes of people (a folder, or a scenario's simulated "
@@ -510,6 +533,12 @@ def build_parser() -> argparse.ArgumentParser:
                     "and the figures")  # fmt: skip
     ev.set_defaults(func=_evaluate)
     return parser
+
+
+def _library(args: argparse.Namespace) -> int:
+    from .experiments.library_tool import main_library
+
+    return main_library(args)
 
 
 def _evaluate(args: argparse.Namespace) -> int:
