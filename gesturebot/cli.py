@@ -415,6 +415,22 @@ def build_parser() -> argparse.ArgumentParser:
     share.add_argument("--folder", help="keep the library and journals here (default: a temp dir)")
     share.set_defaults(func=_writers_test)
 
+    fuzz = sub.add_parser(
+        "fuzz",
+        help="damaged skeleton streams through the robot's loop and damaged messages through "
+        "the /tf and marker assemblers, from a fresh seed (printed); failing cases saved",
+    )
+    fuzz.add_argument("--seed", type=int, help="the campaign's seed (default: a fresh one, or "
+                      "$GESTUREBOT_FUZZ_SEED)")  # fmt: skip
+    fuzz.add_argument("--case", type=int, help="run only this case of the seed (a replay)")
+    fuzz.add_argument("--frames", type=int,
+                      help="stop after this many frames through the loop (default 100000; "
+                      "with --minutes: no frame limit)")  # fmt: skip
+    fuzz.add_argument("--minutes", type=float, help="stop after this long")
+    fuzz.add_argument("--out", default="runs/fuzz",
+                      help="folder for failing cases: fuzz-<seed>-<case>.npz")  # fmt: skip
+    fuzz.set_defaults(func=_fuzz)
+
     drift = sub.add_parser(
         "drift",
         help="does online learning drift toward false positives with confusable gestures? "
@@ -533,6 +549,12 @@ def build_parser() -> argparse.ArgumentParser:
                     "and the figures")  # fmt: skip
     ev.set_defaults(func=_evaluate)
     return parser
+
+
+def _fuzz(args: argparse.Namespace) -> int:
+    from .experiments.fuzz import main_fuzz
+
+    return main_fuzz(args)
 
 
 def _library(args: argparse.Namespace) -> int:

@@ -2,15 +2,29 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 from hypothesis import settings
 
+from gesturebot.experiments.fuzz import SEED_ENV, fuzz_seed
 from gesturebot.synthetic import PAPER_GESTURES, UserStyle, perform
 
-# Hypothesis runs derandomised so that every run of the suite replays exactly.
+# Hypothesis runs derandomised so that every run of the suite replays exactly — except the
+# fuzz tests (tests/test_fuzz.py), which explore from a seed drawn afresh for each run of the
+# suite, printed in pytest's header; GESTUREBOT_FUZZ_SEED=N replays a run (README).
 settings.register_profile("gesturebot", derandomize=True, deadline=None, print_blob=True)
 settings.load_profile("gesturebot")
+
+#: This run's fuzz seed; in the environment too, so that child processes share it.
+FUZZ_SEED = fuzz_seed()
+os.environ[SEED_ENV] = str(FUZZ_SEED)
+
+
+def pytest_report_header(config) -> str:
+    return (f"fuzz seed: {FUZZ_SEED} (replay this run's fuzzing: {SEED_ENV}={FUZZ_SEED} "
+            f"pytest tests/test_fuzz.py; or gesturebot fuzz --seed {FUZZ_SEED})")  # fmt: skip
 
 
 @pytest.fixture

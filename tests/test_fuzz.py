@@ -1,9 +1,11 @@
-"""Bad input never stops the robot's loop: random frame streams through InteractionLoop.
+"""Bad input never stops the robot's loop: damaged frame streams through InteractionLoop,
+damaged messages through the /tf and marker assemblers (:mod:`gesturebot.experiments.fuzz`).
 
-Hypothesis builds streams from a recorded take and damages them — frozen frames,
-teleporting joints, missing users, out-of-order and repeated stamps, huge and tiny values,
-several users — and drives them through the controller, the pose detectors, the features
-and the recogniser (all inside :class:`~gesturebot.interaction.loop.InteractionLoop`). Properties:
+A recorded take is damaged — frozen frames, teleporting joints, gaps, out-of-order and
+repeated stamps, huge and tiny values, other users, dropped frames, late bursts, the
+tracker's clock stepping back — and driven through the controller, the pose detectors, the
+features and the recogniser (all inside :class:`~gesturebot.interaction.loop.InteractionLoop`).
+Properties (:func:`~gesturebot.experiments.fuzz.drive`):
 
 * ``InteractionLoop.step`` never raises, and no damage reaches its last-resort guard (no
   ``error`` event: the parts that read frames refuse bad ones themselves);
@@ -13,146 +15,144 @@ and the recogniser (all inside :class:`~gesturebot.interaction.loop.InteractionL
   ``recognised`` event that says ``learned`` — never from a refused or rejected input;
 * the base is never left moving without a running behaviour.
 
-Non-finite values cannot reach the loop: ``SkeletonFrame`` refuses them, and the ROS side
-drops them in the assembler (``tests/test_hardware.py`` fuzzes the /tf parser too).
+Every run explores anew: the seed is drawn for each run of the suite and printed in
+pytest's header (``fuzz seed: N``); ``GESTUREBOT_FUZZ_SEED=N`` replays it, here and in
+``gesturebot fuzz --seed N``. Non-finite values cannot reach the loop (``SkeletonFrame``
+refuses them): they are fed to the assemblers.
 """
 
 from __future__ import annotations
 
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import given, seed, settings
 from hypothesis import strategies as st
 
-from gesturebot.interaction import CommandedBase, InteractionLoop
-from gesturebot.interaction.controller import EVENT_KINDS
+from gesturebot.experiments import fuzz
+from gesturebot.experiments.fuzz import GESTURE, damage_stream, drive
 from gesturebot.recognition import Recognizer
 from gesturebot.sensing.openni import OpenNIAssembler
 from gesturebot.sensing.skeleton import JOINTS, SkeletonFrame
 
-GESTURE = "turn_back_and_forth"
-KINDS = set(EVENT_KINDS)
-NEEDS_REASON = {"refused", "timeout", "user_lost", "error", "behaviour_cancelled"}
+#: This run's seed (tests/conftest.py draws it and prints it in pytest's header).
+FUZZ_SEED = int(os.environ[fuzz.SEED_ENV])
+#: Frames the campaign sends through the loop in every run of the suite.
+CAMPAIGN_FRAMES = 100_000
+CASES = Path(__file__).parent / "fuzz_cases"
 
 
 @pytest.fixture(scope="module")
 def take():
-    from gesturebot.sim.takes import TEACH_AND_COMMAND, protocol_take
-
-    return protocol_take(TEACH_AND_COMMAND(GESTURE, tail=6.0), seed=0).frames
+    return fuzz.campaign_take()
 
 
-# one damage applied to a window of the stream
+def test_a_fresh_seed_fuzzes_100000_frames_through_the_loop_and_the_assemblers(
+    tmp_path, record_property
+):
+    report = fuzz.run_campaign(FUZZ_SEED, frames=CAMPAIGN_FRAMES, out=tmp_path)
+    record_property("fuzz_seed", FUZZ_SEED)
+    print(f"fuzz seed {FUZZ_SEED}: {report.cases} cases, {report.frames} frames through the "
+          f"loop, {report.messages} messages into the assemblers, "
+          f"{report.skeletons} out")  # fmt: skip
+    assert report.frames >= CAMPAIGN_FRAMES
+    assert report.skeletons > 0.5 * report.frames  # the assemblers were fed real skeletons
+    replay = f"replay: {fuzz.SEED_ENV}={FUZZ_SEED} pytest tests/test_fuzz.py, or gesturebot " \
+             f"fuzz --seed {FUZZ_SEED} --case K"  # fmt: skip
+    assert not report.failures, f"seed {FUZZ_SEED} ({replay}): {report.failures[:3]}"
+
+
+def test_a_failing_case_is_saved_and_replays(take, tmp_path, monkeypatch):
+    """The campaign's failure path: a loop that raises on one damage is caught as a
+    problem, the case written to a file, and the file replays the same problem."""
+    from gesturebot.interaction import InteractionLoop
+
+    real = InteractionLoop.step
+
+    def step(self, now, frames):
+        if any(f.user_id == 4 for f in frames):
+            raise RuntimeError("a planted fault")
+        return real(self, now, frames)
+
+    monkeypatch.setattr(InteractionLoop, "step", step)
+    plans = ((k, fuzz.make_case(take, 1, k).plan) for k in range(200))
+    found = next(k for k, plan in plans if any(d[0] == "user" and d[2] == 4 for d in plan))
+    report = fuzz.run_campaign(1, frames=None, out=tmp_path, first_case=found, cases=1)
+    (failure,) = report.failures
+    assert "step raised RuntimeError: a planted fault" in failure["problems"][0]
+    path = Path(failure["file"])
+    assert path.name == f"fuzz-1-{found}.npz"
+    case, again = fuzz.make_case(take, 1, found), fuzz.load_case(path)
+    assert [(f.stamp, f.user_id) for f in again.frames] == [(f.stamp, f.user_id) for f in
+                                                             case.frames]  # fmt: skip
+    assert all(np.array_equal(a.positions, b.positions) for a, b in
+               zip(again.frames, case.frames, strict=True))  # fmt: skip
+    assert again.arrive == case.arrive and len(again.messages) == len(case.messages)
+    assert fuzz.replay_case(path)[0] == failure["problems"][0]
+    monkeypatch.setattr(InteractionLoop, "step", real)
+    assert fuzz.replay_case(path) == []  # fixed: the same input passes
+
+
+def test_a_glitch_frame_far_beyond_the_sensor_is_ignored_not_recognised(take):
+    """A frame whose joints are 1e150 m away inside a command (found by the fresh-seed
+    fuzzing: it used to reach the recogniser, which refused it, and the loop's guard):
+    ignored as a tracker glitch, counted, and the command recognised as without it."""
+    from gesturebot.interaction.controller import InteractionController
+
+    clean, _, _ = drive(take)
+    start = [e.time for e in clean if e.kind == "recording_started"][-1]  # the command
+    end = next(e.time for e in clean if e.kind == "recognised")
+    k = next(i for i, f in enumerate(take) if f.stamp > (start + end) / 2)
+    glitched = list(take)
+    glitched[k] = SkeletonFrame(take[k].stamp, take[k].user_id, take[k].positions * 1e150,
+                                take[k].confidence)  # fmt: skip
+    events, _, problems = drive(glitched)
+    assert problems == []
+    assert [e.kind for e in events] == [e.kind for e in clean]
+    controller = InteractionController(Recognizer(), ["x"], ask=lambda options: "x")
+    assert controller.feed(glitched[k]) == [] and controller.implausible == 1
+
+
+@pytest.mark.parametrize("path", sorted(CASES.glob("*.npz")), ids=lambda p: p.name)
+def test_saved_cases_replay_clean(path):
+    """Inputs that once failed (or were kept as hard cases) pass today."""
+    assert fuzz.replay_case(path) == []
+
+
+# one damage applied to a window of the stream: (kind, where 0-1, *args)
 damage = st.one_of(
-    st.tuples(st.just("freeze"), st.integers(5, 90)),
-    st.tuples(st.just("teleport"), st.integers(0, 14), st.floats(-50, 50)),
-    st.tuples(st.just("gap"), st.floats(0.05, 3.0)),
-    st.tuples(st.just("reorder"), st.integers(2, 20)),
-    st.tuples(st.just("repeat"), st.integers(1, 10)),
-    st.tuples(st.just("scale"), st.sampled_from([1e-300, 1e-12, 1e6, 1e150])),
-    st.tuples(st.just("user"), st.integers(2, 5)),
-    st.tuples(st.just("drop"), st.integers(1, 60)),
+    st.tuples(st.just("freeze"), st.floats(0, 1), st.integers(5, 90)),
+    st.tuples(st.just("teleport"), st.floats(0, 1), st.integers(0, 14), st.floats(-50, 50)),
+    st.tuples(st.just("gap"), st.floats(0, 1), st.floats(0.05, 3.0)),
+    st.tuples(st.just("reorder"), st.floats(0, 1), st.integers(2, 20)),
+    st.tuples(st.just("repeat"), st.floats(0, 1), st.integers(1, 10)),
+    st.tuples(st.just("scale"), st.floats(0, 1), st.sampled_from([1e-300, 1e-12, 1e6, 1e150])),
+    st.tuples(st.just("user"), st.floats(0, 1), st.integers(2, 5)),
+    st.tuples(st.just("drop"), st.floats(0, 1), st.integers(1, 60)),
+    st.tuples(st.just("late"), st.floats(0, 1), st.integers(2, 40), st.floats(0.05, 1.5)),
+    st.tuples(st.just("clock_back"), st.floats(0, 1), st.floats(0.01, 30.0)),
 )
 
 
-def _damaged(take, plan, start_frac):
-    """The take with the plan's damages applied, each to a window starting at its point."""
-    frames = list(take)
-    n = len(frames)
-    for (what, *args), frac in zip(plan, start_frac, strict=True):
-        i = int(frac * (n - 1))
-        if what == "freeze":
-            f = frames[i]
-            for k in range(i + 1, min(n, i + args[0])):
-                frames[k] = SkeletonFrame(frames[k].stamp, f.user_id, f.positions, f.confidence)
-        elif what == "teleport":
-            f = frames[i]
-            pos = f.positions.copy()
-            pos[args[0]] += args[1]
-            frames[i] = SkeletonFrame(f.stamp, f.user_id, pos, f.confidence)
-        elif what == "gap":
-            frames = [f for f in frames if not (frames[i].stamp < f.stamp < frames[i].stamp
-                                                 + args[0])]  # fmt: skip
-            n = len(frames)
-        elif what == "reorder":
-            frames[i : i + args[0]] = frames[i : i + args[0]][::-1]
-        elif what == "repeat":
-            frames[i + 1 : i + 1] = [frames[i]] * args[0]
-            n = len(frames)
-        elif what == "scale":
-            f = frames[i]
-            frames[i] = SkeletonFrame(f.stamp, f.user_id, f.positions * args[0], f.confidence)
-        elif what == "user":
-            for k in range(i, min(n, i + 30)):
-                f = frames[k]
-                frames[k] = SkeletonFrame(f.stamp, args[0], f.positions, f.confidence)
-        elif what == "drop":
-            del frames[i : i + args[0]]
-            n = len(frames)
-        if n < 2:
-            break
-    return frames
-
-
-def _examples(rec) -> int:
-    return sum(len(rec.examples(g)) for g in rec.gestures)
-
-
-def _drive(frames, ask=lambda options: GESTURE, rate: float = 30.0):
-    rec = Recognizer()
-    clock = [0.0]
-    base = CommandedBase(lambda v, w: None, lambda: clock[0])
-    loop = InteractionLoop(rec, base, ask=ask)
-    events = []
-    t = min(f.stamp for f in frames) if frames else 0.0
-    end = max(f.stamp for f in frames) + 2.0 if frames else 1.0
-    last_behaviour = -math.inf
-    pending = list(frames)  # arrival order is the list's order (stamps may be out of order)
-    while t <= end:
-        clock[0] = t
-        batch = []
-        while pending and pending[0].stamp <= t + 1e-9:
-            batch.append(pending.pop(0))
-        if pending and pending[0].stamp < t - 1.0:  # out-of-order stamps: deliver anyway
-            batch.append(pending.pop(0))
-        before = _examples(rec)
-        new = loop.step(t, batch)  # must never raise
-        grown = _examples(rec) - before
-        allowed = sum(1 for e in new if e.kind == "labelled") + sum(
-            1 for e in new if e.kind == "recognised" and e.learned
-        )
-        assert grown <= allowed, f"{grown} examples learned from {[e.kind for e in new]}"
-        if loop.busy:  # a behaviour, or the turn back to the user after it
-            last_behaviour = t
-        # the base stops within a second of its behaviour's end, and never moves without one
-        assert not (base.moving and t - last_behaviour > 1.0), "the base was left moving"
-        events += new
-        t += 1.0 / rate
-    return events, rec
-
-
-@settings(max_examples=40)
-@given(plan=st.lists(damage, min_size=1, max_size=6), data=st.data())
-def test_damaged_streams_never_stop_the_loop(take, plan, data):
-    fracs = data.draw(st.lists(st.floats(0.0, 1.0), min_size=len(plan), max_size=len(plan)))
-    frames = _damaged(take, plan, fracs)
-    events, _ = _drive(frames)
-    for e in events:
-        assert e.kind in KINDS, e.kind
-        if e.kind in NEEDS_REASON:
-            assert e.reason, e
-        # damaged input is refused by the parts that read it, not caught as a fault
-        assert e.kind != "error", e
+@seed(FUZZ_SEED)
+@settings(max_examples=40, derandomize=False)
+@given(plan=st.lists(damage, min_size=1, max_size=6))
+def test_damaged_streams_never_stop_the_loop(take, plan):
+    frames, arrive = damage_stream(take, plan)
+    _, _, problems = drive(frames, arrive)
+    assert problems == []
 
 
 def test_the_undamaged_take_teaches_and_recognises(take):
     """The baseline the fuzzing damages: without damage, teaching and a command work."""
-    events, rec = _drive(take)
+    events, rec, problems = drive(take)
+    assert problems == []
     kinds = [e.kind for e in events]
     assert "labelled" in kinds and "recognised" in kinds and "behaviour_finished" in kinds
-    assert _examples(rec) == 2
+    assert sum(len(rec.examples(g)) for g in rec.gestures) == 2
 
 
 def test_a_ten_minute_gesture_is_refused_as_too_long_and_never_learned(take):
@@ -167,20 +167,22 @@ def test_a_ten_minute_gesture_is_refused_as_too_long_and_never_learned(take):
                                         f.positions, f.confidence))  # fmt: skip
         t += period
     asked = []
-    events, rec = _drive(frames, ask=lambda options: asked.append(options) or GESTURE)
+    events, rec, problems = drive(frames, ask=lambda options: asked.append(options) or GESTURE)
+    assert problems == []
     refused = [e for e in events if e.kind == "refused"]
     assert any(e.reason == "too long" for e in refused), [e.kind for e in events][:20]
-    assert _examples(rec) == 0 and not asked
+    assert not rec.gestures and not asked
 
 
 def test_an_empty_stream_and_a_single_frame_are_harmless(take):
-    events, rec = _drive([])
-    assert events == [] and _examples(rec) == 0
-    events, rec = _drive(take[:1])
-    assert all(e.kind in KINDS for e in events) and _examples(rec) == 0
+    events, rec, problems = drive([])
+    assert events == [] and not rec.gestures and problems == []
+    events, rec, problems = drive(take[:1])
+    assert problems == [] and not rec.gestures
 
 
-@settings(max_examples=200)
+@seed(FUZZ_SEED)
+@settings(max_examples=200, derandomize=False)
 @given(st.lists(st.tuples(st.floats(allow_nan=True, allow_infinity=True, width=64),
                           st.sampled_from(["openni_depth_frame", "map", "/openni_depth_frame"]),
                           st.sampled_from([f"{j}_{u}" for j in ("left_hand", "torso", "head",

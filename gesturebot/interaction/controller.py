@@ -14,6 +14,9 @@ Decisions the paper leaves open (docs/interaction.md):
   pose is never part of a gesture, and templates and commands start alike.
 * Gestures must last ``min_gesture``–``max_gesture`` s (1–10 s); others are refused with a
   reason. Waiting for rest or for the gesture to start times out after ``arm_timeout`` s.
+* A frame with a joint farther than ``max_range`` m from the sensor (20 m: no body tracker
+  sees beyond about 8 m) is a tracker glitch: ignored, as a missing frame, and counted in
+  :attr:`InteractionController.implausible`; it never reaches a recording.
 * Gaps in the tracker's frames up to ``max_gap`` s are bridged (the 10 Hz resampling
   interpolates across them); a longer gap, or the tracker losing the user, ends what was
   going on with the event ``user_lost``.
@@ -29,6 +32,8 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import TextIO
+
+import numpy as np
 
 from ..sensing.features import DEFAULT_FEATURES, feature_set, features
 from ..sensing.skeleton import SkeletonFrame
@@ -50,11 +55,16 @@ class ControllerConfig:
     max_gesture: float = 10.0
     arm_timeout: float = 10.0
     max_gap: float = 0.5
+    max_range: float = 20.0  # m: a joint farther from the sensor is a glitch (frame ignored)
     thresholds: PoseThresholds = field(default_factory=PoseThresholds)
     features: str = DEFAULT_FEATURES
 
     def __post_init__(self) -> None:
         feature_set(self.features)
+        if not (isinstance(self.max_range, int | float) and math.isfinite(self.max_range)
+                and self.max_range > 0):  # fmt: skip
+            raise ValueError(f"max_range must be a positive number of metres, got "
+                             f"{self.max_range!r}")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -155,6 +165,8 @@ class InteractionController:
         # per user id: that user's interaction in progress (no entry: waiting)
         self._tracks: dict[int, _Track] = {}
         self._behaving: int | None = None  # whose command the running behaviour carries out
+        #: Frames ignored as tracker glitches (a joint beyond ``config.max_range``).
+        self.implausible = 0
 
     # -- what is going on ------------------------------------------------------------------
     @property
@@ -199,6 +211,9 @@ class InteractionController:
         any of them may arm the controller with a held pose and record, side by side;
         while a behaviour runs, frames are ignored."""
         events: list[Event] = []
+        if not np.abs(frame.positions).max() <= self.config.max_range:
+            self.implausible += 1  # a glitch: as if the frame had not come
+            return events
         uid = frame.user_id
         last = self._seen.get(uid)
         if last is not None and frame.stamp <= last[0]:

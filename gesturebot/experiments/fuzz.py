@@ -1,0 +1,440 @@
+"""Fuzzing that explores: damaged skeleton streams through the robot's loop, damaged
+messages through the ``/tf`` and marker assemblers, from a seed drawn afresh each run.
+
+A campaign (:func:`run_campaign`, ``gesturebot fuzz``) takes one recorded take — the
+T-pose, a gesture taught, the attention pose and the same gesture commanded — and makes
+case after case from it, each from its own generator (``default_rng([seed, case])``, so
+``--seed S`` replays every case of a run and ``--case K`` one of them):
+
+* **the loop** — 1 to 6 damages, each to a window of the stream (:data:`DAMAGES`: frozen
+  frames, a teleporting joint, gaps, reversed or repeated stamps, huge and tiny values,
+  another user id, dropped frames, frames arriving late in a burst, the tracker's clock
+  stepping back), driven through :class:`~gesturebot.interaction.InteractionLoop` at
+  30 Hz. Checked (:func:`drive`): ``step`` never raises; no damage reaches the loop's
+  last-resort guard (no ``error`` event); every event is of a known kind and every refusal
+  carries a reason; the memory grows only by a ``labelled`` event or a ``recognised`` one
+  that says ``learned`` — nothing is learnt from a refused input; the base never moves
+  without a behaviour;
+* **the assemblers** — the same frames as openni_tracker's ``/tf`` messages
+  (:class:`~gesturebot.sensing.openni.OpenNIAssembler`) and as the Azure Kinect driver's
+  markers (:class:`~gesturebot.sensing.markers.MarkerAssembler`), with NaN, inf and huge
+  values, unknown frame names, joints missing or repeated, shuffled order. Checked:
+  neither raises, and every skeleton they give is finite, (15, 3), with a finite stamp.
+
+A failing case is written to ``<out>/fuzz-<seed>-<case>.npz`` (:func:`save_case`: the
+frames the loop received, the messages, the damages); :func:`replay_case` runs it again
+(``tests/test_fuzz.py`` replays every file in ``tests/fuzz_cases/``). Not fuzzed here: the
+recording and import readers and the library file, which have their own damage tests
+(``tests/test_importers.py``, ``tests/test_hardware.py``, ``tests/test_library_tool.py``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import secrets
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..interaction import CommandedBase, InteractionLoop
+from ..interaction.controller import EVENT_KINDS
+from ..recognition import Recognizer
+from ..sensing.markers import MarkerAssembler
+from ..sensing.openni import OpenNIAssembler
+from ..sensing.skeleton import JOINTS, SkeletonFrame
+
+__all__ = ["DAMAGES", "FuzzReport", "damage_stream", "draw_plan", "drive", "fuzz_seed",
+           "make_case", "replay_case", "run_campaign", "save_case"]  # fmt: skip
+
+#: The gesture of the campaign's take.
+GESTURE = "turn_back_and_forth"
+#: What can be done to a window of the stream.
+DAMAGES = ("freeze", "teleport", "gap", "reorder", "repeat", "scale", "user", "drop", "late",
+           "clock_back")  # fmt: skip
+#: Environment variable that fixes the seed (else a fresh one is drawn).
+SEED_ENV = "GESTUREBOT_FUZZ_SEED"
+_NEEDS_REASON = {"refused", "timeout", "user_lost", "error", "behaviour_cancelled"}
+_KINDS = set(EVENT_KINDS)
+
+
+def fuzz_seed() -> int:
+    """``$GESTUREBOT_FUZZ_SEED`` if set (an integer ≥ 0), else a fresh random one."""
+    text = os.environ.get(SEED_ENV, "").strip()
+    if text:
+        try:
+            value = int(text)
+        except ValueError:
+            raise ValueError(f"{SEED_ENV} must be an integer, got {text!r}") from None
+        if value < 0:
+            raise ValueError(f"{SEED_ENV} must be >= 0, got {value}")
+        return value
+    return secrets.randbelow(2**32)
+
+
+def draw_plan(rng: np.random.Generator) -> list[tuple]:
+    """1–6 damages, each ``(kind, where in the stream 0–1, *args)``."""
+    plan = []
+    for _ in range(int(rng.integers(1, 7))):
+        kind = DAMAGES[int(rng.integers(len(DAMAGES)))]
+        where = float(rng.random())
+        args: tuple = {
+            "freeze": lambda: (int(rng.integers(5, 91)),),
+            "teleport": lambda: (int(rng.integers(0, 15)), float(rng.uniform(-50, 50))),
+            "gap": lambda: (float(rng.uniform(0.05, 3.0)),),
+            "reorder": lambda: (int(rng.integers(2, 21)),),
+            "repeat": lambda: (int(rng.integers(1, 11)),),
+            "scale": lambda: (float(rng.choice([1e-300, 1e-12, 1e6, 1e150])),),
+            "user": lambda: (int(rng.integers(2, 6)),),
+            "drop": lambda: (int(rng.integers(1, 61)),),
+            "late": lambda: (int(rng.integers(2, 40)), float(rng.uniform(0.05, 1.5))),
+            "clock_back": lambda: (float(rng.uniform(0.01, 30.0)),),
+        }[kind]()
+        plan.append((kind, where, *args))
+    return plan
+
+
+def _frame(f: SkeletonFrame, **change: Any) -> SkeletonFrame:
+    return SkeletonFrame(change.get("stamp", f.stamp), change.get("user_id", f.user_id),
+                         change.get("positions", f.positions),
+                         change.get("confidence", f.confidence))  # fmt: skip
+
+
+def damage_stream(frames: Sequence[SkeletonFrame], plan: Sequence[tuple]
+                  ) -> tuple[list[SkeletonFrame], list[float]]:  # fmt: skip
+    """The frames with ``plan``'s damages applied, and when each arrives (s, the robot's
+    clock: a frame's stamp, later for ``late`` ones). The list's order is arrival order."""
+    out = list(frames)
+    arrive = [f.stamp for f in out]
+    for kind, where, *args in plan:
+        n = len(out)
+        if n < 2:
+            break
+        i = int(where * (n - 1))
+        if kind == "freeze":
+            f = out[i]
+            for k in range(i + 1, min(n, i + args[0])):
+                out[k] = _frame(out[k], positions=f.positions, confidence=f.confidence)
+        elif kind == "teleport":
+            pos = out[i].positions.copy()
+            pos[args[0]] += args[1]
+            out[i] = _frame(out[i], positions=pos)
+        elif kind == "gap":
+            t0 = out[i].stamp
+            keep = [k for k, f in enumerate(out) if not t0 < f.stamp < t0 + args[0]]
+            out, arrive = [out[k] for k in keep], [arrive[k] for k in keep]
+        elif kind == "reorder":
+            out[i : i + args[0]] = out[i : i + args[0]][::-1]
+        elif kind == "repeat":
+            out[i + 1 : i + 1] = [out[i]] * args[0]
+            arrive[i + 1 : i + 1] = [arrive[i]] * args[0]
+        elif kind == "scale":
+            out[i] = _frame(out[i], positions=out[i].positions * args[0])
+        elif kind == "user":
+            for k in range(i, min(n, i + 30)):
+                out[k] = _frame(out[k], user_id=args[0])
+        elif kind == "drop":
+            del out[i : i + args[0]], arrive[i : i + args[0]]
+        elif kind == "late":  # a burst: these frames arrive together, late
+            last = min(n, i + args[0])
+            when = arrive[last - 1] + args[1]
+            for k in range(i, last):
+                arrive[k] = max(arrive[k], when)
+        elif kind == "clock_back":  # the tracker's clock steps back from here on
+            for k in range(i, n):
+                out[k] = _frame(out[k], stamp=out[k].stamp - args[0])
+    order = sorted(range(len(out)), key=lambda k: arrive[k])  # stable: ties keep list order
+    return [out[k] for k in order], [arrive[k] for k in order]
+
+
+def _examples(rec: Recognizer) -> int:
+    return sum(len(rec.examples(g)) for g in rec.gestures)
+
+
+def drive(frames: Sequence[SkeletonFrame], arrive: Sequence[float] | None = None,
+          rate: float = 30.0, ask: Callable[[Sequence[str]], str] | None = None
+          ) -> tuple[list, Recognizer, list[str]]:  # fmt: skip
+    """Run ``frames`` (arriving at ``arrive``, s; default their stamps) through a fresh
+    :class:`InteractionLoop` at ``rate`` Hz; the events, the recogniser and every broken
+    property (module docstring) as a sentence. An exception out of ``step`` is one."""
+    arrive = [f.stamp for f in frames] if arrive is None else list(arrive)
+    rec = Recognizer()
+    clock = [0.0]
+    base = CommandedBase(lambda v, w: None, lambda: clock[0])
+    loop = InteractionLoop(rec, base, ask=ask or (lambda options: GESTURE))
+    events: list = []
+    problems: list[str] = []
+    if not frames:
+        return events, rec, problems
+    t, end = min(arrive), max(arrive) + 2.0
+    k, last_behaviour = 0, -math.inf
+    while t <= end + 1e-9:
+        clock[0] = t
+        batch = []
+        while k < len(frames) and arrive[k] <= t + 1e-9:
+            batch.append(frames[k])
+            k += 1
+        before = _examples(rec)
+        try:
+            new = loop.step(t, batch)
+        except Exception as exc:  # an exception out of the loop is the finding
+            problems.append(f"t={t:.3f}: step raised {type(exc).__name__}: {exc}")
+            return events, rec, problems
+        grown = _examples(rec) - before
+        allowed = sum(e.kind == "labelled" or (e.kind == "recognised" and bool(e.learned))
+                      for e in new)  # fmt: skip
+        if grown > allowed:
+            problems.append(f"t={t:.3f}: {grown} examples learned from "
+                            f"{[e.kind for e in new]}")  # fmt: skip
+        for e in new:
+            if e.kind not in _KINDS:
+                problems.append(f"t={t:.3f}: unknown event kind {e.kind!r}")
+            if e.kind in _NEEDS_REASON and not e.reason:
+                problems.append(f"t={t:.3f}: {e.kind} without a reason")
+            if e.kind == "error":
+                problems.append(f"t={t:.3f}: damage reached the loop's guard: {e.reason}")
+        if loop.busy:
+            last_behaviour = t
+        if base.moving and t - last_behaviour > 1.0:
+            problems.append(f"t={t:.3f}: the base was left moving")
+        events += new
+        t += 1.0 / rate
+    return events, rec, problems
+
+
+_CORRUPT = (math.nan, math.inf, -math.inf, 1e308, -1e308, 0.0)
+
+
+def tf_messages(frames: Sequence[SkeletonFrame], rng: np.random.Generator) -> list[tuple]:
+    """openni_tracker's ``/tf`` messages ``(stamp, parent, child, xyz)`` of ``frames``, with
+    some values corrupted, names unknown, joints dropped or repeated, and shuffled runs."""
+    out: list[tuple] = []
+    for f in frames:
+        for j, name in enumerate(JOINTS):
+            xyz = [float(v) for v in f.positions[j]]
+            stamp, parent, child = f.stamp, "openni_depth_frame", f"{name}_{f.user_id}"
+            r = rng.random()
+            if r < 0.02:
+                xyz[int(rng.integers(3))] = float(rng.choice(_CORRUPT))
+            elif r < 0.03:
+                stamp = float(rng.choice(_CORRUPT))
+            elif r < 0.035:
+                child = rng.choice(["tail_1", f"{name}", f"{name}_x", "", f"{name}_-1"])
+            elif r < 0.04:
+                parent = rng.choice(["map", "/openni_depth_frame", ""])
+            elif r < 0.045:
+                continue  # dropped
+            out.append((stamp, parent, str(child), xyz))
+            if rng.random() < 0.005:
+                out.append(out[-1])  # repeated
+    k = 0
+    while k < len(out):  # shuffle a few short runs
+        if rng.random() < 0.01:
+            run = out[k : k + 20]
+            rng.shuffle(run)
+            out[k : k + 20] = run
+        k += 20
+    return out
+
+
+def marker_arrays(frames: Sequence[SkeletonFrame], rng: np.random.Generator) -> list[list]:
+    """One MarkerArray's ``(id, action, stamp, xyz)`` per frame, with corrupted values,
+    foreign ids, delete actions and missing joints."""
+    arrays = []
+    for f in frames:
+        markers = []
+        for mid, xyz in MarkerAssembler.to_markers(f, all_joints=bool(rng.random() < 0.2)):
+            xyz = list(xyz)
+            action = 0
+            r = rng.random()
+            if r < 0.02:
+                xyz[int(rng.integers(3))] = float(rng.choice(_CORRUPT))
+            elif r < 0.025:
+                mid = int(rng.integers(-5, 10_000))
+            elif r < 0.03:
+                action = int(rng.choice([2, 3, 7]))
+            elif r < 0.035:
+                continue
+            markers.append((mid, action, f.stamp, tuple(xyz)))
+        arrays.append(markers)
+    return arrays
+
+
+def check_assemblers(messages: Sequence[tuple], arrays: Sequence[Sequence[tuple]]
+                     ) -> tuple[int, list[str]]:  # fmt: skip
+    """Feed both assemblers; the skeletons they gave and every broken property."""
+    problems: list[str] = []
+    given = 0
+
+    def sound(f: SkeletonFrame | None, where: str) -> None:
+        nonlocal given
+        if f is None:
+            return
+        given += 1
+        if np.asarray(f.positions).shape != (len(JOINTS), 3):
+            problems.append(f"{where}: a skeleton of shape {np.asarray(f.positions).shape}")
+        elif not (np.isfinite(f.positions).all() and math.isfinite(f.stamp)):
+            problems.append(f"{where}: a non-finite skeleton got through")
+
+    tf = OpenNIAssembler()
+    for k, (stamp, parent, child, xyz) in enumerate(messages):
+        try:
+            sound(tf.add(stamp, parent, child, xyz), f"/tf message {k}")
+        except Exception as exc:  # the finding
+            problems.append(f"/tf message {k}: {type(exc).__name__}: {exc}")
+            break
+    markers = MarkerAssembler()
+    for k, array in enumerate(arrays):
+        try:
+            for f in markers.frames(array):
+                sound(f, f"marker array {k}")
+        except Exception as exc:  # the finding
+            problems.append(f"marker array {k}: {type(exc).__name__}: {exc}")
+            break
+    return given, problems
+
+
+@dataclass
+class Case:
+    """One fuzz case: what the loop and the assemblers received."""
+
+    seed: int
+    case: int
+    plan: list
+    frames: list[SkeletonFrame]
+    arrive: list[float]
+    messages: list[tuple]
+    arrays: list[list]
+
+
+def make_case(take: Sequence[SkeletonFrame], seed: int, case: int) -> Case:
+    """Case ``case`` of the campaign of ``seed`` on ``take`` (reproducible)."""
+    rng = np.random.default_rng([seed, case])
+    plan = draw_plan(rng)
+    frames, arrive = damage_stream(take, plan)
+    return Case(seed, case, plan, frames, arrive, tf_messages(frames, rng),
+                marker_arrays(frames, rng))  # fmt: skip
+
+
+def run_case(c: Case) -> tuple[int, int, list[str]]:
+    """(frames through the loop, skeletons out of the assemblers, problems) of a case."""
+    _, _, problems = drive(c.frames, c.arrive)
+    given, more = check_assemblers(c.messages, c.arrays)
+    return len(c.frames), given, problems + more
+
+
+def save_case(c: Case, path: str | os.PathLike[str], problems: Sequence[str] = ()) -> Path:
+    """Write a case to ``path`` (.npz) for :func:`replay_case`."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    meta = {"seed": c.seed, "case": c.case, "plan": c.plan, "problems": list(problems),
+            "messages": [[s, p, ch, list(x)] for s, p, ch, x in c.messages],
+            "arrays": [[[m, a, s, list(x)] for m, a, s, x in arr] for arr in c.arrays]}  # fmt: skip
+    np.savez_compressed(
+        path,
+        meta=np.array(json.dumps(meta, allow_nan=True)),
+        stamps=np.array([f.stamp for f in c.frames], dtype=np.float64),
+        users=np.array([f.user_id for f in c.frames], dtype=np.int64),
+        positions=np.array([f.positions for f in c.frames], dtype=np.float64).reshape(-1, 15, 3),
+        confidence=np.array([f.confidence for f in c.frames], dtype=np.float64).reshape(-1, 15),
+        arrive=np.array(c.arrive, dtype=np.float64),
+    )
+    return path
+
+
+def load_case(path: str | os.PathLike[str]) -> Case:
+    """A case written by :func:`save_case`."""
+    with np.load(path, allow_pickle=False) as z:
+        meta = json.loads(str(z["meta"]))
+        rows = zip(z["stamps"], z["users"], z["positions"], z["confidence"], strict=True)
+        frames = [SkeletonFrame(float(s), int(u), p, c) for s, u, p, c in rows]
+        arrive = z["arrive"].tolist()
+    messages = [(s, p, ch, x) for s, p, ch, x in meta["messages"]]
+    arrays = [[(m, a, s, tuple(x)) for m, a, s, x in arr] for arr in meta["arrays"]]
+    return Case(meta["seed"], meta["case"], meta["plan"], frames, arrive, messages, arrays)
+
+
+def replay_case(path: str | os.PathLike[str]) -> list[str]:
+    """Run a saved case again; its problems today (none once the bug is fixed)."""
+    return run_case(load_case(path))[2]
+
+
+@dataclass
+class FuzzReport:
+    seed: int
+    cases: int = 0
+    frames: int = 0  # through the loop
+    skeletons: int = 0  # out of the assemblers
+    messages: int = 0  # /tf messages and markers into the assemblers
+    failures: list[dict] = field(default_factory=list)
+    seconds: float = 0.0
+
+
+def campaign_take() -> list[SkeletonFrame]:
+    """The recorded take every case damages (the simulated tracker, seed 0)."""
+    from ..sim.takes import TEACH_AND_COMMAND, protocol_take
+
+    return list(protocol_take(TEACH_AND_COMMAND(GESTURE, tail=6.0), seed=0).frames)
+
+
+def run_campaign(seed: int, frames: int | None = 100_000, minutes: float | None = None,
+                 out: str | os.PathLike[str] | None = None, first_case: int = 0,
+                 cases: int | None = None,
+                 progress: Callable[[FuzzReport], None] | None = None) -> FuzzReport:  # fmt: skip
+    """Cases ``first_case``, ``first_case + 1``… of ``seed`` until ``frames`` frames went
+    through the loop, ``minutes`` passed or ``cases`` ran (whichever comes first; at least
+    one case). Failing cases are saved to ``out`` (if given)."""
+    take = campaign_take()
+    report = FuzzReport(seed)
+    t0 = time.perf_counter()
+    k = first_case
+    while True:
+        c = make_case(take, seed, k)
+        n, given, problems = run_case(c)
+        report.cases += 1
+        report.frames += n
+        report.skeletons += given
+        report.messages += len(c.messages) + sum(len(a) for a in c.arrays)
+        if problems:
+            entry = {"case": k, "plan": c.plan, "problems": problems}
+            if out is not None:
+                entry["file"] = str(save_case(c, Path(out) / f"fuzz-{seed}-{k}.npz", problems))
+            report.failures.append(entry)
+        report.seconds = time.perf_counter() - t0
+        if progress:
+            progress(report)
+        k += 1
+        if cases is not None and report.cases >= cases:
+            break
+        if frames is not None and report.frames >= frames:
+            break
+        if minutes is not None and report.seconds >= 60.0 * minutes:
+            break
+    return report
+
+
+def main_fuzz(args: Any) -> int:
+    """``gesturebot fuzz``: a campaign; exit 1 if any case failed."""
+    seed = fuzz_seed() if args.seed is None else int(args.seed)
+    frames = None if args.minutes is not None and args.frames is None else (args.frames or 100_000)
+    print(f"fuzz seed {seed} (replay: gesturebot fuzz --seed {seed}"
+          + (f" --case {args.case}" if args.case is not None else "") + ")")  # fmt: skip
+    from ..progress import bar
+
+    with bar(None, "cases", unit="case") as tick:
+        report = run_campaign(seed, frames, args.minutes, args.out,
+                              first_case=args.case or 0,
+                              cases=1 if args.case is not None else None,
+                              progress=lambda r: tick(r.cases, None))  # fmt: skip
+    print(f"{report.cases} cases, {report.frames} frames through the loop, "
+          f"{report.messages} /tf messages and markers ({report.skeletons} skeletons out), "
+          f"{len(report.failures)} failing, in {report.seconds:.0f} s")  # fmt: skip
+    for f in report.failures:
+        print(f"FAILED case {f['case']} {f['plan']}: {'; '.join(f['problems'][:3])}"
+              + (f" -> {f['file']}" if "file" in f else ""))  # fmt: skip
+    return 1 if report.failures else 0
