@@ -22,6 +22,10 @@ FUZZ_SEED = fuzz_seed()
 os.environ[SEED_ENV] = str(FUZZ_SEED)
 
 
+def pytest_terminal_summary(terminalreporter) -> None:
+    terminalreporter.write_line(f"fuzz seed: {FUZZ_SEED} ({SEED_ENV}={FUZZ_SEED} replays it)")
+
+
 def pytest_report_header(config) -> str:
     return (f"fuzz seed: {FUZZ_SEED} (replay this run's fuzzing: {SEED_ENV}={FUZZ_SEED} "
             f"pytest tests/test_fuzz.py; or gesturebot fuzz --seed {FUZZ_SEED})")  # fmt: skip

@@ -17,6 +17,17 @@ Decisions the paper leaves open (docs/interaction.md):
 * A frame with a joint farther than ``max_range`` m from the sensor (20 m: no body tracker
   sees beyond about 8 m) is a tracker glitch: ignored, as a missing frame, and counted in
   :attr:`InteractionController.implausible`; it never reaches a recording.
+* A frame stamped at most ``max_gap`` s before the user's last is out of order: ignored.
+  One stamped further back means the tracker's clock stepped back: the user's interaction
+  in progress ends (``user_lost``, "the tracker's clock stepped back") and the user is
+  followed afresh from that frame.
+* Another body under the same id — two people crossed and the tracker swapped their ids —
+  ends that id's interaction (``user_lost``, "the tracker's id now follows another body"):
+  the torso jumped further than ``jump`` (0.3 m) and faster than 3 m/s between two frames,
+  or the bone lengths differ from those of the body that armed (their median over its
+  first 15 frames) by more than ``body_change`` (20 %, the median over nine bones) for 3
+  frames in a row. Nothing spliced across two people is recognised or learnt. Two people
+  of nearly one size who swap ids standing close together are not told apart.
 * Gaps in the tracker's frames up to ``max_gap`` s are bridged (the 10 Hz resampling
   interpolates across them); a longer gap, or the tracker losing the user, ends what was
   going on with the event ``user_lost``.
@@ -36,7 +47,7 @@ from typing import TextIO
 import numpy as np
 
 from ..sensing.features import DEFAULT_FEATURES, feature_set, features
-from ..sensing.skeleton import SkeletonFrame
+from ..sensing.skeleton import JOINT_INDEX, SkeletonFrame
 from .poses import PoseThresholds, detect_pose
 
 __all__ = ["ControllerConfig", "Event", "InteractionController", "ask_console"]
@@ -56,6 +67,9 @@ class ControllerConfig:
     arm_timeout: float = 10.0
     max_gap: float = 0.5
     max_range: float = 20.0  # m: a joint farther from the sensor is a glitch (frame ignored)
+    # another body under the same id (two people crossed and the tracker swapped their ids)
+    body_change: float = 0.2  # median relative change of the bone lengths from the arming
+    jump: float = 0.3  # m: the torso moving further between two frames (and faster than 3 m/s)
     thresholds: PoseThresholds = field(default_factory=PoseThresholds)
     features: str = DEFAULT_FEATURES
 
@@ -109,6 +123,24 @@ WAITING, ARMED, READY, RECORDING, BEHAVING = "waiting", "armed", "ready", "recor
 _RANK = {ARMED: 1, READY: 2, RECORDING: 3}
 
 
+#: Bones whose lengths tell one body from another: shoulders, upper arms, forearms, hips,
+#: thighs, the spine (joint index pairs).
+_BONES = np.array([[JOINT_INDEX[a], JOINT_INDEX[b]] for a, b in (
+    ("left_shoulder", "right_shoulder"), ("left_shoulder", "left_elbow"),
+    ("left_elbow", "left_hand"), ("right_shoulder", "right_elbow"), ("right_elbow", "right_hand"),
+    ("left_hip", "right_hip"), ("left_hip", "left_knee"), ("right_hip", "right_knee"),
+    ("neck", "torso"))])  # fmt: skip
+_TORSO = JOINT_INDEX["torso"]
+_BODY_FRAMES = 15  # frames from the arming that make the body's signature (0.5 s at 30 Hz)
+_BODY_STRIKES = 3  # frames in a row of another body that end the interaction
+_TORSO_SPEED = 3.0  # m/s no person's torso reaches
+
+
+def _bone_lengths(frame: SkeletonFrame) -> np.ndarray:
+    p = frame.positions
+    return np.linalg.norm(p[_BONES[:, 0]] - p[_BONES[:, 1]], axis=1)
+
+
 @dataclass
 class _Track:
     """One user's interaction in progress: armed by a held pose, then ready, recording."""
@@ -121,6 +153,10 @@ class _Track:
     frames: list[SkeletonFrame] = field(default_factory=list)
     idle_from: int | None = None  # index of the first idle frame at the end of a recording
     last: float = 0.0  # stamp of the user's latest frame
+    bodies: list = field(default_factory=list)  # bone lengths of the first frames
+    signature: np.ndarray | None = None  # their median: the body armed
+    strikes: int = 0  # frames in a row unlike the signature
+    torso: np.ndarray | None = None  # the latest frame's torso, m
 
 
 class InteractionController:
@@ -217,9 +253,15 @@ class InteractionController:
         uid = frame.user_id
         last = self._seen.get(uid)
         if last is not None and frame.stamp <= last[0]:
-            return events  # a repeated or out-of-order frame: ignored
+            if last[0] - frame.stamp <= self.config.max_gap:
+                return events  # a repeated or out-of-order frame: ignored
+            # the tracker's clock stepped back: this user starts afresh from this frame
+            # (what was going on ends), instead of going unheard until the clock catches up
+            events += self._lost(uid, frame.stamp, "the tracker's clock stepped back")
+            self._seen.pop(uid, None)
+            last = None
         if self._behaving is not None:
-            return events
+            return self._emit(events)
         track = self._tracks.get(uid)
         if track is not None and frame.stamp - track.last > self.config.max_gap:
             events += self._lost(uid, frame.stamp, "gap in the tracker's frames")
@@ -246,7 +288,10 @@ class InteractionController:
                 kind = "teaching_started" if mode == "teach" else "command_started"
                 events.append(Event(kind, t, uid))
             return self._emit(events)
-        track.last = t
+        dt, track.last = t - track.last, t
+        if self._another_body(track, frame, dt):
+            events += self._lost(uid, t, "the tracker's id now follows another body")
+            return self._emit(events)
         if track.state == ARMED:
             if pose not in ("t_pose", "attention"):
                 track.released = True
@@ -330,6 +375,27 @@ class InteractionController:
         return self._emit([Event("error", now, user, reason=reason)])
 
     # -- internals -------------------------------------------------------------------------
+    def _another_body(self, track: _Track, frame: SkeletonFrame, dt: float) -> bool:
+        """Whether ``frame`` shows another body than the one that armed ``track``: its
+        torso jumped (further than ``jump`` and faster than a person moves), or, for
+        :data:`_BODY_STRIKES` frames in a row, its bone lengths differ from the
+        signature (their median over the first :data:`_BODY_FRAMES` frames) by more than
+        ``body_change`` in the median (one glitching joint moves one or two bones only)."""
+        torso = frame.positions[_TORSO]
+        moved = math.inf if track.torso is None else float(np.linalg.norm(torso - track.torso))
+        jumped = track.torso is not None and moved > max(self.config.jump, _TORSO_SPEED * dt)
+        track.torso = torso
+        bones = _bone_lengths(frame)
+        if track.signature is None:
+            track.bodies.append(bones)
+            if len(track.bodies) >= _BODY_FRAMES:
+                track.signature = np.median(np.array(track.bodies), axis=0)
+            return jumped
+        change = float(np.median(np.abs(bones - track.signature)
+                                 / np.maximum(track.signature, 0.05)))  # fmt: skip
+        track.strikes = track.strikes + 1 if change > self.config.body_change else 0
+        return jumped or track.strikes >= _BODY_STRIKES
+
     def _emit(self, events: list[Event]) -> list[Event]:
         if self.log is not None:
             for e in events:
