@@ -17,6 +17,9 @@ that the base never moves without a behaviour). The command's recording runs fro
 * frames arrive out of order: the late ones are ignored, the command still recognised;
 * the tracker's clock steps back: the take in progress ends (``user_lost``, "the tracker's
   clock stepped back"), nothing is learnt from it, and the person is heard again at once.
+
+The base stopped when the commanding user is gone during a behaviour: the loop's watchdog,
+tested in ``tests/test_hardware.py`` (``test_the_watchdog_cancels_a_behaviour_whose_user_is_lost``).
 """
 
 from __future__ import annotations
