@@ -133,8 +133,11 @@ def damage_stream(frames: Sequence[SkeletonFrame], plan: Sequence[tuple]
         elif kind == "repeat":
             out[i + 1 : i + 1] = [out[i]] * args[0]
             arrive[i + 1 : i + 1] = [arrive[i]] * args[0]
-        elif kind == "scale":
-            out[i] = _frame(out[i], positions=out[i].positions * args[0])
+        elif kind == "scale":  # a frame scaled past the largest float is left as it was
+            with np.errstate(over="ignore"):  # (a SkeletonFrame cannot hold inf)
+                pos = out[i].positions * args[0]
+            if np.isfinite(pos).all():
+                out[i] = _frame(out[i], positions=pos)
         elif kind == "user":
             for k in range(i, min(n, i + 30)):
                 out[k] = _frame(out[k], user_id=args[0])
