@@ -59,6 +59,7 @@ def test_a_fresh_seed_fuzzes_100000_frames_through_the_loop_and_the_assemblers(
           f"loop, {report.messages} messages into the assemblers, "
           f"{report.skeletons} out")  # fmt: skip
     assert report.frames >= CAMPAIGN_FRAMES
+    assert report.files == report.cases  # one damaged file read with each case
     assert report.skeletons > 0.5 * report.frames  # the assemblers were fed real skeletons
     replay = f"replay: {fuzz.SEED_ENV}={FUZZ_SEED} pytest tests/test_fuzz.py, or gesturebot " \
              f"fuzz --seed {FUZZ_SEED} --case K"  # fmt: skip
@@ -114,6 +115,56 @@ def test_a_glitch_frame_far_beyond_the_sensor_is_ignored_not_recognised(take):
     assert [e.kind for e in events] == [e.kind for e in clean]
     controller = InteractionController(Recognizer(), ["x"], ask=lambda options: "x")
     assert controller.feed(glitched[k]) == [] and controller.implausible == 1
+
+
+def test_a_damaged_file_a_reader_fails_on_is_saved_and_replays(take, tmp_path, monkeypatch):
+    """The file fuzzing's failure path: a reader that raises anything but its own error
+    is caught, the damaged file saved, and replayed."""
+    from gesturebot.sensing import importers
+
+    originals = fuzz.file_originals(take)
+    k = next(k for k in range(200) if fuzz.file_case(originals, 3, k)[0] == "bvh")
+
+    def broken(path, scale=None):
+        raise KeyError("a planted fault")
+
+    monkeypatch.setattr(importers, "read_bvh", broken)
+    target, data, problems = fuzz.file_case(originals, 3, k)
+    assert target == "bvh" and problems and "KeyError instead of the reader's error" in problems[0]
+    path = fuzz.save_file(tmp_path / f"fuzz-3-{k}-bvh.bin", target, data)
+    assert fuzz.replay_file(path) == problems
+    monkeypatch.undo()
+    assert fuzz.replay_file(path) == []
+
+
+def test_damaged_libraries_are_refused_unchanged_or_load_sound(take):
+    """Over many damaged copies of one library, both outcomes occur and nothing else."""
+    import tempfile
+
+    from gesturebot.recognition import GestureLibrary, LibraryError
+
+    originals = fuzz.file_originals(take)
+    refused = loaded = 0
+    rng = np.random.default_rng(FUZZ_SEED)
+    for _ in range(60):
+        data = fuzz.damage_bytes(originals["library"], "library", rng)
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "lib.gbl"
+            path.write_bytes(data)
+            try:
+                with GestureLibrary.open(path) as lib:
+                    lib.load()
+                    assert lib.check() == []
+                loaded += 1
+            except LibraryError:
+                assert path.read_bytes() == data
+                refused += 1
+    assert refused and refused + loaded == 60
+
+
+@pytest.mark.parametrize("path", sorted(CASES.glob("*.bin")), ids=lambda p: p.name)
+def test_saved_damaged_files_replay_clean(path):
+    assert fuzz.replay_file(path) == []
 
 
 @pytest.mark.parametrize("path", sorted(CASES.glob("*.npz")), ids=lambda p: p.name)

@@ -23,9 +23,17 @@ case after case from it, each from its own generator (``default_rng([seed, case]
 
 A failing case is written to ``<out>/fuzz-<seed>-<case>.npz`` (:func:`save_case`: the
 frames the loop received, the messages, the damages); :func:`replay_case` runs it again
-(``tests/test_fuzz.py`` replays every file in ``tests/fuzz_cases/``). Not fuzzed here: the
-recording and import readers and the library file, which have their own damage tests
-(``tests/test_importers.py``, ``tests/test_hardware.py``, ``tests/test_library_tool.py``).
+(``tests/test_fuzz.py`` replays every file in ``tests/fuzz_cases/``).
+
+* **the files** (:func:`file_case`) — with each loop case, one damaged file: a short take
+  written by the project's own writers (a recording, Azure Kinect JSON, Kinect v2 rows and
+  blocks, BVH) or a small gesture library, truncated, bit-flipped, overwritten with random
+  bytes, a line repeated or deleted — for a library also its schema version or application
+  id changed — then read. Checked: a reader returns sound frames or raises its own error
+  (``RecordingError``, ``SkeletonImportError``); a library opens and loads and passes its
+  check, or is refused with ``LibraryError`` and left byte for byte as it was. A failing
+  file is saved as ``fuzz-<seed>-<case>-<target>.bin`` with a ``.json`` naming its target;
+  :func:`replay_file` reads it again.
 """
 
 from __future__ import annotations
@@ -49,8 +57,9 @@ from ..sensing.markers import MarkerAssembler
 from ..sensing.openni import OpenNIAssembler
 from ..sensing.skeleton import JOINTS, SkeletonFrame
 
-__all__ = ["DAMAGES", "FuzzReport", "damage_stream", "draw_plan", "drive", "fuzz_seed",
-           "make_case", "replay_case", "run_campaign", "save_case"]  # fmt: skip
+__all__ = ["DAMAGES", "FILE_TARGETS", "FuzzReport", "damage_bytes", "damage_stream",
+           "draw_plan", "drive", "file_case", "fuzz_seed", "make_case", "replay_case",
+           "replay_file", "run_campaign", "save_case", "save_file"]  # fmt: skip
 
 #: The gesture of the campaign's take.
 GESTURE = "turn_back_and_forth"
@@ -367,6 +376,151 @@ def replay_case(path: str | os.PathLike[str]) -> list[str]:
     return run_case(load_case(path))[2]
 
 
+#: What the file fuzzing reads: a format's writer's output, or a gesture library.
+FILE_TARGETS = ("recording", "azure_kinect", "kinect_v2_rows", "kinect_v2_blocks", "bvh",
+                "library")  # fmt: skip
+_SUFFIX = {"recording": ".jsonl", "azure_kinect": ".json", "kinect_v2_rows": ".csv",
+           "kinect_v2_blocks": ".skeleton", "bvh": ".bvh", "library": ".gbl"}  # fmt: skip
+
+
+def file_originals(take: Sequence[SkeletonFrame]) -> dict[str, bytes]:
+    """Each target's undamaged bytes: 40 frames of ``take`` by each writer; a library of
+    three gestures cut from it."""
+    import tempfile
+
+    from ..sensing import importers
+    from ..sensing.features import features
+    from ..sensing.recording import write_recording
+
+    frames = list(take[:40])
+    writers = {"recording": write_recording, "azure_kinect": importers.write_azure_kinect,
+               "kinect_v2_rows": importers.write_kinect_v2_rows,
+               "kinect_v2_blocks": importers.write_kinect_v2_blocks,
+               "bvh": importers.write_bvh}  # fmt: skip
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for target, write in writers.items():
+            path = Path(tmp) / f"take{_SUFFIX[target]}"
+            write(path, frames)
+            out[target] = path.read_bytes()
+        path = Path(tmp) / "lib.gbl"
+        with Recognizer.open(path, clock=lambda: 1.7e9) as rec:
+            for k, label in enumerate(("a", "b", "c")):
+                rec.teach(label, features(list(take[100 * k : 100 * k + 60])))
+        out["library"] = path.read_bytes()
+    return out
+
+
+def damage_bytes(data: bytes, target: str, rng: np.random.Generator) -> bytes:
+    """``data`` (a ``target`` file's bytes) truncated, bit-flipped, partly overwritten, a
+    line repeated or deleted, or (a library) its schema version or application id changed."""
+    b = bytearray(data)
+    kinds = ["truncate", "flip", "overwrite", "lines"] + (["header"] * 2 if target == "library"
+                                                         else [])  # fmt: skip
+    kind = kinds[int(rng.integers(len(kinds)))]
+    if kind == "truncate":
+        return bytes(b[: int(rng.integers(0, len(b)))])
+    if kind == "flip":
+        for _ in range(int(rng.integers(1, 9))):
+            k = int(rng.integers(len(b)))
+            b[k] ^= 1 << int(rng.integers(8))
+        return bytes(b)
+    if kind == "overwrite":
+        k = int(rng.integers(len(b)))
+        n = int(rng.integers(1, 64))
+        b[k : k + n] = rng.integers(0, 256, min(n, len(b) - k), dtype=np.uint8).tobytes()
+        return bytes(b)
+    if kind == "header":  # the library's schema version (60) or application id (68)
+        at = int(rng.choice([60, 68]))
+        b[at : at + 4] = int(rng.integers(0, 2**31)).to_bytes(4, "big")
+        return bytes(b)
+    lines = bytes(b).split(b"\n")  # a line repeated or deleted
+    k = int(rng.integers(len(lines)))
+    lines[k : k + 1] = [] if rng.random() < 0.5 else [lines[k], lines[k]]
+    return b"\n".join(lines)
+
+
+def _read_target(target: str, path: Path) -> list[str]:
+    """Read a (damaged) file as its reader would; the broken properties."""
+    import warnings
+
+    from ..recognition import GestureLibrary, LibraryError
+    from ..sensing import importers
+    from ..sensing.recording import RecordingError, read_recording
+
+    problems: list[str] = []
+    if target == "library":
+        before = path.read_bytes()
+        try:
+            with GestureLibrary.open(path) as lib:
+                lib.load()
+                if lib.check():
+                    problems.append(f"loaded although check() reports {lib.check()[:2]}")
+        except LibraryError:
+            if path.read_bytes() != before:
+                problems.append("a refused library was changed")
+        except Exception as exc:  # the finding
+            problems.append(f"{type(exc).__name__} instead of LibraryError: {exc}")
+        return problems
+    readers = {"azure_kinect": importers.read_azure_kinect,
+               "kinect_v2_rows": importers.read_kinect_v2_rows,
+               "kinect_v2_blocks": importers.read_kinect_v2_blocks,
+               "bvh": importers.read_bvh}  # fmt: skip
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            if target == "recording":
+                frames = list(read_recording(path, strict=True).frames)
+            else:
+                frames = readers[target](path)
+        for f in frames:
+            if not (np.isfinite(f.positions).all() and math.isfinite(f.stamp)):
+                problems.append("a non-finite frame was read")
+                break
+    except (RecordingError, importers.SkeletonImportError) as exc:
+        if str(path) not in str(exc):
+            problems.append(f"the error does not name the file: {exc}")
+    except Exception as exc:  # the finding
+        problems.append(f"{type(exc).__name__} instead of the reader's error: {exc}")
+    return problems
+
+
+def file_case(originals: dict[str, bytes], seed: int, case: int
+              ) -> tuple[str, bytes, list[str]]:  # fmt: skip
+    """Case ``case``'s damaged file: (target, its bytes, broken properties)."""
+    import tempfile
+
+    rng = np.random.default_rng([seed, case, 1])
+    target = FILE_TARGETS[int(rng.integers(len(FILE_TARGETS)))]
+    data = damage_bytes(originals[target], target, rng)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"damaged{_SUFFIX[target]}"
+        path.write_bytes(data)
+        return target, data, _read_target(target, path)
+
+
+def save_file(path: str | os.PathLike[str], target: str, data: bytes) -> Path:
+    """Write a damaged file and its ``.json`` (the target) for :func:`replay_file`."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(data)
+    path.with_suffix(".json").write_text(json.dumps({"target": target}) + "\n")
+    return path
+
+
+def replay_file(path: str | os.PathLike[str]) -> list[str]:
+    """Read a saved damaged file again (a copy: a library may be written); its problems."""
+    import shutil
+    import tempfile
+
+    path = Path(path)
+    target = json.loads(path.with_suffix(".json").read_text())["target"]
+    with tempfile.TemporaryDirectory() as tmp:
+        copy = Path(tmp) / f"damaged{_SUFFIX[target]}"
+        shutil.copyfile(path, copy)
+        return _read_target(target, copy)
+
+
 @dataclass
 class FuzzReport:
     seed: int
@@ -374,6 +528,7 @@ class FuzzReport:
     frames: int = 0  # through the loop
     skeletons: int = 0  # out of the assemblers
     messages: int = 0  # /tf messages and markers into the assemblers
+    files: int = 0  # damaged files read
     failures: list[dict] = field(default_factory=list)
     seconds: float = 0.0
 
@@ -393,6 +548,7 @@ def run_campaign(seed: int, frames: int | None = 100_000, minutes: float | None 
     through the loop, ``minutes`` passed or ``cases`` ran (whichever comes first; at least
     one case). Failing cases are saved to ``out`` (if given)."""
     take = campaign_take()
+    originals = file_originals(take)
     report = FuzzReport(seed)
     t0 = time.perf_counter()
     k = first_case
@@ -403,6 +559,14 @@ def run_campaign(seed: int, frames: int | None = 100_000, minutes: float | None 
         report.frames += n
         report.skeletons += given
         report.messages += len(c.messages) + sum(len(a) for a in c.arrays)
+        target, data, file_problems = file_case(originals, seed, k)
+        report.files += 1
+        if file_problems:
+            entry = {"case": k, "target": target, "problems": file_problems}
+            if out is not None:
+                entry["file"] = str(save_file(Path(out) / f"fuzz-{seed}-{k}-{target}.bin",
+                                              target, data))  # fmt: skip
+            report.failures.append(entry)
         if problems:
             entry = {"case": k, "plan": c.plan, "problems": problems}
             if out is not None:
@@ -436,8 +600,10 @@ def main_fuzz(args: Any) -> int:
                               progress=lambda r: tick(r.cases, None))  # fmt: skip
     print(f"{report.cases} cases, {report.frames} frames through the loop, "
           f"{report.messages} /tf messages and markers ({report.skeletons} skeletons out), "
-          f"{len(report.failures)} failing, in {report.seconds:.0f} s")  # fmt: skip
+          f"{report.files} damaged files, {len(report.failures)} failing, in "
+          f"{report.seconds:.0f} s")  # fmt: skip
     for f in report.failures:
-        print(f"FAILED case {f['case']} {f['plan']}: {'; '.join(f['problems'][:3])}"
+        print(f"FAILED case {f['case']} {f.get('plan', f.get('target'))}: "
+              f"{'; '.join(f['problems'][:3])}"
               + (f" -> {f['file']}" if "file" in f else ""))  # fmt: skip
     return 1 if report.failures else 0

@@ -255,7 +255,7 @@ class GestureLibrary:
                 db.execute("PRAGMA synchronous = FULL")
                 if not is_library:
                     library._create_schema()
-        except sqlite3.DatabaseError as exc:
+        except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:  # text no longer UTF-8
             db.close()
             raise LibraryError(
                 f"{path} is damaged or not a database ({exc}); it was not modified"
@@ -369,7 +369,11 @@ class GestureLibrary:
                 yield db
             finally:
                 if db.in_transaction:
-                    db.execute("COMMIT")
+                    try:
+                        db.execute("COMMIT")
+                    except sqlite3.Error:  # a damaged file: the reads are done (or refused)
+                        with suppress(sqlite3.Error):
+                            db.execute("ROLLBACK")
 
     @contextmanager
     def _transaction(self) -> Iterator[sqlite3.Connection]:
@@ -530,7 +534,7 @@ class GestureLibrary:
             if row is None:
                 raise LibraryError(f"{self.path} holds no saved recogniser ({key!r} missing)")
             return json.loads(row[0])
-        except (sqlite3.Error, json.JSONDecodeError) as exc:
+        except (sqlite3.Error, json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise LibraryError(f"{self.path} cannot be read: {exc}") from None
 
     def check(self) -> list[str]:
@@ -588,6 +592,8 @@ class GestureLibrary:
                     problems.append(f"example {ex_id}: set aside by {by}, not a learned {label!r}")
         except (sqlite3.Error, LibraryError) as exc:
             problems.append(str(exc))
+        except (UnicodeDecodeError, TypeError, ValueError) as exc:  # damaged text or types
+            problems.append(f"{self.path}: unreadable rows ({type(exc).__name__}: {exc})")
         return problems
 
     # ------------------------------------------------------------------ snapshot
@@ -659,7 +665,7 @@ class GestureLibrary:
                 "e.data, e.crc32, e.set_aside_by FROM examples e JOIN gestures g USING (label) "
                 "ORDER BY g.position, e.id"
             ).fetchall()
-        except sqlite3.Error as exc:
+        except (sqlite3.Error, UnicodeDecodeError) as exc:
             raise LibraryError(f"{self.path} cannot be read: {exc}") from None
         by_id: dict[int, Example] = {}
         pending: list[tuple[int, int]] = []
