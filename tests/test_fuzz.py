@@ -192,8 +192,9 @@ damage = st.one_of(
 @settings(max_examples=40, derandomize=False)
 @given(plan=st.lists(damage, min_size=1, max_size=6))
 def test_damaged_streams_never_stop_the_loop(take, plan):
-    frames, arrive = damage_stream(take, plan)
-    _, _, problems = drive(frames, arrive)
+    marks: list[bool] = []
+    frames, arrive = damage_stream(take, plan, marks)
+    _, _, problems = drive(frames, arrive, marks=marks)  # nothing learnt from damage either
     assert problems == []
 
 

@@ -14,7 +14,9 @@ that the base never moves without a behaviour). The command's recording runs fro
   id is reported lost with a reason, and under the new id the person commands again;
 * frames arrive late and in bursts (network delay under ``max_gap``): the same outcome as
   without; delayed beyond it: the command is lost, nothing learnt;
-* frames arrive out of order: the late ones are ignored, the command still recognised;
+* frames arrive out of order: the late ones are ignored, the command still recognised —
+  and, as for a recording with frozen frames, a jumping joint or frames missing, acted on
+  but not learnt (damaged input never becomes an example);
 * the tracker's clock steps back: the take in progress ends (``user_lost``, "the tracker's
   clock stepped back"), nothing is learnt from it, and the person is heard again at once.
 
@@ -157,6 +159,36 @@ def test_frames_out_of_order_are_ignored_and_the_command_is_still_recognised(tak
     assert problems == []
     (ok,) = _kinds(events, "recognised")
     assert ok.label == GESTURE
+    # acted on, but a recording with frames out of order is not learnt
+    assert _kinds(events, "behaviour_started") and ok.learned is False
+    assert ok.reason == "not learnt: frames out of order or repeated"
+
+
+@pytest.mark.parametrize(("what", "reason"), [("frozen", "frozen frames"),
+                                              ("jump", "a joint jumped"),
+                                              ("missing", "frames missing")])  # fmt: skip
+def test_a_command_with_tracker_trouble_inside_is_acted_on_but_not_learnt(take, clean, what,
+                                                                          reason):  # fmt: skip
+    start, end = _window(clean)
+    mid = next(k for k, f in enumerate(take) if f.stamp > (start + end) / 2)
+    frames = list(take)
+    if what == "frozen":  # the tracker repeats one skeleton for a third of a second
+        frames[mid : mid + 10] = [_as(take[mid], stamp=f.stamp) for f in take[mid : mid + 10]]
+    elif what == "jump":  # the right hand is reported 1.5 m off for one frame
+        pos = take[mid].positions.copy()
+        pos[JOINT_INDEX["right_hand"]] += (0.0, 1.5, 0.0)
+        frames[mid] = SkeletonFrame(take[mid].stamp, 1, pos, take[mid].confidence)
+    else:  # 0.3 s of frames never arrive
+        frames = [f for k, f in enumerate(take) if not mid <= k < mid + 9]
+    events, rec, problems = drive(frames)
+    assert problems == []
+    (ok,) = _kinds(events, "recognised")
+    assert ok.label == GESTURE and _kinds(events, "behaviour_started")
+    assert ok.learned is False and ok.reason == f"not learnt: {reason}"
+    assert _learned(rec) == 0
+    # the same command without the trouble is learnt
+    (plain,) = _kinds(clean, "recognised")
+    assert plain.learned and plain.reason is None
 
 
 @pytest.mark.parametrize("step", [2.0, 10.0])

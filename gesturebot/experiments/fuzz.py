@@ -114,12 +114,25 @@ def _frame(f: SkeletonFrame, **change: Any) -> SkeletonFrame:
                          change.get("confidence", f.confidence))  # fmt: skip
 
 
-def damage_stream(frames: Sequence[SkeletonFrame], plan: Sequence[tuple]
+#: Gaps and drops shorter than this (s) are routine for a tracker, not damage: the 10 Hz
+#: resampling bridges them (the controller's ``missing``).
+ROUTINE_GAP = 0.15
+#: A teleport smaller than this (m) cannot be told from fast motion (``joint_jump``).
+ROUTINE_JUMP = 1.0
+
+
+def damage_stream(frames: Sequence[SkeletonFrame], plan: Sequence[tuple],
+                  marks: list[bool] | None = None
                   ) -> tuple[list[SkeletonFrame], list[float]]:  # fmt: skip
     """The frames with ``plan``'s damages applied, and when each arrives (s, the robot's
-    clock: a frame's stamp, later for ``late`` ones). The list's order is arrival order."""
+    clock: a frame's stamp, later for ``late`` ones). The list's order is arrival order.
+    ``marks``, if given, is filled with one flag per returned frame: whether it is damaged
+    (or follows a gap of damage) — what :func:`drive` checks no learnt take contains.
+    Delivery alone (``late``) and gaps or jumps within what trackers routinely do
+    (:data:`ROUTINE_GAP`, :data:`ROUTINE_JUMP`) are not marked."""
     out = list(frames)
     arrive = [f.stamp for f in out]
+    bad = [False] * len(out)
     for kind, where, *args in plan:
         n = len(out)
         if n < 2:
@@ -129,38 +142,62 @@ def damage_stream(frames: Sequence[SkeletonFrame], plan: Sequence[tuple]
             f = out[i]
             for k in range(i + 1, min(n, i + args[0])):
                 out[k] = _frame(out[k], positions=f.positions, confidence=f.confidence)
+                bad[k] = True
         elif kind == "teleport":
             pos = out[i].positions.copy()
             pos[args[0]] += args[1]
             out[i] = _frame(out[i], positions=pos)
+            bad[i] = bad[i] or abs(args[1]) > ROUTINE_JUMP
         elif kind == "gap":
             t0 = out[i].stamp
             keep = [k for k, f in enumerate(out) if not t0 < f.stamp < t0 + args[0]]
-            out, arrive = [out[k] for k in keep], [arrive[k] for k in keep]
+            after = next((j for j, k in enumerate(keep) if k > i), None)
+            out, arrive, bad = ([out[k] for k in keep], [arrive[k] for k in keep],
+                                [bad[k] for k in keep])  # fmt: skip
+            if after is not None and args[0] > ROUTINE_GAP:
+                bad[after] = True
         elif kind == "reorder":
-            out[i : i + args[0]] = out[i : i + args[0]][::-1]
+            out[i : i + args[0]] = out[i : i + args[0]][::-1]  # marked below
         elif kind == "repeat":
-            out[i + 1 : i + 1] = [out[i]] * args[0]
+            out[i + 1 : i + 1] = [out[i]] * args[0]  # marked below
             arrive[i + 1 : i + 1] = [arrive[i]] * args[0]
+            bad[i + 1 : i + 1] = [False] * args[0]
         elif kind == "scale":  # a frame scaled past the largest float is left as it was
             with np.errstate(over="ignore"):  # (a SkeletonFrame cannot hold inf)
                 pos = out[i].positions * args[0]
             if np.isfinite(pos).all():
                 out[i] = _frame(out[i], positions=pos)
+                bad[i] = True
         elif kind == "user":
             for k in range(i, min(n, i + 30)):
                 out[k] = _frame(out[k], user_id=args[0])
+                bad[k] = True
+            if i + 30 < n:
+                bad[i + 30] = True  # the user's own frames resume after a gap
         elif kind == "drop":
-            del out[i : i + args[0]], arrive[i : i + args[0]]
+            gone = out[i : i + args[0]]
+            del out[i : i + args[0]], arrive[i : i + args[0]], bad[i : i + args[0]]
+            if i < len(out) and gone and out[i].stamp - gone[0].stamp > ROUTINE_GAP - 1 / 30:
+                bad[i] = True
         elif kind == "late":  # a burst: these frames arrive together, late
             last = min(n, i + args[0])
             when = arrive[last - 1] + args[1]
             for k in range(i, last):
                 arrive[k] = max(arrive[k], when)
         elif kind == "clock_back":  # the tracker's clock steps back from here on
-            for k in range(i, n):
+            for k in range(i, n):  # marked below
                 out[k] = _frame(out[k], stamp=out[k].stamp - args[0])
     order = sorted(range(len(out)), key=lambda k: arrive[k])  # stable: ties keep list order
+    if marks is not None:
+        # a frame that arrives stamped no later than its user's previous one: reversed,
+        # repeated, the clock stepping back (a step under a frame period is only jitter)
+        previous: dict[int, float] = {}
+        for k in order:
+            f = out[k]
+            if f.stamp <= previous.get(f.user_id, -math.inf):
+                bad[k] = True
+            previous[f.user_id] = f.stamp
+        marks[:] = [bad[k] for k in order]
     return [out[k] for k in order], [arrive[k] for k in order]
 
 
@@ -169,17 +206,20 @@ def _examples(rec: Recognizer) -> int:
 
 
 def drive(frames: Sequence[SkeletonFrame], arrive: Sequence[float] | None = None,
-          rate: float = 30.0, ask: Callable[[Sequence[str]], str] | None = None
-          ) -> tuple[list, Recognizer, list[str]]:  # fmt: skip
+          rate: float = 30.0, ask: Callable[[Sequence[str]], str] | None = None,
+          marks: Sequence[bool] | None = None) -> tuple[list, Recognizer, list[str]]:  # fmt: skip
     """Run ``frames`` (arriving at ``arrive``, s; default their stamps) through a fresh
     :class:`InteractionLoop` at ``rate`` Hz; the events, the recogniser and every broken
-    property (module docstring) as a sentence. An exception out of ``step`` is one."""
+    property (module docstring) as a sentence. An exception out of ``step`` is one; with
+    ``marks`` (:func:`damage_stream`), so is a learnt command whose recording holds a
+    damaged frame."""
     arrive = [f.stamp for f in frames] if arrive is None else list(arrive)
     rec = Recognizer()
     clock = [0.0]
     base = CommandedBase(lambda v, w: None, lambda: clock[0])
     loop = InteractionLoop(rec, base, ask=ask or (lambda options: GESTURE))
     events: list = []
+    timed: list = []
     problems: list[str] = []
     if not frames:
         return events, rec, problems
@@ -215,8 +255,29 @@ def drive(frames: Sequence[SkeletonFrame], arrive: Sequence[float] | None = None
         if base.moving and t - last_behaviour > 1.0:
             problems.append(f"t={t:.3f}: the base was left moving")
         events += new
+        timed += [(t, e) for e in new]
         t += 1.0 / rate
+    if marks is not None:
+        problems += _learnt_from_damage(arrive, marks, timed)
     return events, rec, problems
+
+
+def _learnt_from_damage(arrive, marks, timed) -> list[str]:
+    """A learnt command during whose recording (from the tick of its ``recording_started``
+    to that of its ``recognised``, the robot's clock) a damaged frame arrived. ``timed``:
+    (tick time, event) pairs."""
+    damaged = [a for a, m in zip(arrive, marks, strict=True) if m]
+    out, started = [], {}
+    for now, e in timed:
+        if e.kind == "recording_started":
+            started[e.user] = now
+        elif e.kind == "recognised" and e.learned and e.user in started:
+            t0 = started[e.user]
+            # (frames of the tick that ends the recording may come after its last frame)
+            if any(t0 - 1e-9 <= a < now - 1e-9 for a in damaged):
+                out.append(f"t={now:.3f}: learnt a command recorded from {t0:.3f}, during "
+                           "which damaged frames arrived")  # fmt: skip
+    return out
 
 
 _CORRUPT = (math.nan, math.inf, -math.inf, 1e308, -1e308, 0.0)
@@ -322,20 +383,22 @@ class Case:
     arrive: list[float]
     messages: list[tuple]
     arrays: list[list]
+    marks: list[bool] | None = None  # damaged frames (None: not known, not checked)
 
 
 def make_case(take: Sequence[SkeletonFrame], seed: int, case: int) -> Case:
     """Case ``case`` of the campaign of ``seed`` on ``take`` (reproducible)."""
     rng = np.random.default_rng([seed, case])
     plan = draw_plan(rng)
-    frames, arrive = damage_stream(take, plan)
+    marks: list[bool] = []
+    frames, arrive = damage_stream(take, plan, marks)
     return Case(seed, case, plan, frames, arrive, tf_messages(frames, rng),
-                marker_arrays(frames, rng))  # fmt: skip
+                marker_arrays(frames, rng), marks)  # fmt: skip
 
 
 def run_case(c: Case) -> tuple[int, int, list[str]]:
     """(frames through the loop, skeletons out of the assemblers, problems) of a case."""
-    _, _, problems = drive(c.frames, c.arrive)
+    _, _, problems = drive(c.frames, c.arrive, marks=c.marks)
     given, more = check_assemblers(c.messages, c.arrays)
     return len(c.frames), given, problems + more
 
@@ -355,6 +418,7 @@ def save_case(c: Case, path: str | os.PathLike[str], problems: Sequence[str] = (
         positions=np.array([f.positions for f in c.frames], dtype=np.float64).reshape(-1, 15, 3),
         confidence=np.array([f.confidence for f in c.frames], dtype=np.float64).reshape(-1, 15),
         arrive=np.array(c.arrive, dtype=np.float64),
+        marks=np.array(c.marks if c.marks is not None else [], dtype=bool),
     )
     return path
 
@@ -366,9 +430,11 @@ def load_case(path: str | os.PathLike[str]) -> Case:
         rows = zip(z["stamps"], z["users"], z["positions"], z["confidence"], strict=True)
         frames = [SkeletonFrame(float(s), int(u), p, c) for s, u, p, c in rows]
         arrive = z["arrive"].tolist()
+        marks = z["marks"].tolist() if "marks" in z.files and len(z["marks"]) else None
     messages = [(s, p, ch, x) for s, p, ch, x in meta["messages"]]
     arrays = [[(m, a, s, tuple(x)) for m, a, s, x in arr] for arr in meta["arrays"]]
-    return Case(meta["seed"], meta["case"], meta["plan"], frames, arrive, messages, arrays)
+    return Case(meta["seed"], meta["case"], meta["plan"], frames, arrive, messages, arrays,
+                marks)  # fmt: skip
 
 
 def replay_case(path: str | os.PathLike[str]) -> list[str]:

@@ -14,6 +14,12 @@ Decisions the paper leaves open (docs/interaction.md):
   pose is never part of a gesture, and templates and commands start alike.
 * Gestures must last ``min_gesture``–``max_gesture`` s (1–10 s); others are refused with a
   reason. Waiting for rest or for the gesture to start times out after ``arm_timeout`` s.
+* A command whose recording had tracker trouble — frames out of order or repeated, frozen
+  (two frames alike to the bit), missing for more than ``missing`` (0.15 s), a joint moving
+  more than ``joint_jump`` (1 m) between two frames while tracked in both, a glitch
+  frame, a frame unlike the user's body — is recognised and acted on but not learnt
+  (``recognised`` with ``learned=False`` and the reason): damaged input never becomes an
+  example.
 * A frame with a joint farther than ``max_range`` m from the sensor (20 m: no body tracker
   sees beyond about 8 m) is a tracker glitch: ignored, as a missing frame, and counted in
   :attr:`InteractionController.implausible`; it never reaches a recording.
@@ -47,7 +53,7 @@ from typing import TextIO
 import numpy as np
 
 from ..sensing.features import DEFAULT_FEATURES, feature_set, features
-from ..sensing.skeleton import JOINT_INDEX, SkeletonFrame
+from ..sensing.skeleton import CONFIDENCE_TRACKED, JOINT_INDEX, SkeletonFrame
 from .poses import PoseThresholds, detect_pose
 
 __all__ = ["ControllerConfig", "Event", "InteractionController", "ask_console"]
@@ -70,6 +76,9 @@ class ControllerConfig:
     # another body under the same id (two people crossed and the tracker swapped their ids)
     body_change: float = 0.2  # median relative change of the bone lengths from the arming
     jump: float = 0.3  # m: the torso moving further between two frames (and faster than 3 m/s)
+    # a command whose recording had tracker trouble is acted on but not learnt
+    joint_jump: float = 1.0  # m: a tracked joint moving further between two frames (30 m/s)
+    missing: float = 0.15  # s: frames missing for longer inside a recording
     thresholds: PoseThresholds = field(default_factory=PoseThresholds)
     features: str = DEFAULT_FEATURES
 
@@ -136,6 +145,15 @@ _BODY_STRIKES = 3  # frames in a row of another body that end the interaction
 _TORSO_SPEED = 3.0  # m/s no person's torso reaches
 
 
+def _jumped(prev: SkeletonFrame, frame: SkeletonFrame, limit: float) -> bool:
+    """Whether a joint tracked in both frames moved more than ``limit`` m between them (a
+    joint the tracker only estimated, or lost, may leap back when it is seen again)."""
+    seen = (prev.confidence >= CONFIDENCE_TRACKED) & (frame.confidence >= CONFIDENCE_TRACKED)
+    if not seen.any():
+        return False
+    return bool(np.abs(frame.positions[seen] - prev.positions[seen]).max() > limit)
+
+
 def _bone_lengths(frame: SkeletonFrame) -> np.ndarray:
     p = frame.positions
     return np.linalg.norm(p[_BONES[:, 0]] - p[_BONES[:, 1]], axis=1)
@@ -157,6 +175,7 @@ class _Track:
     signature: np.ndarray | None = None  # their median: the body armed
     strikes: int = 0  # frames in a row unlike the signature
     torso: np.ndarray | None = None  # the latest frame's torso, m
+    trouble: str | None = None  # the tracker's trouble seen while recording (not learnt)
 
 
 class InteractionController:
@@ -249,11 +268,13 @@ class InteractionController:
         events: list[Event] = []
         if not np.abs(frame.positions).max() <= self.config.max_range:
             self.implausible += 1  # a glitch: as if the frame had not come
+            self._trouble(frame.user_id, "a glitch frame")
             return events
         uid = frame.user_id
         last = self._seen.get(uid)
         if last is not None and frame.stamp <= last[0]:
             if last[0] - frame.stamp <= self.config.max_gap:
+                self._trouble(uid, "frames out of order or repeated")
                 return events  # a repeated or out-of-order frame: ignored
             # the tracker's clock stepped back: this user starts afresh from this frame
             # (what was going on ends), instead of going unheard until the clock catches up
@@ -314,6 +335,16 @@ class InteractionController:
                 events.append(Event("timeout", t, uid, reason="the gesture never began"))
                 self._reset(uid)
         elif track.state == RECORDING:
+            prev = track.frames[-1]
+            if track.trouble is None:
+                if frame.stamp - prev.stamp > cfg.missing:
+                    track.trouble = "frames missing"
+                elif np.array_equal(frame.positions, prev.positions):
+                    track.trouble = "frozen frames"
+                elif _jumped(prev, frame, cfg.joint_jump):
+                    track.trouble = "a joint jumped"
+                elif track.strikes:
+                    track.trouble = "a body unlike the user's"
             track.frames.append(frame)
             if pose == "idle":
                 if track.idle_from is None:
@@ -375,6 +406,12 @@ class InteractionController:
         return self._emit([Event("error", now, user, reason=reason)])
 
     # -- internals -------------------------------------------------------------------------
+    def _trouble(self, uid: int, what: str) -> None:
+        """Note tracker trouble in ``uid``'s recording, if one is in progress."""
+        track = self._tracks.get(uid)
+        if track is not None and track.state == RECORDING and track.trouble is None:
+            track.trouble = what
+
     def _another_body(self, track: _Track, frame: SkeletonFrame, dt: float) -> bool:
         """Whether ``frame`` shows another body than the one that armed ``track``: its
         torso jumped (further than ``jump`` and faster than a person moves), or, for
@@ -444,14 +481,16 @@ class InteractionController:
                 events.append(Event("labelled", t, uid, label=label, frames=len(sequence)))
             self._reset(uid)
             return events
-        r = self.recognizer.recognize(sequence)
+        trouble = track.trouble
+        r = self.recognizer.recognize(sequence, learn=trouble is None)
         costs = {k: float(v) for k, v in r.costs.items()}
         self._reset(uid)
         if not r.accepted:
             events.append(Event("rejected", t, uid, cost=float(r.cost), costs=costs))
             return events
+        why = None if trouble is None else f"not learnt: {trouble}"
         events.append(Event("recognised", t, uid, label=r.label, cost=float(r.cost),
-                            costs=costs, learned=bool(r.learned)))  # fmt: skip
+                            costs=costs, learned=bool(r.learned), reason=why))  # fmt: skip
         if r.label in self.behaviours:
             # the robot attends to this user: everyone else's interaction is abandoned
             for other in sorted(self._tracks):
