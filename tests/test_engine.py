@@ -438,3 +438,18 @@ def test_a_library_of_many_gestures_gives_the_plain_answers_and_costs(examples):
                     assert a.cost <= cost <= b.costs[label]
             assert len(a.exact) == (len(rec.gestures) if exact_costs else 1)
     assert twin.classify(seqs[0]).candidate == "g0"  # ties go to the gesture taught first
+
+
+@pytest.mark.parametrize("storage", ["float64", "float32"])
+def test_the_warmups_stand_ins_have_the_types_of_the_arrays_a_search_passes(storage):
+    """The process that compiles the search's inner loop types it from numpy stand-ins for
+    ``prepare``'s and ``outputs``' arrays (so as not to compile those twice): a stand-in
+    of another type would compile a loop no search uses, and the first real search would
+    compile again."""
+    import numba as nb
+
+    from gesturebot.recognition.engine import _warm_args
+
+    real, stand = _warm_args(storage), _warm_args(storage, stand_ins=True)
+    for a, b in zip(real[2] + real[3], stand[2] + stand[3], strict=True):
+        assert nb.typeof(a) == nb.typeof(b)

@@ -235,3 +235,24 @@ def test_sensing_and_interaction_need_only_numpy(package):
                 continue
             for name in names:
                 assert name.split(".")[0] in allowed, f"{source.name} imports {name}"
+
+
+DTW_PROBE = """
+import json
+from gesturebot.recognition.engine import _dtw_signatures, warm_inner
+from gesturebot.recognition.kernels import inner_kernels
+warm_inner(("float64",), "visit")  # compiles the loop and, as it needs them, its DTWs
+k = inner_kernels()
+print(json.dumps({"compiled": [[str(s) for s in k[n].signatures] for n in ("lanes", "columns")],
+                  "warmed": [[str(tuple(s))] for _, s in _dtw_signatures("float64")]}))
+"""
+
+
+def test_the_warmup_compiles_the_search_loops_dtws_with_the_loops_own_types(tmp_path):
+    """``gesturebot warmup`` compiles the two DTWs of the search's inner loop in its first
+    process while the second compiles the loop: only if the types are the loop's does the
+    loop find them in the cache instead of compiling them again."""
+    proc = run_python(DTW_PROBE, {"NUMBA_CACHE_DIR": str(tmp_path / "cache")})
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert got["compiled"] == got["warmed"]

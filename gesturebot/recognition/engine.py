@@ -162,21 +162,41 @@ def pair_distances(
     return out
 
 
-def _warm_args(storage: str):
+def _warm_args(storage: str, stand_ins: bool = False):
     """Small arrays of exactly the types a search passes its kernels (C-contiguous,
-    int64 indices, ``storage`` frames): (x, store, prepared, outputs)."""
+    int64 indices, ``storage`` frames): (x, store, prepared, outputs).
+
+    ``stand_ins``: :func:`.kernels.prepare`'s and :func:`.kernels.outputs`' arrays made
+    by numpy, of the same types, without compiling those two kernels (4–5 s): what the
+    process that compiles the search's inner loop needs, since its parent compiles them
+    anyway (tests/test_engine.py checks the types agree)."""
     rng = np.random.default_rng(0)
     x = np.cumsum(rng.normal(0.0, 0.05, size=(12, 3)), axis=0)
     seqs = [np.cumsum(rng.normal(0.0, 0.05, size=(10 + k, 3)), axis=0) for k in range(4)]
     store = TemplateStore(seqs, np.ones(4), np.array([0, 0, 1, 1]), storage, band=3)
-    return x, store, prepare(x, store.unique_lengths, 3, store.radius), outputs(4, 1, 2)
+    if not stand_ins:
+        return x, store, prepare(x, store.unique_lengths, 3, store.radius), outputs(4, 1, 2)
+    n, d = x.shape
+    lengths, k = store.unique_lengths.shape[0], 4
+    m = int(store.unique_lengths[-1])
+    index = np.full(m + 1, -1, dtype=np.int64)
+    boxes = np.zeros((lengths, d, m))
+    cols = np.zeros((lengths, m), dtype=np.int64)
+    flags = np.ones(lengths, dtype=np.bool_)
+    prep = (index, boxes, boxes.copy(), cols, cols.copy(), flags,
+            np.zeros(lengths, dtype=np.int64), np.zeros((lengths, n), dtype=np.int64),
+            flags.copy())  # fmt: skip
+    out = (np.empty(k), np.empty(k), np.full((1, 2), np.inf), np.empty(k),
+           np.full(k, np.nan), np.empty(k, dtype=np.int8), np.zeros(1, dtype=np.int64))  # fmt: skip
+    return x, store, prep, out
 
 
 def _inner_signatures(storage: str) -> list[tuple]:
     """The numba signatures of the search's two big kernels for a store of ``storage``
     frames — its inner loop (:func:`.kernels._visit`) and the per-worker search
-    (:func:`.kernels.search_range`) — built from the arrays a search passes them."""
-    x, store, prep, out = _warm_args(storage)
+    (:func:`.kernels.search_range`) — built from the arrays a search passes them
+    (stand-ins for :func:`.kernels.prepare`'s and :func:`.kernels.outputs`')."""
+    x, store, prep, out = _warm_args(storage, stand_ins=True)
     index, lower, upper, col_lo, col_hi, ok, _, centre, rev_ok = prep
     kim, keogh, bests, costs, distances, states, cells = out
     x_t = np.ascontiguousarray(x.T)
@@ -192,12 +212,56 @@ def _inner_signatures(storage: str) -> list[tuple]:
     return [(kernel, tuple(nb.typeof(a) for a in args)) for kernel, args in kernels]
 
 
-def warm_inner(storages: tuple[str, ...], which: str = "visit") -> None:
+def _dtw_signatures(storage: str) -> list[tuple]:
+    """The numba signatures with which the search's inner loop calls its two DTWs
+    (:func:`.kernels._dtw_lanes`, :func:`.kernels._dtw_columns`) for a store of
+    ``storage`` frames, from arrays made as the loop makes its own (tests/test_engine.py
+    checks them against what compiling the loop compiles)."""
+    x, store, prep, _ = _warm_args(storage, stand_ins=True)
+    _, _, _, col_lo, col_hi, *_ = prep
+    x_t = np.ascontiguousarray(x.T)
+    kernels = inner_kernels()
+    lanes, m, n = kernels["lane_count"], 13, x.shape[0]
+    floats, batch = np.zeros(lanes), np.zeros((lanes, m + 1))
+    lane_args = (x_t, store.frames_t, np.zeros(lanes, dtype=np.int64), m, col_lo[0], col_hi[0],
+                 floats, floats, floats, batch, np.zeros((lanes, n + 1)), floats,
+                 np.zeros(lanes, dtype=np.bool_))  # fmt: skip
+    column = np.zeros(n)
+    column_args = (x_t, store.frames_t, store.offsets[0], store.offsets[1] - store.offsets[0],
+                   col_lo[0], col_hi[0], 1.0, 1.0, 1.0, batch[0], np.zeros((lanes, n + 1))[0],
+                   column, column, column)  # fmt: skip
+    return [(kernels[name], tuple(nb.typeof(a) for a in args))
+            for name, args in (("lanes", lane_args), ("columns", column_args))]  # fmt: skip
+
+
+def warm_inner(storages: tuple[str, ...], which: str = "all", wait=None) -> None:
     """Compile the search's inner loop (``which="visit"``), or it and the per-worker
-    kernel (``"all"``), for each storage: the longest compilations, which
-    :func:`warm_up` starts in a process of its own."""
-    for storage in storages:
+    kernel that calls it (``"all"``: with them the bounds and the ordering), for each
+    storage: the longest compilations, which :func:`warm_up` runs in a process of its
+    own. The bounds and the ordering come first; then, given ``wait`` (a file: the pipe
+    from the parent, which compiles the DTWs the loop calls meanwhile, :func:`warm_dtws`),
+    it waits for a byte or the end of that file, so that the loop finds its DTWs in the
+    cache; what is not there compiles here."""
+    for number, storage in enumerate(storages):
+        if which == "all":
+            xs, store, prep, out = _warm_args(storage, stand_ins=True)
+            index, lower, upper, _, _, ok, *_ = prep
+            kim, keogh, *_ = out
+            kernels = inner_kernels()
+            kernels["bounds"](0, 4, xs, store.frames_t, store.offsets, store.thresholds,
+                              index, lower, upper, ok, store.live, kim, keogh, 13)  # fmt: skip
+            kernels["argsort"](np.arange(5.0))
+        if wait is not None and number == 0:
+            wait.read(1)
         for kernel, signature in _inner_signatures(storage)[: 1 if which == "visit" else 2]:
+            kernel.compile(signature)
+
+
+def warm_dtws(storages: tuple[str, ...]) -> None:
+    """Compile the two DTWs of the search's inner loop for each storage (what the parent
+    of :func:`warm_inner`'s process does first)."""
+    for storage in storages:
+        for kernel, signature in _dtw_signatures(storage):
             kernel.compile(signature)
 
 
@@ -229,27 +293,27 @@ def warm_up(storages: tuple[str, ...] = ("float64",), progress=None, job: str = 
     inner = None
     if available_workers() > 1:
         if progress:
-            progress("the search's inner loop, in a second process")
-        code = (f"from gesturebot.recognition.engine import warm_inner; "
-                f"warm_inner({tuple(storages)!r})")  # fmt: skip
-        inner = subprocess.Popen([sys.executable, "-c", code])
+            progress("the search (its inner loop, bounds and ordering), in a second process")
+        code = (f"import sys; from gesturebot.recognition.engine import warm_inner; "
+                f"warm_inner({tuple(storages)!r}, wait=sys.stdin)")  # fmt: skip
+        inner = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE)
     try:
         if progress:
-            progress("reference kernel, pairs, bounds, grouping")
+            progress("the search's DTWs, reference kernel, pairs, the input's boxes, grouping")
+        if inner is not None:
+            warm_dtws(storages)
+            inner.stdin.close()  # the DTWs are in the cache: the second process goes on
         dtw_kernel(x, x[:10], 3)
         pair_distances([x] * 40, [x[:10]], np.arange(40), np.zeros(40, dtype=np.int64), 3)
         for storage in storages:
-            xs, store, prep, out = _warm_args(storage)  # stores and prepare
-            index, lower, upper, _, _, ok, *_ = prep
-            kim, keogh, _, costs, _, states, _ = out
+            _, store, _, out = _warm_args(storage)  # stores, prepare and outputs
+            kim, _, _, costs, _, states, _ = out
             group_best(costs, states, kim, store.scope_all, 1, store.slots, store.ranks, 2)
-            inner_kernels()["bounds"](0, 4, xs, store.frames_t, store.offsets,
-                                      store.thresholds, index, lower, upper, ok, store.live,
-                                      kim, keogh, 13)  # fmt: skip
-        inner_kernels()["argsort"](np.arange(5.0))
     finally:
+        if inner is not None and not inner.stdin.closed:
+            inner.stdin.close()  # (after an error here: it compiles them itself)
         if inner is not None and inner.wait() != 0:
-            raise RuntimeError("compiling the engine's inner loop failed (see above)")
+            raise RuntimeError("compiling the engine's search failed (see above)")
     if inner is None:
         warm_inner(storages)
     for storage in storages:

@@ -607,6 +607,19 @@ def _margin(bests: np.ndarray, s: int) -> float:
 
 
 @nb.njit(cache=True, nogil=True)
+def _queue(q, m, suffix, rows_after, batch_suffix, batch_rows) -> None:
+    """Copy a survivor's suffix sums (m + 1,) and row bounds (N + 1,) into lane q.
+
+    Element by element, not as slice assignments: numba builds an array copy's
+    shape-mismatch message from the shapes at run time, and compiling that string
+    formatting took over half of the search's compilation (measured: 5 of 9 s)."""
+    for j in range(m + 1):
+        batch_suffix[q, j] = suffix[j]
+    for i in range(rows_after.shape[0]):
+        batch_rows[q, i] = rows_after[i]
+
+
+@nb.njit(cache=True, nogil=True)
 def _visit(
     t: int,
     x: np.ndarray,
@@ -698,11 +711,11 @@ def _visit(
                     states[k] = PRUNED_BY_REVERSE
                     continue
             else:
-                rows_after[:] = 0.0
+                for i in range(n + 1):
+                    rows_after[i] = 0.0
             if filled == 0 or m == batch_m:
                 batch[filled] = k
-                batch_suffix[filled, : m + 1] = suffix[: m + 1]
-                batch_rows[filled, :] = rows_after
+                _queue(filled, m, suffix, rows_after, batch_suffix, batch_rows)
                 batch_m = m
                 filled += 1
                 k = -1  # queued
@@ -738,8 +751,7 @@ def _visit(
         filled = 0
         if k >= 0:  # the survivor of another length starts the next batch
             batch[0] = k
-            batch_suffix[0, : m + 1] = suffix[: m + 1]
-            batch_rows[0, :] = rows_after
+            _queue(0, m, suffix, rows_after, batch_suffix, batch_rows)
             batch_m = m
             filled = 1
     cells[t] += done
@@ -770,6 +782,23 @@ def _argsort(keys: np.ndarray) -> np.ndarray:
 
 
 @nb.njit(cache=True, nogil=True)
+def _reorder(items, share, base, shift) -> None:
+    """Sort ``items`` (indices into ``share`` once ``base`` is taken off) by ``share``
+    ascending, in place, and add ``shift`` to each (loops, not fancy indexing and slice
+    assignment: see :func:`_queue`)."""
+    count = items.shape[0]
+    keys = np.empty(count)
+    for q in range(count):
+        keys[q] = share[items[q] - base]
+    order = _argsort(keys)
+    sorted_items = np.empty(count, dtype=np.int64)
+    for q in range(count):
+        sorted_items[q] = items[order[q]] + shift
+    for q in range(count):
+        items[q] = sorted_items[q]
+
+
+@nb.njit(cache=True, nogil=True)
 def _search_range(
     first, stop, t, x, x_t, frames_t, offsets, thresholds, slots, live, kim, keogh, index,
     lower, upper, ok, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests, costs, distances,
@@ -787,7 +816,10 @@ def _search_range(
     count = stop - first
     if count <= 0:
         return
-    share = np.maximum(kim[first:stop], keogh[first:stop])
+    share = np.empty(count)
+    for k in range(count):
+        a, b = kim[first + k], keogh[first + k]
+        share[k] = a if a >= b else b
     # Seeds: each slot's template of lowest bound, visited first, so that every slot has a
     # cutoff before the rest is ordered.
     n_slots = bests.shape[1]
@@ -803,35 +835,37 @@ def _search_range(
             order[n_seeds] = seed[s]
             n_seeds += 1
     seeds = order[:n_seeds]
-    seeds[:] = seeds[_argsort(share[seeds])] + first
-    _visit(t, x, x_t, frames_t, offsets, thresholds, slots, live, seeds, kim, keogh, index,
-           lower, upper, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests, costs,
-           distances, states, cells, max_m)  # fmt: skip
-    # Only templates whose bound is under their slot's cutoff now can still matter, and
-    # cutoffs only fall: sort those (usually a few percent), and let the rest be marked
-    # as pruned in any order.
-    is_seed = np.zeros(count, dtype=np.bool_)
-    for q in range(n_seeds):
-        is_seed[seeds[q] - first] = True
-    head = n_seeds
-    tail = count
-    for k in range(count):
-        if is_seed[k]:
-            continue
-        s = slots[first + k]
-        if s >= 0 and share[k] <= _margin(bests, s):
-            order[head] = k
-            head += 1
-        else:
-            tail -= 1
-            order[tail] = k
-    hopeful = order[n_seeds:head]
-    hopeful[:] = hopeful[_argsort(share[hopeful])]
-    rest = order[n_seeds:]
-    rest += first
-    _visit(t, x, x_t, frames_t, offsets, thresholds, slots, live, rest, kim, keogh, index,
-           lower, upper, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests, costs,
-           distances, states, cells, max_m)  # fmt: skip
+    _reorder(seeds, share, 0, first)
+    # two visits, seeds then the rest, through one call site: a second call would have
+    # LLVM inline the visit's whole body twice (seconds more compilation, nothing faster)
+    items = seeds
+    for phase in range(2):
+        if phase == 1:
+            # Only templates whose bound is under their slot's cutoff now can still matter,
+            # and cutoffs only fall: sort those (usually a few percent), and let the rest
+            # be marked as pruned in any order.
+            is_seed = np.zeros(count, dtype=np.bool_)
+            for q in range(n_seeds):
+                is_seed[seeds[q] - first] = True
+            head = n_seeds
+            tail = count
+            for k in range(count):
+                if is_seed[k]:
+                    continue
+                s = slots[first + k]
+                if s >= 0 and share[k] <= _margin(bests, s):
+                    order[head] = k
+                    head += 1
+                else:
+                    tail -= 1
+                    order[tail] = k
+            _reorder(order[n_seeds:head], share, 0, 0)
+            items = order[n_seeds:]
+            for q in range(count - n_seeds):
+                items[q] += first
+        _visit(t, x, x_t, frames_t, offsets, thresholds, slots, live, items, kim, keogh,
+               index, lower, upper, col_lo, col_hi, env_lo, env_hi, centre, rev_ok, bests,
+               costs, distances, states, cells, max_m)  # fmt: skip
 
 
 @nb.njit(cache=True, nogil=True)
@@ -923,6 +957,15 @@ def group_best(costs, states, bounds, scope, n_scope, slots, ranks, n_slots):
 
 def inner_kernels() -> dict:
     """The search's inner kernels by name — ``visit`` (:func:`_visit`), ``bounds``
-    (:func:`_bounds_range`), ``argsort`` (:func:`_argsort`) — which
-    :func:`.engine.warm_up` compiles one by one, in two processes."""
-    return {"visit": _visit, "bounds": _bounds_range, "argsort": _argsort}
+    (:func:`_bounds_range`), ``argsort`` (:func:`_argsort`), the two DTWs the visit
+    calls, ``lanes`` (:func:`_dtw_lanes`) and ``columns`` (:func:`_dtw_columns`), and
+    ``lane_count`` (their batch size) — which :func:`.engine.warm_up` compiles one by one,
+    in two processes."""
+    return {
+        "visit": _visit,
+        "bounds": _bounds_range,
+        "argsort": _argsort,
+        "lanes": _dtw_lanes,
+        "columns": _dtw_columns,
+        "lane_count": _LANES,
+    }
