@@ -508,3 +508,43 @@ def test_the_lowest_cost_is_the_same_for_small_and_big_libraries(values):
     clean = [math.inf if math.isnan(v) else v for v in values]
     best = min(clean)
     assert lowest(costs) == (f"g{clean.index(best)}", best)
+
+
+@pytest.mark.parametrize("exact", [False, True])
+def test_the_engines_costs_are_a_read_only_mapping_equal_to_the_plain_paths(exact):
+    """On a library the batch engine searches, ``Recognition.costs`` is array-backed
+    (templates.CostArray): the same labels, order and values as the reference path's dict
+    where exact (and lower bounds that keep the winner first where not), read-only, and
+    still a Mapping that ``dict``, ``json`` and comparisons take; a gesture taught or
+    forgotten afterwards shows in the next search's costs."""
+    import json
+
+    rng = np.random.default_rng(4)
+    walks = {f"g{i}": np.cumsum(rng.normal(0, 0.05, (int(rng.integers(20, 40)), 6)), axis=0)
+             for i in range(40)}  # fmt: skip
+    engine = Recognizer(pruning=True, exact_costs=exact)
+    plain = Recognizer(pruning=False, exact_costs=exact)
+    for label, walk in walks.items():
+        engine.teach(label, walk)
+        plain.teach(label, walk)
+    q = walks["g7"] + rng.normal(0, 0.01, walks["g7"].shape)
+    a, b = engine.classify(q), plain.classify(q)
+    assert isinstance(a.costs, Mapping) and list(a.costs) == list(b.costs)
+    assert (a.candidate, a.cost, a.accepted) == (b.candidate, b.cost, b.accepted)
+    if exact:
+        assert a.costs == b.costs and dict(a.costs) == dict(b.costs)
+    else:
+        assert a.costs[a.candidate] == b.costs[b.candidate]
+        assert all(a.costs[g] <= b.costs[g] for g in b.costs)  # lower bounds
+        assert all(a.costs[g] >= a.cost for g in a.costs)
+    assert json.loads(json.dumps(dict(a.costs))) == dict(a.costs)
+    assert a.costs.get("nope", -1.0) == -1.0 and "nope" not in a.costs
+    with pytest.raises(TypeError):
+        a.costs["g1"] = 0.0  # type: ignore[index]
+    with pytest.raises(ValueError):
+        a.costs.as_array()[0] = 0.0
+    engine.teach("new", walks["g3"][::-1].copy())
+    assert list(engine.classify(q).costs)[-1] == "new"
+    engine.forget("g0")
+    after = engine.classify(q).costs
+    assert "g0" not in after and len(after) == 40 and next(iter(after)) == "g1"

@@ -246,13 +246,18 @@ def _reverse_terms(
     a: int,
     centre: np.ndarray,
     out: np.ndarray,
+    limit: float,
 ) -> float:
     """out[i] = distance from input frame i to the template's box around frame centre[i];
     returns their sum, a lower bound of the DTW (every input frame is matched at least
-    once, with a template frame inside that box)."""
+    once, with a template frame inside that box). Stops as soon as the sum passes
+    ``limit`` (``inf``: never) and returns the partial sum, still a lower bound; ``out``
+    is then incomplete."""
     n, d = x.shape
     total = 0.0
     for i in range(n):
+        if total > limit:
+            return total
         q = a + centre[i]
         acc = 0.0
         for c in range(d):
@@ -695,24 +700,26 @@ def _visit(
             a = offsets[k]
             m = offsets[k + 1] - a
             e = index[m]
+            limit = margin * thresholds[k] * (1.0 + _SAFETY)
+            # the reverse bound first (input frames against the template's boxes): it
+            # drops most of what LB_Keogh leaves, before the suffix sums are built
+            if rev_ok[e]:
+                total = _reverse_terms(x, env_lo, env_hi, a, centre[e], rows_after, limit)
+                if total > limit and total / thresholds[k] > margin:
+                    costs[k] = total / thresholds[k] * ROUND_DOWN
+                    states[k] = PRUNED_BY_REVERSE
+                    continue
+                rows_after[n] = 0.0
+                for i in range(n - 1, -1, -1):
+                    rows_after[i] += rows_after[i + 1]
+            else:
+                for i in range(n + 1):
+                    rows_after[i] = 0.0
             _keogh_terms(frames_t, a, m, lower[e], upper[e], suffix)
             _end_terms(x, frames_t, a, m, suffix)
             suffix[m] = 0.0
             for j in range(m - 1, -1, -1):  # terms -> suffix sums, for early abandoning
                 suffix[j] += suffix[j + 1]
-            limit = margin * thresholds[k] * (1.0 + _SAFETY)
-            if rev_ok[e]:  # the reverse bound: input frames against the template's boxes
-                total = _reverse_terms(x, env_lo, env_hi, a, centre[e], rows_after)
-                rows_after[n] = 0.0
-                for i in range(n - 1, -1, -1):
-                    rows_after[i] += rows_after[i + 1]
-                if total > limit and total / thresholds[k] > margin:
-                    costs[k] = total / thresholds[k] * ROUND_DOWN
-                    states[k] = PRUNED_BY_REVERSE
-                    continue
-            else:
-                for i in range(n + 1):
-                    rows_after[i] = 0.0
             if filled == 0 or m == batch_m:
                 batch[filled] = k
                 _queue(filled, m, suffix, rows_after, batch_suffix, batch_rows)

@@ -44,7 +44,7 @@ from .engine import SearchResult
 from .errors import LibraryLockedError
 from .replacement import REPLACEMENT_POLICIES, choose_replaced
 from .rules import AcceptanceRule, make_rule
-from .templates import Built, TemplateIndex, search_plain
+from .templates import Built, TemplateIndex, read_only, search_plain
 from .thresholds import PAPER_OFFSET, PAPER_SLOPE
 from .values import Example, ExampleRef, Gesture, Recognition
 
@@ -521,10 +521,10 @@ class Recognizer:
             calibration = MappingProxyType(self.calibration())
             decision = self._rule.decide(MappingProxyType(costs), calibration)
         else:
-            decision = self._rule.decide(MappingProxyType(costs))
+            decision = self._rule.decide(read_only(costs))
         if decision.candidate is None:
             return Recognition(
-                None, False, math.inf, MappingProxyType(costs), None, None, math.inf, math.nan,
+                None, False, math.inf, read_only(costs), None, None, math.inf, math.nan,
                 decision.reason, exact=exact,
             )  # fmt: skip
         if decision.candidate not in costs:
@@ -541,7 +541,7 @@ class Recognizer:
             label=decision.candidate if decision.accepted else None,
             accepted=bool(decision.accepted),
             cost=costs[decision.candidate],
-            costs=MappingProxyType(costs),
+            costs=read_only(costs),
             candidate=decision.candidate,
             nearest=ExampleRef(decision.candidate, example.id, index),
             distance=distance,

@@ -92,7 +92,16 @@ def lowest(costs: Mapping[str, float]) -> tuple[str | None, float]:
 
     A NaN cost counts as ``inf``, so it can never hide a finite one.
     """
-    if len(costs) > 64:  # a big library: one numpy pass (argmin keeps the first of ties)
+    as_array = getattr(costs, "as_array", None)
+    if as_array is not None or len(costs) > 64:
+        # a big library: one numpy pass (argmin keeps the first of ties); the engine's
+        # costs come as an array already (templates.CostArray)
+        if as_array is not None:
+            values = np.where(np.isnan(v := as_array()), math.inf, v)
+            if not len(values):
+                return None, math.inf
+            i = int(np.argmin(values))
+            return costs.label_at(i), float(values[i])
         values = np.fromiter(costs.values(), dtype=float, count=len(costs))
         values[np.isnan(values)] = math.inf
         i = int(np.argmin(values))

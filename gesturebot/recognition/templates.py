@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from types import MappingProxyType
 
 import numpy as np
 
@@ -27,17 +28,93 @@ from .dtw import dtw_kernel
 from .engine import SearchResult, TemplateStore
 from .values import Example
 
-__all__ = ["Nearest", "SearchOutcome", "TemplateIndex", "search_plain"]
+__all__ = ["CostArray", "Nearest", "SearchOutcome", "TemplateIndex", "read_only", "search_plain"]
 
 #: A gesture's nearest example: its index among the gesture's examples, the example,
 #: and its DTW distance to the input.
 Nearest = tuple[int, Example, float]
 #: Best J per gesture, the nearest example of each gesture whose J is exact, and those
 #: gestures.
-SearchOutcome = tuple[dict[str, float], dict[str, Nearest], frozenset[str]]
+SearchOutcome = tuple[Mapping[str, float], Mapping[str, Nearest], frozenset[str]]
 #: The built store, the example of each template (None: removed) and each example's
 #: template index.
 Built = tuple[TemplateStore, list[Example | None], dict[int, int]]
+
+
+def read_only(costs: Mapping[str, float]) -> Mapping[str, float]:
+    """``costs`` as a read-only mapping: a :class:`CostArray` as it is (it is read-only
+    already, and its array stays reachable for the rules), anything else behind a
+    :class:`types.MappingProxyType`."""
+    return costs if isinstance(costs, CostArray) else MappingProxyType(costs)
+
+
+class CostArray(Mapping[str, float]):
+    """A read-only ``label -> J`` mapping backed by one float64 array: what a search of
+    the batch engine returns as its costs, so that a query's Python work does not grow
+    with the number of gestures (a dict of 1000 costs took 0.1 ms a query, a third of
+    what ``classify`` added to the engine's search).
+
+    ``labels`` (K,) in teaching order, ``values`` (K,) their J, ``positions`` each
+    label's index (shared between searches while the gestures stay the same). Reading
+    one cost is a dict lookup and an array read; :meth:`as_array` gives the values
+    without copying (the rules' numpy pass); iterating gives the labels in order.
+    """
+
+    __slots__ = ("_dict", "_labels", "_positions", "_values")
+
+    def __init__(self, labels: Sequence[str], values: np.ndarray,
+                 positions: Mapping[str, int]) -> None:  # fmt: skip
+        self._labels, self._values, self._positions = labels, values, positions
+        self._values.setflags(write=False)
+        self._dict: dict[str, float] | None = None
+
+    def __getitem__(self, label: str) -> float:
+        return float(self._values[self._positions[label]])
+
+    def __contains__(self, label: object) -> bool:
+        return label in self._positions
+
+    def __iter__(self):
+        return iter(self._labels)
+
+    def __len__(self) -> int:
+        return len(self._labels)
+
+    def as_array(self) -> np.ndarray:
+        """The costs (K,) in label order, read-only."""
+        return self._values
+
+    def label_at(self, i: int) -> str:
+        """The i-th label (teaching order)."""
+        return self._labels[i]
+
+    def _as_dict(self) -> dict[str, float]:
+        if self._dict is None:
+            self._dict = dict(zip(self._labels, self._values.tolist(), strict=True))
+        return self._dict
+
+    def items(self):
+        return self._as_dict().items()
+
+    def values(self):
+        return self._as_dict().values()
+
+    def keys(self):
+        return self._as_dict().keys()
+
+    def get(self, label, default=None):
+        i = self._positions.get(label)
+        return default if i is None else float(self._values[i])
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, Mapping):
+            return self._as_dict() == dict(other.items())
+        return NotImplemented
+
+    __hash__ = None  # a mapping: unhashable, like dict
+
+    def __repr__(self) -> str:
+        return f"CostArray({self._as_dict()!r})"
 
 
 def search_plain(
@@ -84,6 +161,20 @@ class TemplateIndex:
         self._storage = storage
         self._band = band
         self._built: Built | None = None
+        self._label_cache: tuple[list[str], dict[str, int]] = ([], {})
+        self._label_source: object = None
+
+    def _labels(self, memory: Mapping[str, Sequence[Example]]) -> tuple[list[str], dict[str, int]]:
+        """The gestures' labels in teaching order and each one's position, kept between
+        searches. Gestures are only ever added at the end (teaching) or the store is
+        cleared (forgetting, loading): so the same memory of the same size has the same
+        labels."""
+        labels, positions = self._label_cache
+        if len(labels) != len(memory) or self._label_source is not memory:
+            labels = list(memory)
+            positions = {label: i for i, label in enumerate(labels)}
+            self._label_cache, self._label_source = (labels, positions), memory
+        return labels, positions
 
     @property
     def built(self) -> Built | None:
@@ -93,6 +184,7 @@ class TemplateIndex:
     def clear(self) -> None:
         """Drop the store; the next search rebuilds it from memory."""
         self._built = None
+        self._label_cache, self._label_source = ([], {}), None
 
     def store(
         self, memory: Mapping[str, Sequence[Example]], thresholds: Mapping[int, float]
@@ -157,12 +249,12 @@ class TemplateIndex:
         """
         store, refs, _ = self.store(memory, thresholds)
         result = store.search(seq, band, per_slot=per_gesture)
-        labels = list(memory)
+        labels, positions = self._labels(memory)
         if per_gesture:
             winners, _ = result.grouped(store.slots, len(labels))
             if (winners < 0).any():  # cannot happen: the best of a slot is never pruned
                 raise RuntimeError("search left a gesture without an exact cost")
-            costs = dict(zip(labels, result.costs[winners].tolist(), strict=True))
+            costs = CostArray(labels, result.costs[winners], positions)
             nearest = _LazyNearest(memory, labels, refs, result.distances, winners)
             return (costs, nearest, frozenset(labels)), result
         winners, floors = result.grouped(store.scope_all, 1)
@@ -177,7 +269,7 @@ class TemplateIndex:
         values = np.maximum(floors[: len(labels)], best)
         values[:winner] = np.maximum(values[:winner], math.nextafter(best, math.inf))
         values[winner] = best
-        costs = dict(zip(labels, values.tolist(), strict=True))
+        costs = CostArray(labels, values, positions)
         nearest = _LazyNearest(memory, labels, refs, result.distances, winners, only=winner)
         return (costs, nearest, frozenset((labels[winner],))), result
 
