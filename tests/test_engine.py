@@ -453,3 +453,39 @@ def test_the_warmups_stand_ins_have_the_types_of_the_arrays_a_search_passes(stor
     real, stand = _warm_args(storage), _warm_args(storage, stand_ins=True)
     for a, b in zip(real[2] + real[3], stand[2] + stand[3], strict=True):
         assert nb.typeof(a) == nb.typeof(b)
+
+
+def test_the_band_geometry_kept_per_input_length_follows_new_template_lengths():
+    """A store keeps the band's geometry per input length between searches; a template
+    of a length not seen before (or the last of one, removed) must not be searched with
+    the old geometry: every search equals a store built afresh, exact J and states."""
+    rng = np.random.default_rng(3)
+
+    def walk(n):
+        return np.cumsum(rng.normal(0, 0.05, (n, 6)), axis=0)
+
+    seqs = [walk(int(n)) for n in rng.integers(20, 40, 30)]
+    slots = list(np.arange(30) % 5)
+    store = TemplateStore(seqs, np.ones(30), np.array(slots), band=5)
+    queries = [walk(n) for n in (30, 31, 30, 45, 30)]
+
+    def same_as_fresh(q):
+        got = store.search(q, 5, per_slot=True)
+        live = [k for k in range(store.count) if store.live[k]]
+        fresh = TemplateStore([seqs[k] for k in live], store.thresholds[live],
+                              store.slots[live], band=5).search(q, 5, per_slot=True)  # fmt: skip
+        exact = got.states[live] == EXACT
+        assert np.array_equal(exact, fresh.states == EXACT)
+        assert np.array_equal(got.costs[live][exact], fresh.costs[fresh.states == EXACT])
+        assert np.array_equal(got.bounds[live], fresh.bounds)
+
+    for q in queries:
+        same_as_fresh(q)
+    for n in (55, 12, 33):  # two new lengths, and one present already
+        seqs.append(walk(n))
+        store.add(seqs[-1], 1.0, len(seqs) % 5, len(seqs))
+        for q in queries:
+            same_as_fresh(q)
+    store.remove(store.count - 3)  # the only template of 55 frames
+    for q in queries:
+        same_as_fresh(q)

@@ -98,12 +98,12 @@ import json, numpy as np
 from gesturebot.recognition import Recognizer, dtw_distance
 from gesturebot.recognition import engine
 from gesturebot.recognition.dtw import dtw_kernel
-from gesturebot.recognition.kernels import search_range
+from gesturebot.recognition.kernels import boxes, geometry, search_range
 dtw_distance(np.zeros((5, 3)), np.ones((7, 3)), 2)
 rec = Recognizer(pruning=True)
 rec.teach("a", np.cumsum(np.ones((20, 6)), axis=0) * 0.01)
 rec.classify(np.cumsum(np.ones((25, 6)), axis=0) * 0.01)
-kernels = [dtw_kernel, search_range]
+kernels = [dtw_kernel, search_range, geometry, boxes]
 print(json.dumps({"hits": sum(sum(k.stats.cache_hits.values()) for k in kernels),
                   "misses": sum(sum(k.stats.cache_misses.values()) for k in kernels)}))
 """
@@ -117,7 +117,7 @@ def test_a_second_process_loads_the_compiled_kernel_from_the_cache(tmp_path):
     a = json.loads(first.stdout.strip().splitlines()[-1])
     b = json.loads(second.stdout.strip().splitlines()[-1])
     assert a["misses"] >= 1  # the first compiles into the empty cache
-    assert b == {"hits": 2, "misses": 0}  # the second compiles nothing
+    assert b == {"hits": 4, "misses": 0}  # the second compiles nothing
     assert any((tmp_path / "numba-cache").rglob("*.nbi"))
 
 

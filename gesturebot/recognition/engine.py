@@ -66,7 +66,9 @@ from .kernels import (
     PRUNED_BY_REVERSE,
     REMOVED,
     ROUND_DOWN,
+    boxes,
     distances_range,
+    geometry,
     group_best,
     inner_kernels,
     outputs,
@@ -91,6 +93,8 @@ __all__ = [
 
 #: Below this many band cells in all, one thread answers faster than two.
 _PARALLEL_MIN_CELLS = 200_000
+#: How many input lengths a store keeps the band geometry of (TemplateStore._geometry).
+_GEOMETRIES = 16
 _IMPORT_PID = os.getpid()  # a forked child has none of the parent's threads
 _PARALLEL_LOCK = threading.Lock()
 
@@ -473,7 +477,10 @@ class TemplateStore:
         live_lengths = self.lengths[self.live]
         if live_lengths.size == 0:
             raise ValueError("a template store needs at least one live template")
-        self.unique_lengths, self._length_counts = np.unique(live_lengths, return_counts=True)
+        unique, self._length_counts = np.unique(live_lengths, return_counts=True)
+        if not np.array_equal(unique, getattr(self, "unique_lengths", None)):
+            self._geometries: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
+        self.unique_lengths = unique
         self._max_length = int(self.lengths.max())
         self.n_slots = int(self.slots[self.live].max()) + 1
         #: 0 for every live template, -1 for removed ones: the scope of an overall search
@@ -536,10 +543,24 @@ class TemplateStore:
                 _PARALLEL_LOCK.release()
         return self._search(x, band, slots, n_slots, 1)
 
+    def _geometry(self, n: int, band: int) -> tuple[np.ndarray, ...]:
+        """:func:`.kernels.geometry` for inputs of ``n`` frames, kept for the last
+        :data:`_GEOMETRIES` input lengths until the template lengths present change (it
+        is a sixth of a query's work on a big library, and the same for every input of
+        that length)."""
+        key = (n, band)
+        cache = self._geometries
+        geo = cache.pop(key, None)
+        if geo is None:
+            geo = geometry(n, self.unique_lengths, band, self.radius)
+            if len(cache) >= _GEOMETRIES:
+                cache.pop(next(iter(cache)))  # the least recently used
+        cache[key] = geo
+        return geo
+
     def _search(self, x, band, slots, n_slots, workers) -> SearchResult:
-        index, lower, upper, col_lo, col_hi, ok, per_length, centre, rev_ok = prepare(
-            x, self.unique_lengths, band, self.radius
-        )
+        index, col_lo, col_hi, ok, per_length, centre, rev_ok = self._geometry(x.shape[0], band)
+        lower, upper = boxes(x, self.unique_lengths, col_lo, col_hi)
         K = self.count
         kim, keogh, bests, costs, distances, states, cells = outputs(K, workers, n_slots)
         args = (x, np.ascontiguousarray(x.T), self.frames_t, self.offsets, self.thresholds,
@@ -561,7 +582,7 @@ class TemplateStore:
     def distances(self, x: np.ndarray, band: int) -> np.ndarray:
         """Every template's full DTW distance to ``x`` (no pruning), on all cores: (K,);
         ``inf`` for removed templates."""
-        index, _, _, col_lo, col_hi, _, _, _, _ = prepare(x, self.unique_lengths, band, 0)
+        index, col_lo, col_hi, *_ = geometry(x.shape[0], self.unique_lengths, band, 0)
         out = np.empty(self.count)
         workers = available_workers() if os.getpid() == _IMPORT_PID else 1
         x_t = np.ascontiguousarray(x.T)

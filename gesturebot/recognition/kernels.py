@@ -37,7 +37,9 @@ __all__ = [
     "REMOVED",
     "ROUND_DOWN",
     "band_columns",
+    "boxes",
     "distances_range",
+    "geometry",
     "group_best",
     "inner_kernels",
     "outputs",
@@ -116,31 +118,42 @@ def _range_tables(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 @nb.njit(cache=True, nogil=True)
-def _envelope(
-    n: int,
-    m: int,
-    band: int,
-    tables: tuple[np.ndarray, np.ndarray, np.ndarray],
-    lower: np.ndarray,
-    upper: np.ndarray,
-    col_lo: np.ndarray,
-    col_hi: np.ndarray,
-) -> bool:
-    """Per template frame j < m: the band column's input rows, and the input's min and max
-    over them. Fills ``col_lo``/``col_hi`` (m,) and ``lower``/``upper`` (D, m); returns
-    False when some column is empty (then no path exists).
-
-    ``tables`` are the input's :func:`_range_tables` (the input has ``n`` frames): each
-    column's min and max are two look-ups each, the same values as a scan of its rows.
-    """
-    levels, lows, highs = tables
-    d = lows.shape[1]
+def _columns(n: int, m: int, band: int, col_lo: np.ndarray, col_hi: np.ndarray) -> bool:
+    """Per template frame j < m: the band column's first and last input rows (the input
+    has ``n`` frames), into ``col_lo``/``col_hi`` (m,); stops at, and returns False on,
+    the first empty column (then no path exists), leaving the later ones as they were."""
     for j in range(m):
         lo, hi = band_columns(j, n, m, band)
         col_lo[j] = lo
         col_hi[j] = hi
         if lo > hi:
             return False
+    return True
+
+
+@nb.njit(cache=True, nogil=True)
+def _envelope(
+    m: int,
+    tables: tuple[np.ndarray, np.ndarray, np.ndarray],
+    lower: np.ndarray,
+    upper: np.ndarray,
+    col_lo: np.ndarray,
+    col_hi: np.ndarray,
+) -> None:
+    """Per template frame j < m, up to the first empty band column: the input's min and
+    max over the column's rows (``col_lo``/``col_hi``, :func:`_columns`), into
+    ``lower``/``upper`` (D, m).
+
+    ``tables`` are the input's :func:`_range_tables`: each column's min and max are two
+    look-ups each, the same values as a scan of its rows.
+    """
+    levels, lows, highs = tables
+    d = lows.shape[1]
+    for j in range(m):
+        lo = col_lo[j]
+        hi = col_hi[j]
+        if lo > hi:
+            return
         lv = levels[hi - lo + 1]
         b = hi - (1 << lv) + 1
         for k in range(d):
@@ -148,7 +161,6 @@ def _envelope(
             lower[k, j] = p if p < q else q
             p, q = highs[lv, k, lo], highs[lv, k, b]
             upper[k, j] = p if p > q else q
-    return True
 
 
 @nb.njit(cache=True, nogil=True)
@@ -502,37 +514,28 @@ def _dtw_lanes(
 
 
 @nb.njit(cache=True, nogil=True)
-def prepare(
-    x: np.ndarray, unique_lengths: np.ndarray, band: int, radius: int
-) -> tuple[np.ndarray, ...]:
-    """Per template length present: band columns, input envelopes, band cells, and the
-    template frame each input row's band is centred on (for :func:`_reverse_terms`).
+def geometry(n: int, unique_lengths: np.ndarray, band: int, radius: int) -> tuple[np.ndarray, ...]:
+    """What :func:`prepare` gives that depends on the input's length alone, not its
+    values: per template length present, the band's columns, its cells and the template
+    frame each input row's band is centred on (:class:`~.engine.TemplateStore` keeps it
+    per input length between searches).
 
-    ``x`` is the input (N, D) float64; ``unique_lengths`` the template lengths present,
-    ascending (int64, in frames); ``band`` R in frames (-1: none); ``radius`` the
-    templates' envelope radius in frames. Returns, with L = len(unique_lengths) and
-    M = the longest length: ``index`` (M + 1,) length -> row of the others (-1: absent);
-    ``lower``, ``upper`` (L, D, M) the input's box per band column; ``col_lo``,
-    ``col_hi`` (L, M) the band's input rows per column; ``ok`` (L,) whether every column
-    has a cell; ``cells`` (L,) band cells of a full DTW; ``centre`` (L, N) the template
-    frame each input row is centred on; ``rev_ok`` (L,) whether the reverse bound holds."""
-    n, d = x.shape
+    ``n`` is the input's length in frames; the rest as in :func:`prepare`. Returns
+    ``index`` (M + 1,), ``col_lo``, ``col_hi`` (L, M), ``ok`` (L,), ``cells`` (L,),
+    ``centre`` (L, N) and ``rev_ok`` (L,) as :func:`prepare` describes them."""
     count = unique_lengths.shape[0]
     max_m = unique_lengths[count - 1]
     index = np.full(max_m + 1, -1, dtype=np.int64)
-    lower = np.zeros((count, d, max_m))  # zeros: rows past an empty column are still read
-    upper = np.zeros((count, d, max_m))
     col_lo = np.ones((count, max_m), dtype=np.int64)
     col_hi = np.zeros((count, max_m), dtype=np.int64)
     ok = np.empty(count, dtype=np.bool_)
     cells = np.zeros(count, dtype=np.int64)
     centre = np.zeros((count, n), dtype=np.int64)
     rev_ok = np.ones(count, dtype=np.bool_)
-    tables = _range_tables(x)
     for e in range(count):
         m = unique_lengths[e]
         index[m] = e
-        ok[e] = _envelope(n, m, band, tables, lower[e], upper[e], col_lo[e], col_hi[e])
+        ok[e] = _columns(n, m, band, col_lo[e], col_hi[e])
         for i in range(n):
             lo, hi = band_rows(i, n, m, band)
             if hi >= lo:
@@ -542,6 +545,47 @@ def prepare(
             centre[e, i] = c
             if hi >= lo and (lo < c - radius or hi > c + radius):
                 rev_ok[e] = False  # should not happen; never use a bound that might not hold
+    return index, col_lo, col_hi, ok, cells, centre, rev_ok
+
+
+@nb.njit(cache=True, nogil=True)
+def boxes(
+    x: np.ndarray, unique_lengths: np.ndarray, col_lo: np.ndarray, col_hi: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """What :func:`prepare` gives that depends on the input's values: ``lower``,
+    ``upper`` (L, D, M), the input's box per band column (``col_lo``, ``col_hi`` from
+    :func:`geometry`; zeros past a length's first empty column, which are still read)."""
+    d = x.shape[1]
+    count = unique_lengths.shape[0]
+    max_m = unique_lengths[count - 1]
+    lower = np.zeros((count, d, max_m))
+    upper = np.zeros((count, d, max_m))
+    tables = _range_tables(x)
+    for e in range(count):
+        _envelope(unique_lengths[e], tables, lower[e], upper[e], col_lo[e], col_hi[e])
+    return lower, upper
+
+
+@nb.njit(cache=True, nogil=True)
+def prepare(
+    x: np.ndarray, unique_lengths: np.ndarray, band: int, radius: int
+) -> tuple[np.ndarray, ...]:
+    """Per template length present: band columns, input envelopes, band cells, and the
+    template frame each input row's band is centred on (for :func:`_reverse_terms`):
+    :func:`geometry` and :func:`boxes` together.
+
+    ``x`` is the input (N, D) float64; ``unique_lengths`` the template lengths present,
+    ascending (int64, in frames); ``band`` R in frames (-1: none); ``radius`` the
+    templates' envelope radius in frames. Returns, with L = len(unique_lengths) and
+    M = the longest length: ``index`` (M + 1,) length -> row of the others (-1: absent);
+    ``lower``, ``upper`` (L, D, M) the input's box per band column; ``col_lo``,
+    ``col_hi`` (L, M) the band's input rows per column; ``ok`` (L,) whether every column
+    has a cell; ``cells`` (L,) band cells of a full DTW; ``centre`` (L, N) the template
+    frame each input row is centred on; ``rev_ok`` (L,) whether the reverse bound holds."""
+    index, col_lo, col_hi, ok, cells, centre, rev_ok = geometry(
+        x.shape[0], unique_lengths, band, radius
+    )
+    lower, upper = boxes(x, unique_lengths, col_lo, col_hi)
     return index, lower, upper, col_lo, col_hi, ok, cells, centre, rev_ok
 
 
