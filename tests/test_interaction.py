@@ -675,3 +675,22 @@ def test_no_band_has_one_name_none_in_scenarios_and_on_the_command_line(tmp_path
             parse_band(bad)
     with pytest.raises(SystemExit):
         main(["demo", "--band", "-1"])
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"max_gap": -0.5}, "max_gap must be a positive number s"),
+    ({"missing": 0.0}, "missing must be"),
+    ({"joint_jump": float("nan")}, "joint_jump must be"),
+    ({"jump": -1.0}, "jump must be"),
+    ({"body_change": 0}, "body_change must be"),
+    ({"pose_hold": True}, "pose_hold must be"),
+    ({"max_range": float("inf")}, "max_range must be"),
+    ({"rest_min": -0.1}, "rest_min must be a number of seconds ≥ 0"),
+    ({"min_gesture": 12.0}, "must not exceed max_gesture"),
+])  # fmt: skip
+def test_a_controller_setting_out_of_range_is_refused_by_name(change, message):
+    """A negative, zero, NaN or infinite timing or distance would switch a check off (or
+    make every frame trouble) without a word: each is refused, naming the setting."""
+    with pytest.raises(ValueError, match=message):
+        ControllerConfig(**change)
+    ControllerConfig(min_gesture=0.0, rest_min=0.0)  # zero is a fine minimum

@@ -51,7 +51,7 @@ from typing import Any
 import numpy as np
 
 from ..interaction import CommandedBase, InteractionLoop
-from ..interaction.controller import EVENT_KINDS
+from ..interaction.controller import EVENT_KINDS, ControllerConfig
 from ..recognition import Recognizer
 from ..sensing.markers import MarkerAssembler
 from ..sensing.openni import OpenNIAssembler
@@ -115,10 +115,10 @@ def _frame(f: SkeletonFrame, **change: Any) -> SkeletonFrame:
 
 
 #: Gaps and drops shorter than this (s) are routine for a tracker, not damage: the 10 Hz
-#: resampling bridges them (the controller's ``missing``).
-ROUTINE_GAP = 0.15
+#: resampling bridges them (the default controller's ``missing``, which the fuzzing runs).
+ROUTINE_GAP = ControllerConfig().missing
 #: A teleport smaller than this (m) cannot be told from fast motion (``joint_jump``).
-ROUTINE_JUMP = 1.0
+ROUTINE_JUMP = ControllerConfig().joint_jump
 
 
 def damage_stream(frames: Sequence[SkeletonFrame], plan: Sequence[tuple],

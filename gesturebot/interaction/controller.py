@@ -84,10 +84,22 @@ class ControllerConfig:
 
     def __post_init__(self) -> None:
         feature_set(self.features)
-        if not (isinstance(self.max_range, int | float) and math.isfinite(self.max_range)
-                and self.max_range > 0):  # fmt: skip
-            raise ValueError(f"max_range must be a positive number of metres, got "
-                             f"{self.max_range!r}")  # fmt: skip
+        positive = {"pose_hold": "s", "idle_hold": "s", "max_gesture": "s", "arm_timeout": "s",
+                    "max_gap": "s", "missing": "s", "max_range": "m", "jump": "m",
+                    "joint_jump": "m", "body_change": "(a fraction)"}  # fmt: skip
+        for name, unit in positive.items():
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and not isinstance(value, bool)
+                    and math.isfinite(value) and value > 0):  # fmt: skip
+                raise ValueError(f"{name} must be a positive number {unit}, got {value!r}")
+        for name in ("rest_min", "min_gesture"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and not isinstance(value, bool)
+                    and math.isfinite(value) and value >= 0):  # fmt: skip
+                raise ValueError(f"{name} must be a number of seconds ≥ 0, got {value!r}")
+        if self.min_gesture > self.max_gesture:
+            raise ValueError(f"min_gesture ({self.min_gesture} s) must not exceed max_gesture "
+                             f"({self.max_gesture} s)")  # fmt: skip
 
 
 @dataclass(frozen=True)
