@@ -13,6 +13,9 @@ Subcommands:
 ``gesturebot bench-world``
     Simulated seconds per wall second of the PyBullet world
     (:mod:`gesturebot.experiments.bench_world`).
+``gesturebot bench-ray``
+    A sweep's throughput on a Ray cluster of 1 and 2 nodes
+    (:func:`gesturebot.experiments.sweep.ray_node_scaling`).
 ``gesturebot picture``
     A PNG of the simulated scene and of the robot's depth image with the tracked
     skeletons (:mod:`gesturebot.sim.picture`).
@@ -254,6 +257,18 @@ def build_parser() -> argparse.ArgumentParser:
     benv = sub.add_parser("bench-env", help="steps per second of the gymnasium environments")
     benv.add_argument("--steps", type=int, default=600, help="steps per run (default 600)")
     benv.set_defaults(func=_bench_env)
+    bray = sub.add_parser(
+        "bench-ray", help="a sweep's throughput on a Ray cluster of 1 and 2 nodes",
+        description="Starts a Ray cluster on this machine, one CPU per node (each node its "
+        "own raylet and object store), and times one sweep cell (the paper's recogniser) "
+        "over simulated novices of the paper's study on 1 node, then 2; prints acts per "
+        "second and the speedup. Needs the sweep extra (ray).",
+    )  # fmt: skip
+    bray.add_argument("--users", type=int, default=10, help="simulated users (default 10)")
+    bray.add_argument("--scenario", default="scenarios/paper_study.yaml",
+                      help="the scenario (default scenarios/paper_study.yaml)")  # fmt: skip
+    bray.add_argument("--nodes", default="1,2", help="cluster sizes, comma-separated (1,2)")
+    bray.set_defaults(func=_bench_ray)
 
     live = sub.add_parser(
         "live",
@@ -697,6 +712,30 @@ def _bench_env(args: argparse.Namespace) -> int:
     if args.steps < 1:
         raise SystemExit("gesturebot bench-env: --steps must be ≥ 1")
     return main_bench_env(args)
+
+
+def _bench_ray(args: argparse.Namespace) -> int:
+    from .experiments.scenario import ScenarioError, load_scenario
+    from .experiments.sweep import ray_node_scaling
+
+    try:
+        nodes = [int(n) for n in args.nodes.split(",") if n.strip()]
+    except ValueError:
+        raise SystemExit(f"gesturebot bench-ray: --nodes wants numbers like 1,2, got "
+                         f"{args.nodes!r}") from None  # fmt: skip
+    if args.users < 1 or not nodes or min(nodes) < 1:
+        raise SystemExit("gesturebot bench-ray: --users and every --nodes size must be ≥ 1")
+    try:
+        scenario = load_scenario(args.scenario)
+        print(
+            f"gesturebot bench-ray: {args.users} users of {args.scenario}, one sweep cell, "
+            f"on Ray clusters of {', '.join(map(str, nodes))} node(s) of 1 CPU",
+            flush=True,
+        )
+        ray_node_scaling(scenario, args.users, nodes, out=sys.stdout)
+    except (ScenarioError, RuntimeError, ValueError, OSError) as exc:
+        raise SystemExit(f"gesturebot bench-ray: {exc}") from None
+    return 0
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -115,6 +115,20 @@ def test_a_local_ray_instance_gives_the_same_table(scenario, local):
     assert strip(on_ray["table"]) == strip(report["table"])
 
 
+def test_a_ray_cluster_of_two_nodes_runs_the_same_sweep(scenario):
+    """``gesturebot bench-ray``'s measurement: a cluster of 1 node, then of 2 (each its own
+    raylet and object store), runs the same cell over the same users and records every act
+    on both sizes."""
+    from gesturebot.experiments.sweep import ray_node_scaling
+
+    rep = ray_node_scaling(scenario, users=1, nodes=(2, 1))
+    assert rep["nodes"] == [1, 2] and rep["alive"] == [1, 2]
+    assert rep["acts"][0] == rep["acts"][1] > 0
+    assert all(t > 0 for t in rep["seconds"]) and rep["speedup"][0] == 1.0
+    with pytest.raises(ValueError, match="nodes"):
+        ray_node_scaling(scenario, users=1, nodes=(0,))
+
+
 def test_recorded_sessions_replay_from_the_cache_and_a_damaged_file_is_recorded_again(
     scenario, local
 ):

@@ -540,3 +540,56 @@ def write_sweep_figures(report: dict, folder: Path) -> list[str]:
         save(fig, folder / name)
         written.append(name)
     return written
+
+
+def ray_node_scaling(scenario, users: int = 10, nodes: Sequence[int] = (1, 2),
+                     out=None) -> dict[str, Any]:  # fmt: skip
+    """A sweep's throughput on a Ray cluster of 1, then 2, … nodes of one CPU each, on this
+    machine (``ray.cluster_utils.Cluster``: every node its own raylet and object store, as
+    on separate machines, only nearer): the paper's recogniser over ``users`` simulated
+    novices of ``scenario``, every session recorded and replayed on the cluster. Returns
+    ``{"nodes": [...], "alive": [...], "acts": [...], "seconds": [...], "acts_per_s": [...],
+    "speedup": [...]}`` (``alive``: the nodes Ray counted alive in each run; speedup
+    against the first size)."""
+    try:
+        import ray
+        from ray.cluster_utils import Cluster
+    except ImportError:
+        raise RuntimeError("bench-ray needs the ray package: pip install -e '.[sweep]'") from None
+    say = (lambda text: print(text, file=out, flush=True)) if out is not None else (lambda t: None)
+    if ray.is_initialized():
+        raise RuntimeError("bench-ray starts its own cluster: Ray is already initialised here")
+    sizes = sorted(set(int(n) for n in nodes))
+    if not sizes or sizes[0] < 1:
+        raise ValueError(f"nodes must be ≥ 1, got {list(nodes)!r}")
+    cluster = Cluster(initialize_head=True,
+                      head_node_args={"num_cpus": 1, "include_dashboard": False})  # fmt: skip
+    report: dict[str, Any] = {"users": users, "nodes": [], "seconds": [], "acts_per_s": [],
+                              "speedup": []}  # fmt: skip
+    try:
+        for size in sizes:
+            while len(cluster.list_all_nodes()) < size:
+                cluster.add_node(num_cpus=1)
+            cluster.wait_for_nodes()
+            ray.init(address=cluster.address, log_to_driver=False)
+            try:
+                alive = sum(1 for n in ray.nodes() if n.get("Alive"))
+                t0 = time.perf_counter()
+                rep = run_sweep(scenario, [10], ["paper"], ["paper"], ["novice"], [0],
+                                ray=cluster.address, users=users)  # fmt: skip
+                seconds = time.perf_counter() - t0
+            finally:
+                ray.shutdown()
+            acts = rep["throughput"]["acts_recorded"]
+            report["nodes"].append(size)
+            report.setdefault("alive", []).append(alive)
+            report.setdefault("acts", []).append(acts)
+            report["seconds"].append(seconds)
+            report["acts_per_s"].append(acts / seconds)
+            report["speedup"].append(report["seconds"][0] / seconds)
+            say(f"  {size} node(s) of 1 CPU: {acts} acts of {users} users recorded and replayed "
+                f"in {seconds:.1f} s ({acts / seconds:.2f} acts/s, "
+                f"{report['speedup'][-1]:.2f}x {sizes[0]} node(s))")  # fmt: skip
+    finally:
+        cluster.shutdown()
+    return report
