@@ -170,10 +170,10 @@ def _warm_args(storage: str, stand_ins: bool = False):
     """Small arrays of exactly the types a search passes its kernels (C-contiguous,
     int64 indices, ``storage`` frames): (x, store, prepared, outputs).
 
-    ``stand_ins``: :func:`.kernels.prepare`'s and :func:`.kernels.outputs`' arrays made
-    by numpy, of the same types, without compiling those two kernels (4–5 s): what the
-    process that compiles the search's inner loop needs, since its parent compiles them
-    anyway (tests/test_engine.py checks the types agree)."""
+    ``stand_ins``: :func:`.kernels.prepare`'s arrays made by numpy, of the same types,
+    without compiling its two kernels (:func:`.kernels.geometry`, :func:`.kernels.boxes`:
+    4–5 s): what the process that compiles the search's inner loop needs, since its parent
+    compiles them anyway (tests/test_engine.py checks the types agree)."""
     rng = np.random.default_rng(0)
     x = np.cumsum(rng.normal(0.0, 0.05, size=(12, 3)), axis=0)
     seqs = [np.cumsum(rng.normal(0.0, 0.05, size=(10 + k, 3)), axis=0) for k in range(4)]
@@ -190,9 +190,7 @@ def _warm_args(storage: str, stand_ins: bool = False):
     prep = (index, boxes, boxes.copy(), cols, cols.copy(), flags,
             np.zeros(lengths, dtype=np.int64), np.zeros((lengths, n), dtype=np.int64),
             flags.copy())  # fmt: skip
-    out = (np.empty(k), np.empty(k), np.full((1, 2), np.inf), np.empty(k),
-           np.full(k, np.nan), np.empty(k, dtype=np.int8), np.zeros(1, dtype=np.int64))  # fmt: skip
-    return x, store, prep, out
+    return x, store, prep, outputs(k, 1, 2)
 
 
 def _inner_signatures(storage: str) -> list[tuple]:

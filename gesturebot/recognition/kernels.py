@@ -1,6 +1,8 @@
 """The numba kernels of the batch engine (:mod:`.engine`): bounds, banded DTW, search.
 
-Everything here is compiled by numba (``@njit(cache=True, nogil=True)``); none is
+Everything here is compiled by numba (``@njit(cache=True, nogil=True)``) but
+:func:`prepare` and :func:`outputs`, plain Python over the kernels and numpy (nothing to
+compile, and as fast: they only allocate, or call two kernels); none is
 ``parallel=True``: a search runs :func:`search_range` once per worker, in threads
 (:meth:`.engine.TemplateStore.search`). :mod:`.engine` holds the Python side: the
 :class:`~.engine.TemplateStore` whose arrays these kernels read, the result type, the
@@ -9,7 +11,8 @@ first, early abandoning, both cores) is described in :mod:`.engine`'s docstring 
 docs/engine.md.
 
 Public entry points (used by :mod:`.engine`): :func:`band_columns`,
-:func:`template_envelopes`, :func:`prepare`, :func:`outputs`, :func:`search_range`,
+:func:`template_envelopes`, :func:`geometry`, :func:`boxes`, :func:`prepare`,
+:func:`outputs`, :func:`search_range`,
 :func:`group_best`, :func:`distances_range`, the template states (:data:`EXACT` …) and
 :data:`ROUND_DOWN`.
 
@@ -566,7 +569,6 @@ def boxes(
     return lower, upper
 
 
-@nb.njit(cache=True, nogil=True)
 def prepare(
     x: np.ndarray, unique_lengths: np.ndarray, band: int, radius: int
 ) -> tuple[np.ndarray, ...]:
@@ -919,7 +921,6 @@ def _search_range(
                costs, distances, states, cells, max_m)  # fmt: skip
 
 
-@nb.njit(cache=True, nogil=True)
 def outputs(K: int, workers: int, n_slots: int) -> tuple[np.ndarray, ...]:
     """Per-search arrays for K templates: ``kim``, ``keogh`` (K,) the stage-1 bounds,
     ``bests`` (workers, n_slots) the cutoffs (a row per worker), ``costs`` (K,),
@@ -927,7 +928,8 @@ def outputs(K: int, workers: int, n_slots: int) -> tuple[np.ndarray, ...]:
     bests = np.full((workers, n_slots), np.inf)
     states = np.empty(K, dtype=np.int8)
     cells = np.zeros(workers, dtype=np.int64)
-    return np.empty(K), np.empty(K), bests, np.empty(K), np.full(K, np.nan), states, cells
+    return (np.empty(K), np.empty(K), bests, np.empty(K), np.full(K, np.nan), states,
+            cells)  # fmt: skip
 
 
 #: The kernel a search runs once per worker (see :meth:`.engine.TemplateStore.search`):
