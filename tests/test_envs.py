@@ -234,3 +234,22 @@ def test_pickling_keeps_unseeded_resets_changed_configs_and_skips_bad_actions():
     assert env.reset()[0].tobytes() == copy.reset()[0].tobytes()
     env.close()
     copy.close()
+
+
+def test_bench_envs_physics_clock_counts_every_pybullet_step_and_lets_go():
+    """``gesturebot bench-env`` says how much of GestureBot-v0's step is PyBullet's
+    physics (what bounds its speed at 240 Hz): its clock must see every physics step of
+    an env step, and put PyBullet back as it was."""
+    import pybullet
+
+    from gesturebot.envs.agents import _PhysicsClock
+
+    real = pybullet.stepSimulation
+    env = gym.make("gesturebot/GestureBot-v0")
+    env.reset(seed=1)
+    with _PhysicsClock() as clock:
+        for _ in range(3):
+            env.step(np.array([0.5, 0.2], dtype=np.float32))  # the base moves: no step skipped
+    env.close()
+    assert clock.calls == 3 * 24 and clock.seconds > 0
+    assert pybullet.stepSimulation is real

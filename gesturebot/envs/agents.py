@@ -118,7 +118,34 @@ def main_env_agents(args) -> int:
     return 0
 
 
-def _steps_per_second(env_id: str, steps: int, vector: int = 0, **kwargs) -> float:
+class _PhysicsClock:
+    """Times every ``pybullet.stepSimulation`` while in use (a single process): the share
+    of an env step that is physics, whatever the rest of the code does."""
+
+    def __init__(self) -> None:
+        self.seconds, self.calls = 0.0, 0
+
+    def __enter__(self):
+        import pybullet
+
+        self._module, self._real = pybullet, pybullet.stepSimulation
+
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return self._real(*args, **kwargs)
+            finally:
+                self.seconds += time.perf_counter() - t0
+                self.calls += 1
+
+        pybullet.stepSimulation = timed
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._module.stepSimulation = self._real
+
+
+def _steps_per_second(env_id: str, steps: int, vector: int = 0, clock=None, **kwargs) -> float:
     import gymnasium as gym
 
     if vector:
@@ -134,6 +161,8 @@ def _steps_per_second(env_id: str, steps: int, vector: int = 0, **kwargs) -> flo
     env = gym.make(env_id, **kwargs)
     env.reset(seed=0)
     env.action_space.seed(0)
+    if clock is not None:
+        clock.seconds, clock.calls = 0.0, 0
     t0 = time.perf_counter()
     for _ in range(steps):
         _, _, term, trunc, _ = env.step(env.action_space.sample())
@@ -177,6 +206,16 @@ def main_bench_env(args) -> int:
         # simulated takes: the cost is in the resets (each performs an episode's takes, some
         # seconds), so time three episodes, two resets included
         steps = n if "simulated" not in label else 3 * default_config()["inputs"]
-        sps = _steps_per_second(env_id, steps, vec, **kw)
+        if label == "GestureBot-v0, no rendering":
+            with _PhysicsClock() as clock:
+                sps = _steps_per_second(env_id, steps, vec, clock=clock, **kw)
+        else:
+            sps = _steps_per_second(env_id, steps, vec, **kw)
         print(f"  {label:<42}{sps:9.0f} steps/s{goals.get(label, '')}", flush=True)
+        if label == "GestureBot-v0, no rendering" and clock.calls:
+            # what PyBullet's physics alone leaves: 24 steps of 1/240 s per env step
+            print(f"    (physics: {clock.calls / steps:.1f} PyBullet steps per env step, "
+                  f"{clock.seconds / clock.calls * 1e6:.0f} µs each, "
+                  f"{clock.seconds * sps / steps * 100:.0f} % of the time: physics alone "
+                  f"allows {steps / clock.seconds:.0f} steps/s)", flush=True)  # fmt: skip
     return 0
