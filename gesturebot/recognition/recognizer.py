@@ -516,10 +516,10 @@ class Recognizer:
             costs = self._corrected(costs)
         if self._rule_index is not None:
             scores = MappingProxyType({g: rule_scores[g] for g in costs})
-            decision = self._rule.decide(MappingProxyType(costs), scores)
+            decision = self._rule.decide(read_only(costs), scores)
         elif getattr(self._rule, "needs_calibration", False):
             calibration = MappingProxyType(self.calibration())
-            decision = self._rule.decide(MappingProxyType(costs), calibration)
+            decision = self._rule.decide(read_only(costs), calibration)
         else:
             decision = self._rule.decide(read_only(costs))
         if decision.candidate is None:

@@ -92,20 +92,17 @@ def lowest(costs: Mapping[str, float]) -> tuple[str | None, float]:
 
     A NaN cost counts as ``inf``, so it can never hide a finite one.
     """
-    as_array = getattr(costs, "as_array", None)
+    as_array = getattr(costs, "as_array", None)  # the engine's costs (templates.CostArray)
     if as_array is not None or len(costs) > 64:
-        # a big library: one numpy pass (argmin keeps the first of ties); the engine's
-        # costs come as an array already (templates.CostArray)
-        if as_array is not None:
-            values = np.where(np.isnan(v := as_array()), math.inf, v)
-            if not len(values):
-                return None, math.inf
-            i = int(np.argmin(values))
-            return costs.label_at(i), float(values[i])
-        values = np.fromiter(costs.values(), dtype=float, count=len(costs))
+        # one numpy pass (argmin keeps the first of ties)
+        values = (np.array(as_array()) if as_array is not None
+                  else np.fromiter(costs.values(), dtype=float, count=len(costs)))  # fmt: skip
+        if not len(values):
+            return None, math.inf
         values[np.isnan(values)] = math.inf
         i = int(np.argmin(values))
-        return next(islice(costs, i, None)), float(values[i])
+        label = costs.label_at(i) if as_array is not None else next(islice(costs, i, None))
+        return label, float(values[i])
     best_label: str | None = None
     best = math.inf
     for label, cost in costs.items():
