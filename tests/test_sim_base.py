@@ -255,3 +255,59 @@ def test_a_person_walking_into_a_parked_robot_is_still_a_contact():
         world.run(0.1)
         assert world.physics_steps == parked  # still parked: the step was skipped
         assert world.people_touching(robot) == [human]
+
+
+def _scene(world_kwargs, advance):
+    """A scripted scene — two robots (one with a command timeout), a person performing,
+    a tracker — driven through ``advance(world, seconds)``; returns everything it can
+    observe, bit for bit."""
+    from gesturebot.sim.users import SimUser
+    from gesturebot.sim.world import World
+
+    out = []
+    with World(seed=3, **world_kwargs) as world:
+        robot = world.add_turtlebot()
+        other = world.add_turtlebot(x=-1.0, y=1.0, command_timeout=0.25)
+        human = world.add_humanoid(1.7, x=1.8)
+        tracker = world.add_tracker(robot)
+        perf = SimUser().perform("wave", np.random.default_rng(0))
+        human.script = perf.script(world.time)
+        # settling and parked (both robots), moving, stopping, odd lengths, a command
+        # that times out
+        plan = [
+            (None, None, 0.61), (None, None, 0.5), ((0.3, 0.4), None, 0.55),
+            ((0.0, 0.0), None, 0.7), (None, None, 1.0), ((0.0, -1.0), (0.2, 0.0), 0.37),
+            (None, None, 0.9), ((0.1, 0.0), None, 0.013), ((0.0, 0.0), (0.0, 0.0), 1.3),
+        ]  # fmt: skip
+        for cmd, cmd_other, seconds in plan:
+            if cmd is not None:
+                robot.command(*cmd)
+            if cmd_other is not None:
+                other.command(*cmd_other)
+            advance(world, seconds)
+            out.append((world.steps, world.physics_steps, robot.true_pose(), other.true_pose(),
+                        robot.odometry(), other.odometry(), human.joint_positions().tobytes(),
+                        [(f.stamp, f.user_id, f.positions.tobytes(), f.confidence.tobytes())
+                         for f in tracker.poll()],
+                        [h.name for h in world.people_touching(robot)]))  # fmt: skip
+    return out
+
+
+@pytest.mark.parametrize("world_kwargs", [{}, {"skip_at_rest": False}, {"physics_hz": 150.0}])
+def test_running_the_world_is_bit_for_bit_stepping_it(world_kwargs):
+    """World.run takes the steps in which nothing is due in a tight loop; what it gives
+    must be exactly what as many World.step calls give: poses, odometry, the person, the
+    tracker's frames, the physics steps taken and skipped."""
+
+    def by_steps(world, seconds):
+        for _ in range(round(seconds * world.physics_hz)):
+            world.step()
+
+    def by_run(world, seconds):
+        world.run(seconds)
+
+    stepped = _scene(world_kwargs, by_steps)
+    ran = _scene(world_kwargs, by_run)
+    assert ran == stepped
+    if not world_kwargs:  # the plan parks the robots: some steps were skipped
+        assert stepped[-1][1] < stepped[-1][0]

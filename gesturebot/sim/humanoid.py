@@ -314,8 +314,12 @@ class Humanoid:
                                       physicsClientId=cid, **vis_size)  # fmt: skip
             col = p.createCollisionShape(geom, collisionFramePosition=centre, physicsClientId=cid,
                                          **col_size)  # fmt: skip
-            # mass 0: a static body, which the physics step does not simulate
-            body = p.createMultiBody(0.0, col, vis, (0, 0, -10), physicsClientId=cid)
+            # mass 0: a static body, which the physics step does not simulate; and a
+            # rigid body (maximal coordinates), not a fixed-base multibody, which the step
+            # would still visit: 5 µs of a 37 µs step less (docs/bench.md), the robot's
+            # motion bit for bit the same
+            body = p.createMultiBody(0.0, col, vis, (0, 0, -10), useMaximalCoordinates=True,
+                                     physicsClientId=cid)  # fmt: skip
             self.bodies[seg.name] = body
         self._body_set = frozenset(self.bodies.values())
         self._points = _openni_points(proportions)

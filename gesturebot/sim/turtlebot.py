@@ -180,6 +180,23 @@ class SimTurtleBot(BaseDriver):
             self._still = self._still + 1 if still else 0
         return self._still >= _SETTLE_STEPS
 
+    def _moving(self) -> bool:
+        """Whether :meth:`_at_rest` answers False until the next control tick, with no
+        effect but setting ``_still`` to 0 (done here): the ramped command is not zero,
+        and it changes only at control ticks."""
+        if self._limiter.v != 0.0 or self._limiter.omega != 0.0:
+            self._still = 0
+            return True
+        return False
+
+    def _parked(self) -> bool:
+        """Whether :meth:`_at_rest` answers True until the next control tick, with no
+        effect: no command (none given, or timed out, which stays so as time goes on),
+        the motors at zero and the base settled."""
+        return (self._driven_target(self.world.time) == (0.0, 0.0)
+                and self._limiter.v == 0.0 and self._limiter.omega == 0.0
+                and self._motors_set and self._still >= _SETTLE_STEPS)  # fmt: skip
+
     # -- called by the World before each physics step ----------------------------------
     def _before_step(self, dt: float) -> None:
         """The base's control loop, at CONTROL_HZ like the Kobuki's: read the encoders and

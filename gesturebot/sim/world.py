@@ -115,8 +115,11 @@ class World:
                                     physicsClientId=cid)  # fmt: skip
         if gui:
             p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=cid)
+        # static bodies (the ground, people, boxes) are rigid bodies (maximal coordinates),
+        # not fixed-base multibodies that every physics step visits: a step costs a fifth
+        # less and moves the robot bit for bit as before (docs/bench.md)
         self.ground = p.loadURDF(os.path.join(pybullet_data_path(), "plane.urdf"),
-                                 physicsClientId=cid)  # fmt: skip
+                                 useMaximalCoordinates=True, physicsClientId=cid)  # fmt: skip
         self.gui = gui
         # Headless, the robot's cameras do not rasterise the ground: TinyRenderer spends
         # two thirds of a 160 × 120 frame on floor pixels (measured), and the floor's depth
@@ -158,11 +161,56 @@ class World:
                 t._capture()
 
     def run(self, seconds: float) -> None:
-        """Advance ``seconds`` of simulated time (rounded to whole steps)."""
+        """Advance ``seconds`` of simulated time (rounded to whole steps).
+
+        The same as calling :meth:`step` that many times, bit for bit; but the steps in
+        which nothing is due (no control tick, pose tick or capture) and whose physics
+        is known beforehand (a robot moving, or every robot parked and settled) run in a
+        tight loop — two steps in three at 240 Hz (tests/test_sim_base.py)."""
         if not (math.isfinite(seconds) and seconds >= 0):
             raise ValueError(f"seconds must be ≥ 0, got {seconds!r}")
-        for _ in range(round(seconds * self.physics_hz)):
-            self.step()
+        left = round(seconds * self.physics_hz)
+        while left > 0:
+            quiet, physics = self._quiet_steps(left)
+            if quiet:
+                if physics:
+                    step, cid = self.p.stepSimulation, self.client
+                    for _ in range(quiet):
+                        step(physicsClientId=cid)
+                    self.physics_steps += quiet
+                    self._contacts_stale = False
+                else:
+                    self._contacts_stale = True
+                self.steps += quiet
+                left -= quiet
+            else:
+                self.step()
+                left -= 1
+
+    def _quiet_steps(self, limit: int) -> tuple[int, bool]:
+        """How many of the next ``limit`` steps (≤) would do nothing in :meth:`step` but
+        PyBullet's step or its skipping, and whether they step physics. 0 when a robot's
+        state could change within them (a control tick due, a parked base settling)."""
+        robots = self.robots
+        if not self.skip_at_rest:
+            physics = True
+        elif robots and robots[0]._moving():
+            physics = True  # step() asks robots[0] first, which answers "not at rest"
+        elif all(r._parked() for r in robots):
+            physics = False
+        else:
+            return 0, False
+        hz, s = self.physics_hz, self.steps
+        control = min((r._next_control for r in robots), default=math.inf) - 1e-9
+        pose = self._pose_ticks / self.pose_hz - 1e-9
+        capture = min((t._next_time for t in self.trackers), default=math.inf) - 1e-9
+        due = min(pose, capture)
+        k = 0
+        # the same comparisons as step(), on the same floats (time = steps / physics_hz):
+        # the control tick on the time before the step, poses and captures on the time after
+        while k < limit and (s + k) / hz < control and (s + k + 1) / hz < due:
+            k += 1
+        return k, physics
 
     # -- contents ------------------------------------------------------------------------
     def add_turtlebot(
@@ -237,7 +285,7 @@ class World:
         vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=rgba, physicsClientId=cid)
         centre = (x, y, half[2] if z is None else z)
         body = p.createMultiBody(0.0, col, vis, centre, p.getQuaternionFromEuler((0, 0, yaw)),
-                                 physicsClientId=cid)  # fmt: skip
+                                 useMaximalCoordinates=True, physicsClientId=cid)  # fmt: skip
         self.obstacles.append(body)
         return body
 
