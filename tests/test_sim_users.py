@@ -8,7 +8,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gesturebot.recognition import Recognizer, dtw_distance
@@ -161,6 +161,49 @@ def test_arm_ik_reaches_what_arm_fk_reached(f, a, r, e):
     for name, v in angles.items():
         lo, hi = ANGLE_LIMITS[name]
         assert lo - 1e-9 <= v[0] <= hi + 1e-9
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 40), st.sampled_from(["left", "right"]),
+       st.floats(0.1, 1.5))  # fmt: skip
+def test_arm_ik_of_a_whole_take_is_bit_for_bit_its_frames_solved_one_by_one(seed, n, side,
+                                                                          spread):  # fmt: skip
+    # arm_ik computes every frame's candidate postures at once and only chooses among them
+    # frame by frame: the angles must be exactly those of solving each frame alone, handed
+    # the frame before's posture (the simulated users' takes, and every figure made from
+    # them, depend on the bits). Targets near and out of reach exercise both paths.
+    rng = np.random.default_rng(seed)
+    body = BodyProportions.from_height(float(rng.uniform(1.2, 2.0)))
+    from gesturebot.sim.kinematics import shoulder_offset
+
+    start = shoulder_offset(body, side) + rng.normal(0.0, spread, 3)
+    targets = start + np.cumsum(rng.normal(0.0, 0.05, (n, 3)), axis=0)
+    whole = arm_ik(body, side, targets)
+    previous = None
+    for k in range(n):
+        alone = arm_ik(body, side, targets[k : k + 1], previous)
+        for name, value in alone.items():
+            assert value[0].tobytes() == whole[name][k].tobytes(), (k, name)
+        previous = {name: float(value[0]) for name, value in alone.items()}
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 30), st.floats(-2.0, 12.0))
+def test_a_performance_interpolates_every_angle_bit_for_bit_as_np_interp(seed, n, t):
+    # Performance.at interpolates all angles in one pass; each value must be exactly
+    # np.interp's (the takes and every simulated figure depend on the bits): inside an
+    # interval, on a sample time, before the start and after the end.
+    from gesturebot.sim.users import Performance
+
+    rng = np.random.default_rng(seed)
+    times = np.cumsum(rng.uniform(0.01, 0.7, n)) - 0.01
+    angles = {name: rng.uniform(-2.0, 2.0, n) for name in ("a", "b", "c")}
+    perf = Performance("x", times, angles, (0.0, float(times[-1])))
+    for when in (t, float(times[int(seed % n)]), float(times[0]), float(times[-1])):
+        got = perf.at(when)
+        assert list(got) == list(angles)
+        for name, row in angles.items():
+            assert np.float64(got[name]).tobytes() == np.interp(when, times, row).tobytes()
 
 
 def test_a_target_out_of_the_arms_limits_never_makes_the_hand_jump():

@@ -94,36 +94,54 @@ def arm_ik(body: BodyProportions, side: str, targets: np.ndarray,
     t = t * (d_ok / np.maximum(d, 1e-9))[:, None]
     cos_e = np.clip((d_ok**2 - L1 * L1 - L2 * L2) / (2 * L1 * L2), -1.0, 1.0)
     e = np.arccos(cos_e)
-    out = np.empty((len(t), 4))
-    prev = np.array([previous.get(n, 0.0) for n in names]) if previous else np.zeros(4)
+    # Every frame's candidate postures at once, (T, 2 × swivels, 5): per swivel angle and
+    # abduction branch, (flexion, abduction, rotation, elbow, miss). Only the choice among
+    # them depends on the frame before, so only that runs frame by frame below. The
+    # arithmetic is the frame-by-frame code's, elementwise, so the angles are bit for bit
+    # those of computing each frame alone (tests/test_kinematics.py).
+    n = len(t)
     th = -s * _SWIVELS  # rotation about −s·z by r is about z by −s·r
-    for k in range(len(t)):
-        vx = L2 * math.sin(e[k]) * np.cos(th)
-        vy = L2 * math.sin(e[k]) * np.sin(th)
-        vz = np.full_like(th, -L1 - L2 * math.cos(e[k]))
-        rr = np.hypot(vy, vz)
-        c = np.clip(t[k, 1] / np.maximum(rr, 1e-12), -1.0, 1.0)
-        phi = np.arctan2(vz, vy)
-        cands = []
-        for branch in (1.0, -1.0):
-            ap = branch * np.arccos(c) - phi  # abduction about x (= s · abduction)
-            ap = (ap + np.pi) % (2 * np.pi) - np.pi
-            wy = vy * np.cos(ap) - vz * np.sin(ap)
-            wz = vy * np.sin(ap) + vz * np.cos(ap)
-            f = np.arctan2(t[k, 2], t[k, 0]) - np.arctan2(wz, vx)
-            f = (f + np.pi) % (2 * np.pi) - np.pi
-            f = np.where(f < lo[0] - 1e-9, f + 2 * np.pi, f)  # up to 180° flexion
-            a = s * ap
-            a = np.where(a < lo[1] - 1e-9, a + 2 * np.pi, a)
-            miss = np.abs(wy - t[k, 1])  # where |t_y| > rr the branch cannot reach
-            cands.append(np.stack([f, a, _SWIVELS, np.full_like(f, e[k]), miss], -1))
-        cand = np.concatenate(cands)
-        inside = np.all((cand[:, :4] >= lo - 1e-9) & (cand[:, :4] <= hi + 1e-9), axis=1)
-        inside &= cand[:, 4] < 1e-6
+    cos_th, sin_th = np.cos(th), np.sin(th)
+    e_list = e.tolist()
+    reach = np.array([L2 * math.sin(x) for x in e_list])[:, None]  # (T, 1)
+    vx = reach * cos_th
+    vy = reach * sin_th
+    vz = np.repeat(np.array([-L1 - L2 * math.cos(x) for x in e_list])[:, None], len(th), axis=1)
+    rr = np.hypot(vy, vz)
+    ty = np.ascontiguousarray(t[:, 1])[:, None]
+    c = np.clip(ty / np.maximum(rr, 1e-12), -1.0, 1.0)
+    phi = np.arctan2(vz, vy)
+    heading = np.arctan2(np.ascontiguousarray(t[:, 2]), np.ascontiguousarray(t[:, 0]))[:, None]
+    acos_c = np.arccos(c)
+    elbow = np.repeat(e[:, None], len(th), axis=1)
+    swivels = np.broadcast_to(_SWIVELS, (n, len(th)))
+    cands = []
+    for branch in (1.0, -1.0):
+        ap = branch * acos_c - phi  # abduction about x (= s · abduction)
+        ap = (ap + np.pi) % (2 * np.pi) - np.pi
+        wy = vy * np.cos(ap) - vz * np.sin(ap)
+        wz = vy * np.sin(ap) + vz * np.cos(ap)
+        f = heading - np.arctan2(wz, vx)
+        f = (f + np.pi) % (2 * np.pi) - np.pi
+        f = np.where(f < lo[0] - 1e-9, f + 2 * np.pi, f)  # up to 180° flexion
+        a = s * ap
+        a = np.where(a < lo[1] - 1e-9, a + 2 * np.pi, a)
+        miss = np.abs(wy - ty)  # where |t_y| > rr the branch cannot reach
+        cands.append(np.stack([f, a, swivels, elbow, miss], -1))
+    cand_all = np.concatenate(cands, axis=1)  # (T, 2S, 5)
+    inside_all = np.all((cand_all[:, :, :4] >= lo - 1e-9) & (cand_all[:, :, :4] <= hi + 1e-9),
+                        axis=2)  # fmt: skip
+    inside_all &= cand_all[:, :, 4] < 1e-6
+    reachable = inside_all.any(axis=1)
+    twist = 0.05 * cand_all[:, :, 2] ** 2  # the preference for little rotation, (T, 2S)
+    out = np.empty((n, 4))
+    prev = np.array([previous.get(n, 0.0) for n in names]) if previous else np.zeros(4)
+    for k in range(n):
+        cand = cand_all[k]
         # nearest the previous posture, with a mild preference for little rotation
-        if inside.any():
-            cost = np.sum((cand[:, :4] - prev) ** 2, axis=1) + 0.05 * cand[:, 2] ** 2
-            best = cand[int(np.argmin(np.where(inside, cost, np.inf))), :4]
+        if reachable[k]:
+            cost = np.sum((cand[:, :4] - prev) ** 2, axis=1) + twist[k]
+            best = cand[int(np.argmin(np.where(inside_all[k], cost, np.inf))), :4]
         else:
             # No posture inside the limits reaches the target. Ranking the clipped
             # candidates can pick an arm folded over the shoulder (the hand jumps by a

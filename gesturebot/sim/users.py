@@ -59,6 +59,7 @@ docs/users.md), ``nervous`` (every trait harder).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, fields, replace
 
@@ -110,8 +111,40 @@ class Performance:
     def duration(self) -> float:
         return float(self.times[-1])
 
+    @functools.cached_property
+    def _table(self) -> tuple[list[str], np.ndarray, np.ndarray]:
+        """The angles' names, the times (T,) and the angles as one (A, T) float64 table."""
+        names = list(self.angles)
+        times = np.asarray(self.times, dtype=np.float64)
+        rows = [np.asarray(self.angles[n], dtype=np.float64) for n in names]
+        table = np.array(rows) if rows else np.empty((0, len(times)))
+        return names, times, table
+
     def at(self, t: float) -> dict[str, float]:
-        """The angles at time ``t`` (s), linearly interpolated; held beyond the ends."""
+        """The angles at time ``t`` (s), linearly interpolated; held beyond the ends.
+
+        Each value is bit for bit ``np.interp(t, times, angle)``: the same interval, the
+        same special cases and the same arithmetic, for every angle at once (the
+        simulated users' pose updates, 30 a second, spent most of their time in one
+        ``np.interp`` call per angle)."""
+        names, xp, fp = self._table
+        n = len(xp)
+        x = float(t)
+        j = int(np.searchsorted(xp, x, side="right")) - 1  # xp[j] <= x < xp[j + 1]
+        if math.isnan(x) or n < 2:
+            return self._at_one_by_one(x)
+        if j < 0:
+            values = fp[:, 0]
+        elif j >= n - 1 or xp[j] == x:
+            values = fp[:, min(j, n - 1)]
+        else:
+            slope = (fp[:, j + 1] - fp[:, j]) / (xp[j + 1] - xp[j])
+            values = slope * (x - xp[j]) + fp[:, j]
+            if np.isnan(values).any():  # numpy's other direction, for non-finite angles
+                return self._at_one_by_one(x)
+        return dict(zip(names, values.tolist(), strict=True))
+
+    def _at_one_by_one(self, t: float) -> dict[str, float]:
         return {n: float(np.interp(t, self.times, v)) for n, v in self.angles.items()}
 
     def script(self, start: float, origin: tuple[float, float, float] = (0.0, 0.0, 0.0)):
