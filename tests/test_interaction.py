@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from gesturebot.experiments.report import report_dict
 from gesturebot.experiments.scenario import ScenarioError, load_scenario
@@ -694,3 +696,15 @@ def test_a_controller_setting_out_of_range_is_refused_by_name(change, message):
     with pytest.raises(ValueError, match=message):
         ControllerConfig(**change)
     ControllerConfig(min_gesture=0.0, rest_min=0.0)  # zero is a fine minimum
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-1e6, 1e6, allow_nan=False) | st.just(0.0) | st.just(-0.0),
+                min_size=1, max_size=12))  # fmt: skip
+def test_the_controllers_median_is_numpys_bit_for_bit(values):
+    # the body-change check takes the median of nine bone changes on every frame; its
+    # plain-Python median must give numpy's bits (every decision downstream depends on it)
+    from gesturebot.interaction.controller import _median
+
+    assert np.float64(_median(values)).tobytes() == np.median(np.array(values)).tobytes()
+    assert math.isnan(_median([*values, math.nan]))

@@ -166,6 +166,19 @@ def _jumped(prev: SkeletonFrame, frame: SkeletonFrame, limit: float) -> bool:
     return bool(np.abs(frame.positions[seen] - prev.positions[seen]).max() > limit)
 
 
+def _median(values: list[float]) -> float:
+    """``np.median`` of a short list, bit for bit — numpy's mean of the middle value or
+    two, a sum that starts from 0.0 (so −0.0 comes out +0.0) — without numpy's overhead:
+    it runs on every frame of every recording (nine bones). NaN if any value is NaN."""
+    if any(v != v for v in values):
+        return math.nan
+    ordered = sorted(values)
+    mid = len(ordered) // 2
+    if len(ordered) % 2:
+        return 0.0 + ordered[mid]
+    return (0.0 + ordered[mid - 1] + ordered[mid]) / 2.0
+
+
 def _bone_lengths(frame: SkeletonFrame) -> np.ndarray:
     p = frame.positions
     return np.linalg.norm(p[_BONES[:, 0]] - p[_BONES[:, 1]], axis=1)
@@ -440,8 +453,8 @@ class InteractionController:
             if len(track.bodies) >= _BODY_FRAMES:
                 track.signature = np.median(np.array(track.bodies), axis=0)
             return jumped
-        change = float(np.median(np.abs(bones - track.signature)
-                                 / np.maximum(track.signature, 0.05)))  # fmt: skip
+        change = _median((np.abs(bones - track.signature)
+                          / np.maximum(track.signature, 0.05)).tolist())  # fmt: skip
         track.strikes = track.strikes + 1 if change > self.config.body_change else 0
         return jumped or track.strikes >= _BODY_STRIKES
 

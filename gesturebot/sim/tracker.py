@@ -483,15 +483,15 @@ class SkeletonTracker:
             torso = last[_TORSO]
         else:
             torso = truth[_TORSO]  # first frame with the torso hidden: NiTE's body model
-        for j in range(15):
-            if seen[j]:
-                out[j] = measured[j]
-                conf[j] = CONFIDENCE_TRACKED
-                user.last_seen[j] = now
-            else:
-                out[j] = torso + (last[j] - last[_TORSO]) if last is not None else torso
-                recent = now - user.last_seen[j] <= cfg.estimate_timeout
-                conf[j] = CONFIDENCE_ESTIMATED if recent else CONFIDENCE_LOST
+        # seen joints as measured; the others estimated from the torso (where they were
+        # relative to it, or at it), ESTIMATED for a while, then LOST
+        hidden = ~seen
+        out[seen] = measured[seen]
+        out[hidden] = torso + (last[hidden] - last[_TORSO]) if last is not None else torso
+        conf[seen] = CONFIDENCE_TRACKED
+        user.last_seen[seen] = now
+        recent = now - user.last_seen[hidden] <= cfg.estimate_timeout
+        conf[hidden] = np.where(recent, CONFIDENCE_ESTIMATED, CONFIDENCE_LOST)
         if errors is not None:
             self._apply_errors(user, truth, seen, out, conf, now, errors)
         user.last = out.copy()
