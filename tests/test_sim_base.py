@@ -270,12 +270,15 @@ def _scene(world_kwargs, advance):
         other = world.add_turtlebot(x=-1.0, y=1.0, command_timeout=0.25)
         human = world.add_humanoid(1.7, x=1.8)
         tracker = world.add_tracker(robot)
+        world.run(0.0125)  # a second tracker whose captures fall off the pose ticks
+        trackers = [tracker, world.add_tracker(other)]
         perf = SimUser().perform("wave", np.random.default_rng(0))
         human.script = perf.script(world.time)
-        # settling and parked (both robots), moving, stopping, odd lengths, a command
-        # that times out
+        # the first robot settling while the other moves, both settling and parked,
+        # moving, stopping, odd lengths, a command that times out
         plan = [
-            (None, None, 0.61), (None, None, 0.5), ((0.3, 0.4), None, 0.55),
+            (None, (0.3, 0.0), 0.2), (None, (0.3, 0.0), 0.2), (None, None, 0.61),
+            (None, None, 0.5), ((0.3, 0.4), None, 0.55),
             ((0.0, 0.0), None, 0.7), (None, None, 1.0), ((0.0, -1.0), (0.2, 0.0), 0.37),
             (None, None, 0.9), ((0.1, 0.0), None, 0.013), ((0.0, 0.0), (0.0, 0.0), 1.3),
         ]  # fmt: skip
@@ -288,7 +291,7 @@ def _scene(world_kwargs, advance):
             out.append((world.steps, world.physics_steps, robot.true_pose(), other.true_pose(),
                         robot.odometry(), other.odometry(), human.joint_positions().tobytes(),
                         [(f.stamp, f.user_id, f.positions.tobytes(), f.confidence.tobytes())
-                         for f in tracker.poll()],
+                         for t in trackers for f in t.poll()],
                         [h.name for h in world.people_touching(robot)]))  # fmt: skip
     return out
 

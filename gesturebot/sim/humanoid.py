@@ -316,8 +316,8 @@ class Humanoid:
                                          **col_size)  # fmt: skip
             # mass 0: a static body, which the physics step does not simulate; and a
             # rigid body (maximal coordinates), not a fixed-base multibody, which the step
-            # would still visit: 5 µs of a 37 µs step less (docs/bench.md), the robot's
-            # motion bit for bit the same
+            # would still visit: 5 µs of a 37 µs step less (docs/simulation.md), the
+            # robot bumping into a person moves bit for bit the same
             body = p.createMultiBody(0.0, col, vis, (0, 0, -10), useMaximalCoordinates=True,
                                      physicsClientId=cid)  # fmt: skip
             self.bodies[seg.name] = body

@@ -98,7 +98,7 @@ def arm_ik(body: BodyProportions, side: str, targets: np.ndarray,
     # abduction branch, (flexion, abduction, rotation, elbow, miss). Only the choice among
     # them depends on the frame before, so only that runs frame by frame below. The
     # arithmetic is the frame-by-frame code's, elementwise, so the angles are bit for bit
-    # those of computing each frame alone (tests/test_kinematics.py).
+    # those of computing each frame alone (tests/test_sim_users.py).
     n = len(t)
     th = -s * _SWIVELS  # rotation about −s·z by r is about z by −s·r
     cos_th, sin_th = np.cos(th), np.sin(th)

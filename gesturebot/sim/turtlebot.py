@@ -182,12 +182,9 @@ class SimTurtleBot(BaseDriver):
 
     def _moving(self) -> bool:
         """Whether :meth:`_at_rest` answers False until the next control tick, with no
-        effect but setting ``_still`` to 0 (done here): the ramped command is not zero,
-        and it changes only at control ticks."""
-        if self._limiter.v != 0.0 or self._limiter.omega != 0.0:
-            self._still = 0
-            return True
-        return False
+        effect but setting ``_still`` to 0 (which World.run does): the ramped command is
+        not zero, and it changes only at control ticks."""
+        return self._limiter.v != 0.0 or self._limiter.omega != 0.0
 
     def _parked(self) -> bool:
         """Whether :meth:`_at_rest` answers True until the next control tick, with no

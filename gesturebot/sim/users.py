@@ -112,13 +112,20 @@ class Performance:
         return float(self.times[-1])
 
     @functools.cached_property
-    def _table(self) -> tuple[list[str], np.ndarray, np.ndarray]:
-        """The angles' names, the times (T,) and the angles as one (A, T) float64 table."""
+    def _table(self) -> tuple[list[str], np.ndarray, np.ndarray] | None:
+        """The angles' names, the times (T,) and the angles as one (A, T) float64 table
+        (kept: a Performance's arrays are not changed after it is made); None where
+        np.interp would refuse them (an angle not of the times' length)."""
         names = list(self.angles)
         times = np.asarray(self.times, dtype=np.float64)
         rows = [np.asarray(self.angles[n], dtype=np.float64) for n in names]
+        if times.ndim != 1 or any(r.shape != times.shape for r in rows):
+            return None
         table = np.array(rows) if rows else np.empty((0, len(times)))
         return names, times, table
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k != "_table"}  # rebuilt on use
 
     def at(self, t: float) -> dict[str, float]:
         """The angles at time ``t`` (s), linearly interpolated; held beyond the ends.
@@ -127,19 +134,20 @@ class Performance:
         same special cases and the same arithmetic, for every angle at once (the
         simulated users' pose updates, 30 a second, spent most of their time in one
         ``np.interp`` call per angle)."""
+        x = float(t)
+        if self._table is None or math.isnan(x) or len(self._table[1]) < 2:
+            return self._at_one_by_one(x)  # np.interp's errors and special cases
         names, xp, fp = self._table
         n = len(xp)
-        x = float(t)
         j = int(np.searchsorted(xp, x, side="right")) - 1  # xp[j] <= x < xp[j + 1]
-        if math.isnan(x) or n < 2:
-            return self._at_one_by_one(x)
         if j < 0:
             values = fp[:, 0]
         elif j >= n - 1 or xp[j] == x:
             values = fp[:, min(j, n - 1)]
         else:
-            slope = (fp[:, j + 1] - fp[:, j]) / (xp[j + 1] - xp[j])
-            values = slope * (x - xp[j]) + fp[:, j]
+            with np.errstate(all="ignore"):  # np.interp warns of nothing
+                slope = (fp[:, j + 1] - fp[:, j]) / (xp[j + 1] - xp[j])
+                values = slope * (x - xp[j]) + fp[:, j]
             if np.isnan(values).any():  # numpy's other direction, for non-finite angles
                 return self._at_one_by_one(x)
         return dict(zip(names, values.tolist(), strict=True))

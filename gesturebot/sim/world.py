@@ -115,9 +115,10 @@ class World:
                                     physicsClientId=cid)  # fmt: skip
         if gui:
             p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=cid)
-        # static bodies (the ground, people, boxes) are rigid bodies (maximal coordinates),
-        # not fixed-base multibodies that every physics step visits: a step costs a fifth
-        # less and moves the robot bit for bit as before (docs/bench.md)
+        # the ground and people are rigid bodies (maximal coordinates), not fixed-base
+        # multibodies that every physics step visits: a step costs a fifth less and the
+        # robot rolling on the ground and bumping into people moves bit for bit as before
+        # (docs/simulation.md)
         self.ground = p.loadURDF(os.path.join(pybullet_data_path(), "plane.urdf"),
                                  useMaximalCoordinates=True, physicsClientId=cid)  # fmt: skip
         self.gui = gui
@@ -172,15 +173,21 @@ class World:
         left = round(seconds * self.physics_hz)
         while left > 0:
             quiet, physics = self._quiet_steps(left)
-            if quiet:
-                if physics:
-                    step, cid = self.p.stepSimulation, self.client
-                    for _ in range(quiet):
+            if quiet and physics:
+                if self.skip_at_rest:
+                    self.robots[0]._still = 0  # what step()'s _at_rest would set
+                step, cid, taken = self.p.stepSimulation, self.client, 0
+                try:
+                    while taken < quiet:
                         step(physicsClientId=cid)
-                    self.physics_steps += quiet
+                        taken += 1
+                finally:  # interrupted or not, the clock counts the steps taken
+                    self.steps += taken
+                    self.physics_steps += taken
                     self._contacts_stale = False
-                else:
-                    self._contacts_stale = True
+                left -= quiet
+            elif quiet:
+                self._contacts_stale = True
                 self.steps += quiet
                 left -= quiet
             else:
@@ -196,6 +203,7 @@ class World:
             physics = True
         elif robots and robots[0]._moving():
             physics = True  # step() asks robots[0] first, which answers "not at rest"
+            # (and zeroes its _still, which run() does when it takes the steps)
         elif all(r._parked() for r in robots):
             physics = False
         else:
@@ -284,8 +292,11 @@ class World:
         col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
         vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=rgba, physicsClientId=cid)
         centre = (x, y, half[2] if z is None else z)
+        # a fixed-base multibody, unlike the ground and people: as a rigid body, a rotated
+        # box the robot pushes against moved it differently in the 8th digit (the review
+        # of 2026-12-22), and boxes are few
         body = p.createMultiBody(0.0, col, vis, centre, p.getQuaternionFromEuler((0, 0, yaw)),
-                                 useMaximalCoordinates=True, physicsClientId=cid)  # fmt: skip
+                                 physicsClientId=cid)  # fmt: skip
         self.obstacles.append(body)
         return body
 
