@@ -135,7 +135,7 @@ def arm_ik(body: BodyProportions, side: str, targets: np.ndarray,
     reachable = inside_all.any(axis=1)
     twist = 0.05 * cand_all[:, :, 2] ** 2  # the preference for little rotation, (T, 2S)
     out = np.empty((n, 4))
-    prev = np.array([previous.get(n, 0.0) for n in names]) if previous else np.zeros(4)
+    prev = np.array([previous.get(name, 0.0) for name in names]) if previous else np.zeros(4)
     for k in range(n):
         cand = cand_all[k]
         # nearest the previous posture, with a mild preference for little rotation

@@ -163,8 +163,7 @@ class SimTurtleBot(BaseDriver):
         ``_STILL_WHEEL`` rad/s) for the last ``_SETTLE_STEPS`` physics steps. Then a
         physics step changes nothing that matters and the World may skip it
         (:attr:`World.skip_at_rest`)."""
-        target = self._driven_target(self.world.time)
-        if target != (0.0, 0.0) or self._limiter.v != 0.0 or self._limiter.omega != 0.0:
+        if self._driven_target(self.world.time) != (0.0, 0.0) or self._moving():
             self._still = 0
             return False
         if not self._motors_set:
@@ -181,18 +180,16 @@ class SimTurtleBot(BaseDriver):
         return self._still >= _SETTLE_STEPS
 
     def _moving(self) -> bool:
-        """Whether :meth:`_at_rest` answers False until the next control tick, with no
-        effect but setting ``_still`` to 0 (which World.run does): the ramped command is
-        not zero, and it changes only at control ticks."""
+        """Whether the ramped command is not zero: then :meth:`_at_rest` answers False
+        until the next control tick (the only time it changes), with no effect but
+        setting ``_still`` to 0 (which World.run does when it takes the steps)."""
         return self._limiter.v != 0.0 or self._limiter.omega != 0.0
 
     def _parked(self) -> bool:
         """Whether :meth:`_at_rest` answers True until the next control tick, with no
-        effect: no command (none given, or timed out, which stays so as time goes on),
-        the motors at zero and the base settled."""
-        return (self._driven_target(self.world.time) == (0.0, 0.0)
-                and self._limiter.v == 0.0 and self._limiter.omega == 0.0
-                and self._motors_set and self._still >= _SETTLE_STEPS)  # fmt: skip
+        effect: its own tests, once settled (an expired command timeout stays expired)."""
+        return self._still >= _SETTLE_STEPS and self._motors_set and not self._moving() and (
+            self._driven_target(self.world.time) == (0.0, 0.0))  # fmt: skip
 
     # -- called by the World before each physics step ----------------------------------
     def _before_step(self, dt: float) -> None:
