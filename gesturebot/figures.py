@@ -250,6 +250,35 @@ def learning_figure(curves: Sequence[tuple[str, Sequence[tuple[float, float]], b
     return fig
 
 
+def tradeoff_figure(curves: Sequence[tuple[str, Sequence[Sequence[float]], bool]], title: str,
+                    mark: float | None = None):  # fmt: skip
+    """True positives against negatives accepted as a cut-off moves: ``curves`` of (label,
+    [[negatives accepted 0–1, true positives 0–1]], dashed), drawn as steps in %; a
+    dotted vertical line at ``mark`` (0–1; the target's share of negatives)."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    colours: dict[str, Any] = {}
+    for label, curve, dashed in curves:
+        if not curve:
+            continue
+        xs, ys = zip(*curve, strict=True)
+        group = label.split(":")[0]
+        line = ax.step([100 * x for x in xs], [100 * y for y in ys], where="post",
+                       linestyle="--" if dashed else "-", color=colours.get(group),
+                       label=label)[0]  # fmt: skip
+        colours.setdefault(group, line.get_color())
+    if mark is not None:
+        ax.axvline(100 * mark, color="grey", linestyle=":", linewidth=1)
+    ax.set_xlabel("negatives accepted (%)")
+    ax.set_ylabel("true positives (%)")
+    ax.set_xlim(0, 100)
+    ax.set_ylim(0, 100)
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    return fig
+
+
 def lines_figure(series: Mapping[str, Sequence[tuple[float, float]]], title: str,
                  xlabel: str, ylabel: str):  # fmt: skip
     """One line per entry of ``series`` (label → [(x, y)]), markers at the points."""

@@ -15,7 +15,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gesturebot.experiments.cuebound import cue_bound, fit_logistic, sequence_cues, trial_cues
+from gesturebot.experiments.cuebound import (
+    cue_bound,
+    fit_logistic,
+    sequence_cues,
+    tradeoff,
+    trial_cues,
+)
 from gesturebot.experiments.evaluate import (
     Config,
     evaluate_takes,
@@ -238,3 +244,23 @@ def test_the_cues_of_a_ceiling_trial_describe_its_nearest_stored_example(folder)
                 assert t["cues"] == trial_cues(seq, example, r.candidate, r.cost, r.costs)
                 indices.add(r.nearest.index)
     assert indices == {0, 1}  # the demonstration nearest for some, a later take for others
+
+
+def test_the_trade_off_runs_from_the_strictest_cut_to_none_through_the_operating_point():
+    rng = np.random.default_rng(4)
+    trials = _trials(rng, ["p1", "p2", "p3", "p4", "p5"])
+    for t in trials[::9]:
+        t["candidate"] = "b" if not t["negative"] else t["candidate"]  # some wrong nearest
+    trials[3].update(candidate=None, cues=None, cost=None)  # unusable
+    b = cue_bound(trials, l2s=(1.0,))
+    for curve in (b["curve"], b["curve_j"]):
+        xs, ys = zip(*curve, strict=True)
+        assert xs[0] == 0.0 and list(xs) == sorted(xs) and list(ys) == sorted(ys)
+        right = sum(not t["negative"] and t["candidate"] == t["truth"] for t in trials)
+        assert curve[-1] == [1.0, right / sum(not t["negative"] for t in trials)]
+    # where the curve has let in the allowed negatives, its true positives are the oracle's
+    allowed = b["negatives_allowed"] / sum(t["negative"] for t in trials)
+    assert max(y for x, y in b["curve"] if x <= allowed) == b["tp_rate"]
+    o = operating_point(trials)
+    assert max(y for x, y in b["curve_j"] if x <= allowed) == o["tp_rate"]
+    assert tradeoff(trials, [], np.array([])) == [[0.0, 0.0]]

@@ -119,7 +119,8 @@ def test_the_report_adds_up_and_shows_the_paper_and_the_peer(folder, tmp_path):
     rep = evaluate_takes(takes, default_configs(), seed=0)
     # every figure of every protocol: Pillow reads it back, none is blank
     names = write_figures(rep, tmp_path)
-    assert {"fig4.png", "kth.png", "learning.png"} <= set(names)
+    assert {"fig4.png", "kth.png", "learning.png", "rejection_one_shot.png",
+            "rejection_stream_no_learning.png"} <= set(names)  # fmt: skip
     assert sum(n.startswith("confusion_") for n in names) == len(rep["results"])
     for name in names:
         read_png(tmp_path / name)

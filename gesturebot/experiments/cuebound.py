@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["cue_bound", "fit_logistic", "score_point", "sequence_cues", "trial_cues"]
+__all__ = ["cue_bound", "fit_logistic", "score_point", "sequence_cues", "tradeoff", "trial_cues"]
 
 #: Added to path lengths and extents (m) before their log-ratios: a joint that does not
 #: move gives log(1) = 0 against another that does not, not a division by zero.
@@ -165,11 +165,42 @@ def cue_bound(trials: Sequence[Mapping[str, Any]], negatives_rate: float = 0.02,
                 continue
             mean, scale, w = fit_logistic(x[train], right[train].astype(float), l2=l2)
             scores[test] = ((x[test] - mean) / scale) @ w[:-1] + w[-1]
-        results.append({"l2": float(l2),
+        results.append({"l2": float(l2), "_scores": scores,
                         **score_point(trials, usable, scores, negatives_rate, keep)})  # fmt: skip
     best = max(results, key=lambda r: (r["tp"], -r["fp"]))  # the first of equals
+    curve = best.pop("_scores")
+    for r in results:
+        r.pop("_scores", None)
+    j_scored = [t for t in trials if t.get("candidate") is not None and t.get("cost") is not None]
+    j_scores = -np.array([t["cost"] for t in j_scored], dtype=np.float64)
     return {"cues": int(x.shape[1]), "folds": k, **best,
-            "tp_by_l2": {str(r["l2"]): r["tp"] for r in results}}  # fmt: skip
+            "tp_by_l2": {str(r["l2"]): r["tp"] for r in results},
+            "curve": tradeoff(trials, usable, curve),
+            "curve_j": tradeoff(trials, j_scored, j_scores)}  # fmt: skip
+
+
+def tradeoff(trials: Sequence[Mapping[str, Any]], scored: Sequence[Mapping[str, Any]],
+             scores: np.ndarray) -> list[list[float]]:  # fmt: skip
+    """The trade-off of a score per trial of ``scored`` (a subset of ``trials``; accepted
+    iff above a cut, every other trial rejected) at every cut that lets one more negative
+    in: ``[share of the negatives accepted, share of the commands accepted for their own
+    gesture]`` (0–1, over all of ``trials``), from the strictest cut (above every negative)
+    to none, each point once."""
+    scores = np.asarray(scores, dtype=np.float64)
+    right = np.sort(scores[np.array([not t["negative"] and t["candidate"] == t["truth"]
+                                     for t in scored], dtype=bool)])  # fmt: skip
+    neg = np.sort(scores[np.array([t["negative"] for t in scored], dtype=bool)])
+    negatives = max(sum(t["negative"] for t in trials), 1)
+    commands = max(len(trials) - sum(t["negative"] for t in trials), 1)
+    cuts = [*neg[::-1].tolist(), -math.inf]  # above the highest negative first
+    out: list[list[float]] = []
+    for cut in cuts:
+        na = len(neg) - int(np.searchsorted(neg, cut, side="right"))
+        tp = len(right) - int(np.searchsorted(right, cut, side="right"))
+        point = [na / negatives, tp / commands]
+        if not out or point != out[-1]:
+            out.append(point)
+    return out
 
 
 def score_point(trials: Sequence[Mapping[str, Any]], scored: Sequence[Mapping[str, Any]],

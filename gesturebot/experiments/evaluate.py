@@ -36,7 +36,9 @@ the true gesture, examples stored, the k-th showing), and figures when matplotli
 installed: ``fig4.png`` (J of the true gesture
 against its number of stored examples, the paper's Fig. 4), ``kth.png`` (true positives of
 the k-th showing) and ``learning.png`` (true positives along the stream, with and without
-learning), one line per configuration.
+learning), one line per configuration; ``rejection_<protocol>.png`` (true positives
+against negatives accepted, J's cut-off and the cue oracle's) for the runs that learn
+nothing.
 """
 
 from __future__ import annotations
@@ -478,11 +480,20 @@ def _by_count(title: str, results, key: str, head: str, cell) -> list[str]:
 
 
 def write_figures(rep: Mapping[str, Any], out: Path) -> list[str]:
-    """fig4.png, kth.png, learning.png and one confusion matrix per configuration and
-    protocol (``confusion_<config>_<protocol>.png``), drawn by :mod:`gesturebot.figures`
+    """fig4.png, kth.png, learning.png, one trade-off of rejection per protocol that learns
+    nothing (``rejection_<protocol>.png``: true positives against negatives accepted as
+    J's cut-off moves, dashed, and as the cue oracle's does, solid) and one confusion
+    matrix per configuration and protocol (``confusion_<config>_<protocol>.png``), drawn
+    by :mod:`gesturebot.figures`
     (matplotlib; nothing is drawn without it); the names written."""
     try:
-        from ..figures import confusion_figure, learning_figure, lines_figure, save
+        from ..figures import (
+            confusion_figure,
+            learning_figure,
+            lines_figure,
+            save,
+            tradeoff_figure,
+        )
     except ImportError:
         return []
     written = []
@@ -512,6 +523,21 @@ def write_figures(rep: Mapping[str, Any], out: Path) -> list[str]:
             out / "learning.png",
         )
         written += ["kth.png", "learning.png"]
+    bounded: dict[str, list] = {}
+    for r in rep["results"]:
+        b = r["summary"].get("cue_bound")
+        if b and "curve" in b:
+            bounded.setdefault(r["protocol"], []).append((r["config"], b))
+    for protocol, runs in bounded.items():
+        curves = []
+        for config, b in runs:
+            curves += [(f"{config}: J", b["curve_j"], True),
+                       (f"{config}: cues (oracle)", b["curve"], False)]  # fmt: skip
+        slug = re.sub(r"[^A-Za-z0-9]+", "_", protocol).strip("_")
+        fig = tradeoff_figure(curves, f"Rejection: J's cut-off and the cue oracle ({protocol}; "
+                              f"{n})", mark=runs[0][1]["negatives_rate"])  # fmt: skip
+        save(fig, out / f"rejection_{slug}.png")
+        written.append(f"rejection_{slug}.png")
     for r in rep["results"]:
         slug = re.sub(r"[^A-Za-z0-9]+", "_", f"{r['config']}_{r['protocol']}").strip("_")
         name = f"confusion_{slug}.png"
