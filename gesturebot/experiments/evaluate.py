@@ -30,9 +30,10 @@ rejection (a negative) and is counted in ``unusable``.
 
 Outputs (``--out``, default ``runs/evaluate``): ``report.md`` (the tables, among them
 :func:`operating_point`'s: what another cut-off of J would reach in the runs that learn
-nothing, and :func:`~.cuebound.cue_bound`'s: what a rejection that sees many cues could reach
+nothing, and :func:`~.cueoracle.cue_oracle`'s: what a rejection that sees many cues could reach
 in them), ``report.json`` (every trial: person, truth, answer, the candidate and its J, J of
-the true gesture, examples stored, the k-th showing), and figures when matplotlib is
+the true gesture, examples stored, the k-th showing; each run's ``operating_point`` and
+``cue_oracle``), and figures when matplotlib is
 installed: ``fig4.png`` (J of the true gesture
 against its number of stored examples, the paper's Fig. 4), ``kth.png`` (true positives of
 the k-th showing) and ``learning.png`` (true positives along the stream, with and without
@@ -60,7 +61,7 @@ import numpy as np
 from ..recognition import Recognizer, configuration
 from ..sensing.features import features as compute_features
 from ..sensing.takefolder import LabelledTake, is_negative, load_takes
-from .cuebound import cue_bound, trial_cues
+from .cueoracle import cue_oracle, trial_cues
 
 __all__ = ["DEFAULT_PROTOCOLS", "NEGATIVES_RATE", "PROTOCOLS", "Config", "default_configs",
            "evaluate_takes", "main_evaluate", "operating_point", "report_markdown",
@@ -154,7 +155,8 @@ def _trial(rec: Recognizer, take: LabelledTake, seq: np.ndarray | None, learn: b
            "unusable": False}  # fmt: skip
     if not learn and r.nearest is not None:  # the library is as it was: describe the decision
         example = rec.examples(r.nearest.label)[r.nearest.index].sequence
-        out["cues"] = trial_cues(seq, example, r.candidate, r.cost, r.costs)
+        exact = {g: v for g, v in r.costs.items() if g in r.exact}  # not lower bounds
+        out["cues"] = trial_cues(seq, example, r.candidate, r.cost, exact)
     return out
 
 
@@ -183,9 +185,9 @@ def run_protocol(protocol: str, config: Config, takes: Sequence[LabelledTake], s
                  ) -> list[dict[str, Any]]:  # fmt: skip
     """Every trial of ``protocol`` for ``config`` over ``takes`` (module docstring). A
     trial decided without learning (one-shot, ceiling, the stream with ``learn=False``)
-    also carries ``cues``, :func:`~.cuebound.trial_cues` of its decision (None when it has
-    none), which :func:`evaluate_takes` gives to the cue oracle and leaves out of the
-    report."""
+    also carries ``cues``, :func:`~.cueoracle.trial_cues` of its decision (when it has a
+    nearest example; None when its J is not finite), which :func:`evaluate_takes` gives
+    to the cue oracle and leaves out of the report."""
     cache = {} if cache is None else cache
     trials = []
     for person, gestures in _by_person(takes).items():
@@ -345,8 +347,8 @@ def evaluate_takes(takes: Sequence[LabelledTake], configs: Sequence[Config],
         # nothing learned: another cut-off changes nothing else
         if p in ("one-shot", "ceiling") or not learn:
             summary["operating_point"] = operating_point(trials)
-            summary["cue_bound"] = cue_bound(trials)
-        for t in trials:  # the cues are the bound's; report.json keeps the decisions
+            summary["cue_oracle"] = cue_oracle(trials)
+        for t in trials:  # the cues are the oracle's; report.json keeps the decisions
             t.pop("cues", None)
         results.append({"config": c.name, "settings": dict(c.settings), "protocol": name,
                         "summary": summary, "trials": trials})  # fmt: skip
@@ -406,37 +408,40 @@ def report_markdown(rep: Mapping[str, Any], title: str = "Evaluation on recorded
                        f"{_pct(o['tp_rate'])} ({o['tp']}) | {o['fp']} | "
                        f"{_cut(o['cutoff_zero_fp'])} | {_pct(o['tp_zero_fp_rate'])} "
                        f"({o['tp_zero_fp']}) | {_pct(o['nearest_rate'])} |")  # fmt: skip
-    bounds = [r for r in rep["results"] if r["summary"].get("cue_bound")]
-    if bounds:
-        b0 = bounds[0]["summary"]["cue_bound"]
+    oracles = [r for r in rep["results"] if r["summary"].get("cue_oracle")]
+    if oracles:
+        b0 = oracles[0]["summary"]["cue_oracle"]
         out += ["", "## A rejection that sees many cues (runs that learn nothing; an oracle)",
                 "",
                 "How the input differs from the example it is nearest to (the cues: J, the "
                 "margin, the length ratio and per joint of the features the path, extent, "
-                "centroid, first and last frames) into a logistic regression trained on the "
-                f"other people's trials ({b0['folds']} folds by person; it learns from labelled "
-                "negatives, which the robot does not have: an oracle, not a rule), with the "
+                "centroid, first and last frames and the example's own path) into a logistic "
+                f"regression trained on the other people's trials ({b0['folds']} folds by "
+                "person; it learns from labelled negatives, which the robot does not have: "
+                "an oracle, not a rule), with the "
                 "best of its penalties λ chosen on these trials (optimistic). Beside it, J's "
                 "own cut-off (the table above).", "",
                 f"| configuration | protocol | cues (λ) | true positives, ≤ "
                 f"{_pct(b0['negatives_rate'])} negatives (J's cut-off) | false positives | "
                 "true positives, and 0 false positives (J's) |",
                 "| --- | --- | --- | --- | --- | --- |"]  # fmt: skip
-        for r in bounds:
-            b, o = r["summary"]["cue_bound"], r["summary"]["operating_point"]
+        for r in oracles:
+            b, o = r["summary"]["cue_oracle"], r["summary"]["operating_point"]
             zero = f"{_pct(b['tp_zero_fp_rate'])} ({_pct(o['tp_zero_fp_rate'])})"
             out.append(f"| {r['config']} | {r['protocol']} | {b['cues']} ({b['l2']:g}) | "
                        f"{_pct(b['tp_rate'])} ({b['tp']}; {_pct(o['tp_rate'])}) | "
                        f"{b['fp']} ({o['fp']}) | {zero} |")  # fmt: skip
-        labels = sorted({k for r in bounds for k in r["summary"]["cue_bound"]["negatives_at_keep"]})
+        labels = sorted(
+            {k for r in oracles for k in r["summary"]["cue_oracle"]["negatives_at_keep"]}
+        )
         out += ["", f"Negatives the same model still accepts where it keeps "
                 f"{_pct(b0['keep'])} of the commands whose nearest gesture is right "
                 "(accepted / shown; the labels without `negative_`):", "",
                 "| configuration | protocol | "
                 + " | ".join(k.removeprefix("negative_") for k in labels) + " |",
                 "| --- | --- |" + " --- |" * len(labels)]  # fmt: skip
-        for r in bounds:
-            at = r["summary"]["cue_bound"]["negatives_at_keep"]
+        for r in oracles:
+            at = r["summary"]["cue_oracle"]["negatives_at_keep"]
             cells = [f"{at[k][0]}/{at[k][1]}" if k in at else "–" for k in labels]
             out.append(f"| {r['config']} | {r['protocol']} | " + " | ".join(cells) + " |")
     stream = [r for r in rep["results"] if r["protocol"] == "stream"]
@@ -523,12 +528,12 @@ def write_figures(rep: Mapping[str, Any], out: Path) -> list[str]:
             out / "learning.png",
         )
         written += ["kth.png", "learning.png"]
-    bounded: dict[str, list] = {}
+    oracled: dict[str, list] = {}
     for r in rep["results"]:
-        b = r["summary"].get("cue_bound")
+        b = r["summary"].get("cue_oracle")
         if b and "curve" in b:
-            bounded.setdefault(r["protocol"], []).append((r["config"], b))
-    for protocol, runs in bounded.items():
+            oracled.setdefault(r["protocol"], []).append((r["config"], b))
+    for protocol, runs in oracled.items():
         curves = []
         for config, b in runs:
             curves += [(f"{config}: J", b["curve_j"], True),

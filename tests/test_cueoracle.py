@@ -1,9 +1,9 @@
-"""The cue bound of ``gesturebot evaluate``: what a rejection that sees many cues could reach.
+"""The cue oracle of ``gesturebot evaluate``: what a rejection that sees many cues reaches.
 
 What a user relies on: the cues describe how an input differs from its nearest example
 (zero where they do not differ), the logistic regression is the penalised optimum, every
 person is scored by a model that never saw them, and a cue that separates commands from
-negatives lifts the bound far above J's own cut-off.
+negatives lifts the oracle far above J's own cut-off.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gesturebot.experiments.cuebound import (
-    cue_bound,
+from gesturebot.experiments.cueoracle import (
+    cue_oracle,
     fit_logistic,
     sequence_cues,
     tradeoff,
@@ -110,19 +110,19 @@ def _trials(rng, persons, flip=()):
     return out
 
 
-def test_a_cue_that_separates_lifts_the_bound_far_above_js_cut_off():
+def test_a_cue_that_separates_lifts_the_oracle_far_above_js_cut_off():
     rng = np.random.default_rng(0)
     trials = _trials(rng, ["p1", "p2", "p3", "p4", "p5"])
-    b = cue_bound(trials)
+    b = cue_oracle(trials)
     o = operating_point(trials)
     assert b["cues"] == 2 and b["folds"] == 5
     assert b["tp_rate"] == 1.0 and b["negatives_accepted"] <= b["negatives_allowed"] == 1
     assert o["tp_rate"] < 0.2  # J alone: commands and negatives alike
     assert b["negatives_at_keep"] == {"n": [0, 50]}  # keeping 95 %: no negative gets in
-    # nothing to tell them apart: the bound is no better than chance at the same rate
+    # nothing to tell them apart: the oracle is no better than chance at the same rate
     for t in trials:
         t["cues"] = [t["cost"], rng.normal()]
-    blind = cue_bound(trials)
+    blind = cue_oracle(trials)
     assert blind["tp_rate"] < 0.3
     assert blind["negatives_at_keep"]["n"][0] > 25  # most get in beside 95 % of commands
 
@@ -141,7 +141,7 @@ def test_each_person_is_scored_by_a_model_that_never_saw_them():
             cues[i] = (-2.0 if negative else 2.0) + rng.normal(scale=0.3)
             trials.append({"person": p, "negative": negative, "truth": "n" if negative else "a",
                            "candidate": "a", "cost": 0.5, "cues": [0.5, *cues]})  # fmt: skip
-    b = cue_bound(trials)
+    b = cue_oracle(trials)
     assert b["folds"] == 4
     assert b["tp_rate"] < 0.3
     # the same model fitted on everyone (what leaking the person in would give) orders
@@ -152,18 +152,18 @@ def test_each_person_is_scored_by_a_model_that_never_saw_them():
     seen = ((x - mean) / scale) @ w[:-1]
     auc = (seen[~is_neg][:, None] > seen[is_neg][None, :]).mean()
     assert auc > 0.9
-    assert cue_bound(trials[:40]) is None  # one person: nobody else to learn from
-    assert cue_bound([t for t in trials if not t["negative"]]) is None  # no negatives
+    assert cue_oracle(trials[:40]) is None  # one person: nobody else to learn from
+    assert cue_oracle([t for t in trials if not t["negative"]]) is None  # no negatives
 
 
-def test_evaluate_reports_the_bound_beside_js_cut_off_and_keeps_the_cues_out(folder):  # noqa: F811
+def test_evaluate_reports_the_oracle_beside_js_cut_off_and_keeps_the_cues_out(folder):  # noqa: F811
     takes, _ = load_takes(folder)
     configs = [Config(n, configuration(n)) for n in ("paper", "recommended")]
     rep = evaluate_takes(takes, configs, ["one-shot", "stream"])
-    bounded = {
-        (r["config"], r["protocol"]) for r in rep["results"] if r["summary"].get("cue_bound")
+    oracled = {
+        (r["config"], r["protocol"]) for r in rep["results"] if r["summary"].get("cue_oracle")
     }
-    assert bounded == {(c.name, p) for c in configs for p in ("one-shot", "stream, no learning")}
+    assert oracled == {(c.name, p) for c in configs for p in ("one-shot", "stream, no learning")}
     assert not any("cues" in t for r in rep["results"] for t in r["trials"])
     text = report_markdown(rep)
     assert "## A rejection that sees many cues" in text
@@ -174,9 +174,9 @@ def test_evaluate_reports_the_bound_beside_js_cut_off_and_keeps_the_cues_out(fol
 
 def test_with_j_for_its_score_the_oracle_counts_as_js_cut_off_does(monkeypatch):
     """The cut, the commands taken for another, the cut with none, unusable trials and
-    ties: with the fitted model replaced by a score of −J, :func:`cue_bound` gives what
+    ties: with the fitted model replaced by a score of −J, :func:`cue_oracle` gives what
     :func:`operating_point` gives for J."""
-    import gesturebot.experiments.cuebound as cb
+    import gesturebot.experiments.cueoracle as cb
 
     monkeypatch.setattr(cb, "fit_logistic", lambda x, y, l2=1.0: (np.zeros(x.shape[1]),
                         np.ones(x.shape[1]), np.r_[-1.0, np.zeros(x.shape[1])]))  # fmt: skip
@@ -194,11 +194,11 @@ def test_with_j_for_its_score_the_oracle_counts_as_js_cut_off_does(monkeypatch):
                 t.update(candidate=None, cost=None, cues=None)
             trials.append(t)
     for rate in (0.02, 0.05, 0.2):
-        b, o = cue_bound(trials, negatives_rate=rate, l2s=(1.0,)), operating_point(trials, rate)
+        b, o = cue_oracle(trials, negatives_rate=rate, l2s=(1.0,)), operating_point(trials, rate)
         assert (b["tp"], b["fp"], b["tp_zero_fp"], b["negatives_allowed"]) == (
             o["tp"], o["fp"], o["tp_zero_fp"], o["negatives_allowed"])  # fmt: skip
         assert b["tp_rate"] == o["tp_rate"]  # over every command, the unusable included
-    at = cue_bound(trials, l2s=(1.0,))["negatives_at_keep"]
+    at = cue_oracle(trials, l2s=(1.0,))["negatives_at_keep"]
     assert at["n"][1] == 3 * 15  # every negative, the unusable included
     right = sorted(
         -t["cost"]
@@ -252,7 +252,7 @@ def test_the_trade_off_runs_from_the_strictest_cut_to_none_through_the_operating
     for t in trials[::9]:
         t["candidate"] = "b" if not t["negative"] else t["candidate"]  # some wrong nearest
     trials[3].update(candidate=None, cues=None, cost=None)  # unusable
-    b = cue_bound(trials, l2s=(1.0,))
+    b = cue_oracle(trials, l2s=(1.0,))
     for curve in (b["curve"], b["curve_j"]):
         xs, ys = zip(*curve, strict=True)
         assert xs[0] == 0.0 and list(xs) == sorted(xs) and list(ys) == sorted(ys)
@@ -264,3 +264,46 @@ def test_the_trade_off_runs_from_the_strictest_cut_to_none_through_the_operating
     o = operating_point(trials)
     assert max(y for x, y in b["curve_j"] if x <= allowed) == o["tp_rate"]
     assert tradeoff(trials, [], np.array([])) == [[0.0, 0.0]]
+
+
+def test_the_oracle_keeps_the_penalty_with_the_most_true_positives(monkeypatch):
+    """Each penalty of ``l2s`` is its own oracle; the one keeping the most true positives
+    at the allowed negatives is kept (the first of equals), with every penalty's count."""
+    import gesturebot.experiments.cueoracle as co
+
+    real = co.fit_logistic
+
+    def fit(x, y, l2=1.0):  # λ = 10 reads the cue that tells; every other reads noise
+        mean, scale, w = real(x, y, l2=1.0)
+        if l2 != 10.0:
+            w = np.r_[0.0, 0.0, 1.0, 0.0]
+        return mean, scale, w
+
+    monkeypatch.setattr(co, "fit_logistic", fit)
+    rng = np.random.default_rng(5)
+    trials = _trials(rng, ["p1", "p2", "p3", "p4", "p5"])
+    for t in trials:
+        t["cues"] = [*t["cues"], float(rng.normal())]
+    b = cue_oracle(trials, l2s=(0.1, 10.0, 100.0))
+    assert b["l2"] == 10.0 and b["tp_rate"] == 1.0
+    for lam in (0.1, 10.0, 100.0):
+        alone = cue_oracle(trials, l2s=(lam,))
+        assert b["tp_by_l2"][str(lam)] == alone["tp"]
+    assert b["negatives_accepted"] == b["negatives_allowed"] == 1  # 2 % of 50
+    # equals: the first is kept
+    tie = cue_oracle(trials, l2s=(0.1, 100.0))
+    assert tie["tp_by_l2"]["0.1"] == tie["tp_by_l2"]["100.0"] and tie["l2"] == 0.1
+
+
+def test_the_negatives_kept_beside_the_right_commands_are_counted_at_their_cut():
+    from gesturebot.experiments.cueoracle import score_point
+
+    # 41 right commands scored 0, 1, …, 40 and negatives 0.5, 1.5, …: keeping 95 % of the
+    # commands cuts at the 3rd lowest (index floor(0.05 · 41) = 2, score 2)
+    cmds = [{"person": "p", "negative": False, "truth": "a", "candidate": "a"}] * 41
+    negs = [{"person": "p", "negative": True, "truth": "negative_x", "candidate": "a"}] * 10
+    scores = np.r_[np.arange(41.0), np.arange(10.0) + 0.5]
+    out = score_point(cmds + negs, cmds + negs, scores, keep=0.95)
+    assert out["negatives_at_keep"] == {"negative_x": [8, 10]}  # 2.5 … 9.5
+    assert score_point(cmds + negs, cmds + negs, scores, keep=1.0)["negatives_at_keep"] == {
+        "negative_x": [10, 10]}  # fmt: skip

@@ -1,7 +1,7 @@
 """What a rejection that sees many cues reaches: an oracle for ``gesturebot evaluate``.
 
 The recogniser's rules accept or reject from one or two numbers (J of the nearest gesture,
-its margin to the next). :func:`cue_bound` asks how much better a rejection does when it
+its margin to the next). :func:`cue_oracle` asks how much better a rejection does when it
 also sees *how* the input differs from the example it is nearest to: for every trial of a
 run that learns nothing, :func:`trial_cues` describes the input against that example (the
 one the recogniser names, ``Recognition.nearest``: for the ``paper_jackknife`` rule, the
@@ -30,7 +30,8 @@ An oracle, not a rule the robot can run: the model learns from labelled negative
 people, which a robot taught by one person does not have. It is not a proof that nothing
 does better — another model, or cues it does not see (the second-nearest example, the
 alignment, the rest of the library), might — but it is what a rejection on these cues
-reaches with that advantage; a figure of it far from a target says these cues fall short.
+reaches with that advantage; a figure of it far from a target says that a linear
+rejection on these cues falls short.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["cue_bound", "fit_logistic", "score_point", "sequence_cues", "tradeoff", "trial_cues"]
+__all__ = ["cue_oracle", "fit_logistic", "score_point", "sequence_cues", "tradeoff", "trial_cues"]
 
 #: Added to path lengths and extents (m) before their log-ratios: a joint that does not
 #: move gives log(1) = 0 against another that does not, not a division by zero.
@@ -128,7 +129,7 @@ def fit_logistic(x: np.ndarray, y: np.ndarray, l2: float = 1.0,
     return mean, scale, w
 
 
-def cue_bound(trials: Sequence[Mapping[str, Any]], negatives_rate: float = 0.02,
+def cue_oracle(trials: Sequence[Mapping[str, Any]], negatives_rate: float = 0.02,
               folds: int = 5, keep: float = 0.95,
               l2s: Sequence[float] = (0.01, 0.1, 1.0, 10.0, 100.0)
               ) -> dict[str, Any] | None:  # fmt: skip
@@ -211,7 +212,7 @@ def score_point(trials: Sequence[Mapping[str, Any]], scored: Sequence[Mapping[st
     rejected): the highest cut accepting at most ``negatives_rate`` of the negatives of
     ``trials``, its true and false positives among the commands, the true positives at
     the highest cut that also takes no command for another gesture; and the negatives kept
-    beside ``keep`` of the right commands (:func:`cue_bound`)."""
+    beside ``keep`` of the right commands (:func:`cue_oracle`)."""
     scores = np.asarray(scores, dtype=np.float64)
     right = np.array([not t["negative"] and t["candidate"] == t["truth"] for t in scored],
                      dtype=bool)  # fmt: skip
