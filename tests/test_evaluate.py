@@ -248,3 +248,28 @@ def test_simulated_people_are_evaluated_from_their_recorded_sessions(tmp_path, c
     stream = next(r for r in rep["results"] if r["config"] == "paper"
                   and r["protocol"] == "stream")["summary"]  # fmt: skip
     assert stream["commands"] == 2 * 2 and stream["negatives"] == 1
+
+
+def test_the_spread_of_take_lengths_is_over_one_persons_takes_of_one_gesture(folder):
+    from gesturebot.experiments.evaluate import length_spread
+    from gesturebot.sensing.takefolder import LabelledTake
+
+    def lt(person, label, seconds):
+        frames = take(round(seconds * 30) + 1)
+        return LabelledTake(person, label, tuple(frames), f"{person}/{label}/{seconds}")
+
+    takes = [lt("p1", "a", 1.0), lt("p1", "a", 1.5), lt("p1", "a", 2.0),
+             lt("p2", "a", 3.0),  # another person's: no pair with p1's
+             lt("p1", "b", 1.0), lt("p1", "b", 1.2),
+             lt("p1", "negative", 1.0), lt("p1", "negative", 9.0)]  # fmt: skip
+    s = length_spread(takes)
+    # p1's a: 1.5/1, 2/1, 2/1.5; p1's b: 1.2/1
+    assert s["pairs"] == 4
+    assert s["median"] == pytest.approx(np.median([0.5, 1.0, 1 / 3, 0.2]))
+    assert s["max"] == pytest.approx(1.0)
+    assert length_spread(takes[3:4]) is None
+    # the report says it, for the fixture folder's takes too (45, 48, 51 frames at 30 Hz)
+    folder_takes, _ = load_takes(folder)
+    rep = evaluate_takes(folder_takes, [Config("paper", configuration("paper"))], ["one-shot"])
+    assert rep["length_spread"]["max"] == pytest.approx(50 / 44 - 1)
+    assert "differ in length by a median of 6.8 %" in report_markdown(rep)

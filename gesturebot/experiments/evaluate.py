@@ -64,8 +64,8 @@ from ..sensing.takefolder import LabelledTake, is_negative, load_takes
 from .cueoracle import cue_oracle, trial_cues
 
 __all__ = ["DEFAULT_PROTOCOLS", "NEGATIVES_RATE", "PROTOCOLS", "Config", "default_configs",
-           "evaluate_takes", "main_evaluate", "operating_point", "report_markdown",
-           "simulated_takes", "summarise"]  # fmt: skip
+           "evaluate_takes", "length_spread", "main_evaluate", "operating_point",
+           "report_markdown", "simulated_takes", "summarise"]  # fmt: skip
 
 #: Every protocol; :data:`DEFAULT_PROTOCOLS` are run unless others are asked for.
 PROTOCOLS = ("one-shot", "stream", "paper", "ceiling")
@@ -362,7 +362,38 @@ def evaluate_takes(takes: Sequence[LabelledTake], configs: Sequence[Config],
             )
     labels = sorted({t.label for t in takes})
     return {"persons": len({t.person for t in takes}), "takes": len(takes), "labels": labels,
-            "seed": seed, "results": results}  # fmt: skip
+            "seed": seed, "length_spread": length_spread(takes), "results": results}  # fmt: skip
+
+
+def length_spread(takes: Sequence[LabelledTake]) -> dict[str, Any] | None:
+    """How much one person's takes of one gesture differ in length: over every pair of
+    them (negatives left out), the longer's duration over the shorter's, minus 1 —
+    ``median``, ``p95`` and ``max`` (0.21: the longer lasts 21 % more), and ``pairs``. A
+    duration is the take's last frame's stamp minus its first's (s); takes of one frame
+    or less are left out. None without a pair. Comparable across folders and simulated
+    people: issue 23's held-back real people gave a median of 21 %, at most 79 %."""
+    durations: dict[tuple[str, str], list[float]] = defaultdict(list)
+    for t in takes:
+        if not t.negative and len(t.frames) > 1:
+            d = float(t.frames[-1].stamp - t.frames[0].stamp)
+            if d > 0 and math.isfinite(d):
+                durations[(t.person, t.label)].append(d)
+    ratios = [max(a, b) / min(a, b) - 1.0 for ds in durations.values()
+              for i, a in enumerate(ds) for b in ds[i + 1 :]]  # fmt: skip
+    if not ratios:
+        return None
+    r = np.asarray(ratios)
+    return {"pairs": len(ratios), "median": float(np.median(r)),
+            "p95": float(np.percentile(r, 95)), "max": float(r.max())}  # fmt: skip
+
+
+def _spread_line(spread: Mapping[str, Any] | None) -> list[str]:
+    if not spread:
+        return []
+    return [f"One person's takes of one gesture differ in length by a median of "
+            f"{_pct(spread['median'])} (95th percentile {_pct(spread['p95'])}, at most "
+            f"{_pct(spread['max'])}; the longer's duration over the shorter's, "
+            f"{spread['pairs']} pairs).", ""]  # fmt: skip
 
 
 def _pct(v: float) -> str:
@@ -378,6 +409,7 @@ def report_markdown(rep: Mapping[str, Any], title: str = "Evaluation on recorded
     out = [f"# {title}", "",
            f"{rep['takes']} takes of {rep['persons']} people, {len(rep['labels'])} labels "
            f"(negatives: labels `negative…`); stream order seed {rep['seed']}.", "",
+           *_spread_line(rep.get("length_spread")),
            "| configuration | protocol | commands | true positives | false positives | "
            "false negatives | negatives accepted | FP first half → second | unusable |",
            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
