@@ -16,6 +16,10 @@ Jobs (minutes on the project's 2 cores):
 - ``study`` (about 10): the main job, ``gesturebot run scenarios/paper_study.yaml``, at seeds
   0, 1 and 2: Fig. 4 and Table II of seed 0 (``docs/img/paper_study_fig4.png``,
   ``paper_study_table2.png``) and the README's table of the three seeds;
+- ``rejection`` (about 10, 3 once ``runs/cache`` holds the sessions):
+  ``docs/img/rejection_ceiling.png``, `gesturebot evaluate`'s trade-off of rejection on
+  ``mixed.yaml``'s twenty novices with every other take stored (J's cut-off and the cue
+  oracle, docs/sweep.md);
 - ``users_table`` (2.5), ``drift`` (2), ``soak`` (3.5), ``env_agents`` (1.5): what those
   commands print, verbatim, in docs/users.md, docs/reliability.md and docs/envs.md.
 
@@ -130,6 +134,24 @@ def _study(root: Path) -> None:
     replace_block(root / "README.md", "study", "\n".join(rows))
 
 
+def _rejection(root: Path) -> None:
+    import shutil
+    import subprocess
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        argv = ["evaluate", "--scenario", "scenarios/mixed.yaml", "--preset", "novice",
+                "--seeds", "0,1", "--cache", "runs/cache", "--protocol", "ceiling",
+                "--out", tmp]  # fmt: skip
+        done = subprocess.run([sys.executable, "-m", "gesturebot", *argv], cwd=root,
+                              capture_output=True, text=True, check=False)  # fmt: skip
+        if done.returncode != 0:
+            raise RuntimeError(f"gesturebot {' '.join(argv)} failed ({done.returncode}):\n"
+                               f"{done.stderr[-2000:]}")  # fmt: skip
+        shutil.copyfile(Path(tmp) / "rejection_ceiling.png",
+                        root / "docs/img/rejection_ceiling.png")  # fmt: skip
+
+
 def _command(doc: str, block: str, argv: tuple[str, ...]) -> Callable[[Path], None]:
     """A job that runs ``gesturebot ARGV`` in a new process (as a user would) and puts
     what it prints, verbatim, into the ``block`` of ``doc``."""
@@ -166,6 +188,8 @@ JOBS: dict[str, Job] = {
     "body_gestures": Job("the fourteen whole-body gestures", _body_files(), _body_gestures),
     "study": Job("the main job at seeds 0-2: Fig. 4, Table II, the README's table",
                  _STUDY_FILES, _study, (("README.md", "study"),)),
+    "rejection": Job("the mixed novices' trade-off of rejection: J and the cue oracle",
+                     ("docs/img/rejection_ceiling.png",), _rejection),
 }  # fmt: skip
 for _name, _doc, _argv, _what in (
     ("users_table", "docs/users.md", ("users-table",), "Table II outside the loop"),
