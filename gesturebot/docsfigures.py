@@ -148,8 +148,11 @@ def _rejection(root: Path) -> None:
         if done.returncode != 0:
             raise RuntimeError(f"gesturebot {' '.join(argv)} failed ({done.returncode}):\n"
                                f"{done.stderr[-2000:]}")  # fmt: skip
-        shutil.copyfile(Path(tmp) / "rejection_ceiling.png",
-                        root / "docs/img/rejection_ceiling.png")  # fmt: skip
+        made = Path(tmp) / "rejection_ceiling.png"
+        if not made.exists():
+            raise RuntimeError("gesturebot evaluate drew no rejection_ceiling.png: is "
+                               "matplotlib installed (pip install -e '.[test]')?")  # fmt: skip
+        shutil.copyfile(made, root / "docs/img/rejection_ceiling.png")
 
 
 def _command(doc: str, block: str, argv: tuple[str, ...]) -> Callable[[Path], None]:

@@ -255,17 +255,21 @@ def test_the_spread_of_take_lengths_is_over_one_persons_takes_of_one_gesture(fol
     from gesturebot.sensing.takefolder import LabelledTake
 
     def lt(person, label, seconds):
-        frames = take(round(seconds * 30) + 1)
+        n = round(seconds * 30) + 1
+        frames = take(max(n, 2))[:n]
         return LabelledTake(person, label, tuple(frames), f"{person}/{label}/{seconds}")
 
-    takes = [lt("p1", "a", 1.0), lt("p1", "a", 1.5), lt("p1", "a", 2.0),
+    takes = [lt("p1", "a", 2.0), lt("p1", "a", 1.0), lt("p1", "a", 1.5),  # longest first
              lt("p2", "a", 3.0),  # another person's: no pair with p1's
              lt("p1", "b", 1.0), lt("p1", "b", 1.2),
+             lt("p1", "b", 0.0),  # one frame: no duration, no pair
              lt("p1", "negative", 1.0), lt("p1", "negative", 9.0)]  # fmt: skip
     s = length_spread(takes)
-    # p1's a: 1.5/1, 2/1, 2/1.5; p1's b: 1.2/1
+    # p1's a: 2/1, 2/1.5, 1.5/1; p1's b: 1.2/1
+    ratios = [1.0, 1 / 3, 0.5, 0.2]
     assert s["pairs"] == 4
-    assert s["median"] == pytest.approx(np.median([0.5, 1.0, 1 / 3, 0.2]))
+    assert s["median"] == pytest.approx(np.median(ratios))
+    assert s["p95"] == pytest.approx(np.percentile(ratios, 95))
     assert s["max"] == pytest.approx(1.0)
     assert length_spread(takes[3:4]) is None
     # the report says it, for the fixture folder's takes too (45, 48, 51 frames at 30 Hz)

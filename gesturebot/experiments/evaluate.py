@@ -33,7 +33,7 @@ Outputs (``--out``, default ``runs/evaluate``): ``report.md`` (the tables, among
 nothing, and :func:`~.cueoracle.cue_oracle`'s: what a rejection that sees many cues could reach
 in them), ``report.json`` (every trial: person, truth, answer, the candidate and its J, J of
 the true gesture, examples stored, the k-th showing; each run's ``operating_point`` and
-``cue_oracle``), and figures when matplotlib is
+``cue_oracle``; the takes' :func:`length_spread`), and figures when matplotlib is
 installed: ``fig4.png`` (J of the true gesture
 against its number of stored examples, the paper's Fig. 4), ``kth.png`` (true positives of
 the k-th showing) and ``learning.png`` (true positives along the stream, with and without
@@ -369,9 +369,10 @@ def length_spread(takes: Sequence[LabelledTake]) -> dict[str, Any] | None:
     """How much one person's takes of one gesture differ in length: over every pair of
     them (negatives left out), the longer's duration over the shorter's, minus 1 —
     ``median``, ``p95`` and ``max`` (0.21: the longer lasts 21 % more), and ``pairs``. A
-    duration is the take's last frame's stamp minus its first's (s); takes of one frame
-    or less are left out. None without a pair. Comparable across folders and simulated
-    people: issue 23's held-back real people gave a median of 21 %, at most 79 %."""
+    duration is the take's last frame's stamp minus its first's (s); takes of one frame,
+    or whose duration is not a positive number, are left out (they make no pair). None
+    without a pair. Comparable across folders and simulated people: issue 23's held-back
+    real people gave a median of 21 %, at most 79 % (read as this ratio)."""
     durations: dict[tuple[str, str], list[float]] = defaultdict(list)
     for t in takes:
         if not t.negative and len(t.frames) > 1:
