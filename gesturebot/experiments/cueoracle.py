@@ -42,7 +42,15 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["cue_oracle", "fit_logistic", "score_point", "sequence_cues", "tradeoff", "trial_cues"]
+__all__ = [
+    "cue_oracle",
+    "fit_logistic",
+    "j_scores",
+    "score_point",
+    "sequence_cues",
+    "tradeoff",
+    "trial_cues",
+]
 
 #: Added to path lengths and extents (m) before their log-ratios: a joint that does not
 #: move gives log(1) = 0 against another that does not, not a division by zero.
@@ -172,12 +180,19 @@ def cue_oracle(trials: Sequence[Mapping[str, Any]], negatives_rate: float = 0.02
     curve = best.pop("_scores")
     for r in results:
         r.pop("_scores", None)
-    j_scored = [t for t in trials if t.get("candidate") is not None and t.get("cost") is not None]
-    j_scores = -np.array([t["cost"] for t in j_scored], dtype=np.float64)
+    for key in ("cut", "cut_zero_fp"):  # the model's own scale: nothing to compare
+        best.pop(key)
     return {"cues": int(x.shape[1]), "folds": k, **best,
             "tp_by_l2": {str(r["l2"]): r["tp"] for r in results},
             "curve": tradeoff(trials, usable, curve),
-            "curve_j": tradeoff(trials, j_scored, j_scores)}  # fmt: skip
+            "curve_j": tradeoff(trials, *j_scores(trials))}  # fmt: skip
+
+
+def j_scores(trials: Sequence[Mapping[str, Any]]) -> tuple[list[Mapping[str, Any]], np.ndarray]:
+    """The trials with a candidate and a J, and −J of each: J's cut-off as a score (a take
+    accepted iff J < c is one whose −J is above −c)."""
+    scored = [t for t in trials if t.get("candidate") is not None and t.get("cost") is not None]
+    return scored, -np.array([t["cost"] for t in scored], dtype=np.float64)
 
 
 def tradeoff(trials: Sequence[Mapping[str, Any]], scored: Sequence[Mapping[str, Any]],
@@ -210,9 +225,10 @@ def score_point(trials: Sequence[Mapping[str, Any]], scored: Sequence[Mapping[st
     """:func:`~.evaluate.operating_point`'s counts for a score per trial of ``scored`` (a
     subset of ``trials``; accepted iff its score is above the cut, every other trial
     rejected): the highest cut accepting at most ``negatives_rate`` of the negatives of
-    ``trials``, its true and false positives among the commands, the true positives at
-    the highest cut that also takes no command for another gesture; and the negatives kept
-    beside ``keep`` of the right commands (:func:`cue_oracle`)."""
+    ``trials`` (``cut``; −inf: no limit), its true and false positives among the
+    commands, the true positives at the highest cut that also takes no command for another
+    gesture (``cut_zero_fp``); and the negatives kept beside ``keep`` of the right commands
+    (:func:`cue_oracle`). :func:`~.evaluate.operating_point` is this on :func:`j_scores`."""
     scores = np.asarray(scores, dtype=np.float64)
     right = np.array([not t["negative"] and t["candidate"] == t["truth"] for t in scored],
                      dtype=bool)  # fmt: skip
@@ -240,6 +256,7 @@ def score_point(trials: Sequence[Mapping[str, Any]], scored: Sequence[Mapping[st
                 at_keep[t["truth"]][0] += 1
     n = max(commands, 1)
     return {"negatives_rate": negatives_rate, "negatives_allowed": allowed,
+            "cut": cut, "cut_zero_fp": zero,
             "negatives_accepted": int((accepted & negative).sum()), "tp": tp, "fp": fp,
             "tp_rate": tp / n, "tp_zero_fp": tp0, "tp_zero_fp_rate": tp0 / n, "keep": keep,
             "negatives_at_keep": dict(sorted(at_keep.items()))}  # fmt: skip

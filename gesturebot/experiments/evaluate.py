@@ -61,7 +61,7 @@ import numpy as np
 from ..recognition import Recognizer, configuration
 from ..sensing.features import features as compute_features
 from ..sensing.takefolder import LabelledTake, is_negative, load_takes
-from .cueoracle import cue_oracle, trial_cues
+from .cueoracle import cue_oracle, j_scores, score_point, trial_cues
 
 __all__ = ["DEFAULT_PROTOCOLS", "NEGATIVES_RATE", "PROTOCOLS", "Config", "default_configs",
            "evaluate_takes", "length_spread", "main_evaluate", "operating_point",
@@ -302,27 +302,15 @@ def operating_point(trials: Sequence[Mapping[str, Any]],
     positives); and ``nearest``, the commands whose candidate is their own gesture (no
     rejection at all: the 1-NN's accuracy). Cut-offs of None: no limit (nothing to stay
     below)."""
+    point = score_point(trials, *j_scores(trials), negatives_rate)
     cmds = [t for t in trials if not t["negative"]]
-    scored = [(t["cost"], t["candidate"] == t["truth"]) for t in cmds
-              if t.get("candidate") is not None and t["cost"] is not None]  # fmt: skip
-    negs = sorted(
-        t["cost"]
-        for t in trials
-        if t["negative"] and t.get("candidate") is not None and t["cost"] is not None
-    )
-    allowed = math.floor(negatives_rate * sum(t["negative"] for t in trials) + 1e-9)
-    cut = negs[allowed] if allowed < len(negs) else math.inf
-    zero = min([cut, *(j for j, ok in scored if not ok)])
-    tp = sum(ok and j < cut for j, ok in scored)
-    fp = sum(not ok and j < cut for j, ok in scored)
-    tp0 = sum(ok and j < zero for j, ok in scored)
     nearest = sum(t.get("candidate") is not None and t["candidate"] == t["truth"] for t in cmds)
     n = max(len(cmds), 1)
-    return {"negatives_rate": negatives_rate, "negatives_allowed": allowed,
-            "cutoff": _num(cut), "tp": tp, "fp": fp, "tp_rate": tp / n,
-            "cutoff_zero_fp": _num(zero), "tp_zero_fp": tp0,
-            "tp_zero_fp_rate": tp0 / n, "nearest": nearest,
-            "nearest_rate": nearest / n}  # fmt: skip
+    return {"negatives_rate": negatives_rate, "negatives_allowed": point["negatives_allowed"],
+            "cutoff": _num(-point["cut"]), "tp": point["tp"], "fp": point["fp"],
+            "tp_rate": point["tp_rate"], "cutoff_zero_fp": _num(-point["cut_zero_fp"]),
+            "tp_zero_fp": point["tp_zero_fp"], "tp_zero_fp_rate": point["tp_zero_fp_rate"],
+            "nearest": nearest, "nearest_rate": nearest / n}  # fmt: skip
 
 
 def evaluate_takes(takes: Sequence[LabelledTake], configs: Sequence[Config],
