@@ -3,6 +3,7 @@ envs), and agents that do what the user asked are rewarded for it."""
 
 from __future__ import annotations
 
+import math
 import pickle
 import warnings
 
@@ -162,6 +163,26 @@ def test_the_scripted_agent_earns_more_than_the_random_agent():
     assert scripted[0] > random_returns[0] + 50
 
 
+def test_the_scripted_agent_follows_the_whole_reference_turn_back_included():
+    """The loop turns back to face its user after a behaviour; an agent that stops when its
+    behaviour ends leaves the reference waiting for that turn until the behaviour's
+    timeout, penalised step after step. The scripted agent makes the turn: every command
+    it follows completes, and what it does differs little from the reference."""
+    env = gym.make(BOT, config={"commands": 2})
+    agent = ScriptedAgent(GESTURES)
+    obs, _ = env.reset(seed=0)
+    terms, done = {}, False
+    while not done:
+        obs, _, term, trunc, info = env.step(agent(obs))
+        for k, v in info["reward_terms"].items():
+            terms[k] = terms.get(k, 0.0) + v
+        done = term or trunc
+    env.close()
+    assert term and not trunc  # both commands given and ended before max_steps
+    assert terms["complete"] == 2 * 5.0  # both completed (weight 5)
+    assert terms["follow"] > -2.0  # the agent before, which did not turn back: -6.3 here
+
+
 def test_the_paper_rule_beats_a_random_decision_rule():
     paper = evaluate(REC, lambda env: lambda obs: paper_rule(obs, 2), seeds=(0, 1),
                      config=QUICK_REC)  # fmt: skip
@@ -238,18 +259,64 @@ def test_pickling_keeps_unseeded_resets_changed_configs_and_skips_bad_actions():
 
 def test_bench_envs_physics_clock_counts_every_pybullet_step_and_lets_go():
     """``gesturebot bench-env`` says how much of GestureBot-v0's step is PyBullet's
-    physics (what bounds its speed at 240 Hz): its clock must see every physics step of
-    an env step, and put PyBullet back as it was."""
+    physics (what bounds its speed): its clock must see every physics step of an env
+    step, at the env's rate, and put PyBullet back as it was."""
     import pybullet
 
     from gesturebot.envs.agents import _PhysicsClock
 
     real = pybullet.stepSimulation
-    env = gym.make("gesturebot/GestureBot-v0")
+    for hz, per_step in ((None, 12), (240.0, 24)):  # the env's default 120 Hz, the scenarios'
+        config = {} if hz is None else {"config": {"physics_hz": hz}}
+        env = gym.make("gesturebot/GestureBot-v0", **config)
+        env.reset(seed=1)
+        with _PhysicsClock() as clock:
+            for _ in range(3):
+                env.step(np.array([0.5, 0.2], dtype=np.float32))  # the base moves: no skips
+        env.close()
+        assert clock.calls == 3 * per_step and clock.seconds > 0
+        assert pybullet.stepSimulation is real
+
+
+@pytest.mark.parametrize("hz", [100.0, 60.0, 2000.0, math.nan, "240", True])
+def test_a_physics_rate_the_env_cannot_run_is_refused(hz):
+    with pytest.raises(ValueError, match="physics_hz"):
+        gym.make("gesturebot/GestureBot-v0", config={"physics_hz": hz})
+    env = gym.make("gesturebot/GestureBot-v0", config={"physics_hz": np.int64(240)})
     env.reset(seed=1)
-    with _PhysicsClock() as clock:
-        for _ in range(3):
-            env.step(np.array([0.5, 0.2], dtype=np.float32))  # the base moves: no step skipped
+    assert env.unwrapped._world.physics_hz == 240.0  # numpy numbers are numbers
+    with pytest.raises(ValueError, match="physics_hz"):
+        env.reset(options={"config": {"physics_hz": hz}})
+    env.reset(seed=1)  # the refused change is not kept
+    assert env.unwrapped._world.physics_hz == 240.0 and env.unwrapped.config["physics_hz"] == 240
     env.close()
-    assert clock.calls == 3 * 24 and clock.seconds > 0
-    assert pybullet.stepSimulation is real
+
+
+def test_an_env_pickled_before_it_had_a_physics_rate_replays_at_240_hz():
+    env = gym.make("gesturebot/GestureBot-v0", config={"physics_hz": 240.0}).unwrapped
+    env.reset(seed=3)
+    for _ in range(5):
+        env.step(np.array([0.4, 0.3], dtype=np.float32))
+    pose = env.robot.true_pose()
+    state = env.__getstate__()
+    env.close()
+    # what such a pickle held: configs without the key
+    state["config"] = {k: v for k, v in state["config"].items() if k != "physics_hz"}
+    seed, config, rng, actions = state["replay"]
+    state["replay"] = (seed, {k: v for k, v in config.items() if k != "physics_hz"}, rng, actions)
+    old = pickle.loads(pickle.dumps(state))
+    again = type(env).__new__(type(env))
+    again.__setstate__(old)
+    assert again._world.physics_hz == 240.0 and again.robot.true_pose() == pose
+    again.close()
+
+
+def test_the_physics_fidelity_measure_is_zero_for_the_same_rate_and_not_for_another():
+    """bench-env's fidelity lines compare the base's path at two physics rates: the same
+    rate must replay exactly, a coarser one must show a gap (so the measure can see one)."""
+    from gesturebot.envs.agents import physics_fidelity
+
+    same = physics_fidelity(120.0, reference_hz=120.0, seeds=(3,), seconds=5.0)
+    other = physics_fidelity(120.0, reference_hz=240.0, seeds=(3,), seconds=5.0)
+    assert same[0][:2] == (0.0, 0.0) and same[0][2] > 0.5  # it drove
+    assert other[0][0] > 1e-4 and other[0][2] == pytest.approx(same[0][2], rel=0.05)

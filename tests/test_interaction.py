@@ -3,6 +3,7 @@ scenario files, and a reduced, seeded run of the paper's study."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from pathlib import Path
@@ -337,6 +338,28 @@ def test_turn_back_and_forth_turns_both_ways_and_comes_back():
     assert np.degrees(yaws.max()) == pytest.approx(45, abs=5)
     assert np.degrees(yaws.min()) == pytest.approx(-45, abs=5)
     assert math.hypot(x, y) < 0.03 and abs(math.degrees(yaw)) < 5
+
+
+@pytest.mark.parametrize("physics_hz", [120.0, 240.0])
+@pytest.mark.parametrize(("degrees", "max_rate"), [(45, 1.2), (-90, 1.2), (1.7, 1.2), (30, 0.6)])
+def test_a_turn_brakes_at_its_goal_instead_of_hunting_around_it(physics_hz, degrees, max_rate):
+    # commanding the dead band's minimum rate inside the 1° window overshot it, reversed
+    # and overshot again (the code before: a 45° turn reversed 3 times at 240 Hz, 11 at 120 Hz)
+    with World(seed=1, physics_hz=physics_hz) as world:
+        robot = world.add_turtlebot()
+        turn, rates = Turn(math.radians(degrees), max_rate=max_rate), []
+        while (cmd := turn.step(robot.odometry())) is not None and world.time < 20.0:
+            robot.command(*cmd)
+            rates.append(cmd[1])
+            world.run(0.1)
+        yaw = robot.true_pose()[2]
+    assert cmd is None, f"still turning after {world.time:.1f} s"
+    moving = [r for r in rates if r != 0.0]  # braking ticks in between do not hide a reversal
+    reversals = sum(a * b < 0 for a, b in itertools.pairwise(moving))
+    assert reversals <= 1  # one correction of the first overshoot, no more
+    # the turn at full rate, plus 2 s for the ramps and the stop
+    assert len(rates) <= 20 + abs(degrees) / math.degrees(max_rate) * 10
+    assert math.degrees(yaw) == pytest.approx(degrees, abs=3)
 
 
 def test_rotate_in_circle_drives_a_full_circle():

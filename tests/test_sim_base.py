@@ -242,6 +242,46 @@ def test_a_parked_robot_skips_physics_and_a_command_wakes_it():
         assert world.physics_steps == world.steps == 240
 
 
+@pytest.mark.parametrize("physics_hz", [120.0, 240.0])
+@pytest.mark.parametrize("command", [(0.0, 1.0), (0.5, 0.0), (0.3, 0.8)])
+def test_a_base_stopped_after_moving_parks_instead_of_creeping(physics_hz, command):
+    """PyBullet's solver does not hold the wheels' zero-velocity motors exactly, so a base
+    stopped after a turn crept (about 0.4 mm/s at 240 Hz, 0.9 at 120) and never parked;
+    it must park within the braking ramp and a settle, and then not move at all."""
+    from gesturebot.sim.world import World
+
+    with World(seed=1, physics_hz=physics_hz) as world:
+        robot = world.add_turtlebot()
+        robot.command(*command)
+        world.run(2.0)
+        robot.command(0.0, 0.0)
+        world.run(1.5)  # at most 0.5 s of ramp from these speeds, then a 0.1 s settle
+        before, pose = world.physics_steps, robot.true_pose()
+        world.run(30.0)
+        assert world.physics_steps == before and robot.true_pose() == pose
+
+
+def test_a_base_that_never_moved_parks_as_the_recorded_sessions_were_made(monkeypatch):
+    """The dry runs' recorded sessions (sweeps, evaluate, GestureRecognition-v0's takes;
+    caches on users' disks) were made when one set of thresholds, the settling ones, held
+    for every base: the looser ones for a base that has moved must not change how a base
+    that never moves settles and parks, or every recording moves."""
+    from gesturebot.sim import turtlebot
+    from gesturebot.sim.world import World
+
+    def settle():
+        with World(seed=1) as world:
+            robot = world.add_turtlebot()
+            world.run(2.0)
+            return world.physics_steps, robot.true_pose()
+
+    now = settle()
+    monkeypatch.setattr(turtlebot, "_STILL_SPEED", turtlebot._SETTLING_SPEED)
+    monkeypatch.setattr(turtlebot, "_STILL_WHEEL", turtlebot._SETTLING_WHEEL)
+    assert settle() == now  # bit for bit
+    assert now[0] < 2.0 * 240  # and it did park
+
+
 def test_a_person_walking_into_a_parked_robot_is_still_a_contact():
     from gesturebot.sim.world import World
 

@@ -2,8 +2,9 @@
 environments' speed (``gesturebot env-agents``, ``gesturebot bench-env``).
 
 * GestureBot-v0: a **random** agent (uniform actions) and a **scripted** agent that reads
-  the commanded gesture from the observation (the one-hot and the "command active" flag)
-  and runs that behaviour closed-loop on the observed odometry — using nothing but the
+  the commanded gesture from the observation (the one-hot and the "command active" flag),
+  runs that behaviour closed-loop on the observed odometry and then turns to face the
+  user (their torso in the observation), as the robot's loop does — using nothing but the
   observation.
 * GestureRecognition-v0: a random agent, the paper's rule (the lowest J if < 1), and
   "accept always" (the lowest J, whatever it is).
@@ -16,10 +17,10 @@ import time
 import numpy as np
 
 from ..interaction.base import BaseDriver, DriveLimits, Odometry
-from ..interaction.behaviours import make
+from ..interaction.behaviours import face_user, make
 from ..paper import PAPER_GESTURES
 
-__all__ = ["ScriptedAgent", "evaluate", "main_bench_env", "main_env_agents"]
+__all__ = ["ScriptedAgent", "evaluate", "main_bench_env", "main_env_agents", "physics_fidelity"]
 
 SEEDS = (0, 1, 2)
 
@@ -38,13 +39,16 @@ class _ObservedDriver(BaseDriver):
 
 
 class ScriptedAgent:
-    """Runs the commanded behaviour, from the observation alone (vector observation)."""
+    """Runs the commanded behaviour, then turns back to face the user as the robot's loop
+    does (while the command stays active, once the tracker sees them), from the
+    observation alone (vector observation)."""
 
     def __init__(self, gestures: list[str]) -> None:
         self.gestures = gestures
         self.driver = _ObservedDriver()
         self.behaviour = None
         self.label: str | None = None
+        self.turned = False  # the turn back to the user has been started
         self.t = 0.0
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
@@ -58,7 +62,10 @@ class ScriptedAgent:
             self.behaviour, self.label = None, None
             return np.zeros(2, dtype=np.float32)
         if label != self.label:
-            self.behaviour, self.label = make(label), label
+            self.behaviour, self.label, self.turned = make(label), label, False
+        if self.behaviour is None and not self.turned and obs[6] > 0.5:
+            # the behaviour is over but the command is not: the loop waits to face the user
+            self.behaviour, self.turned = face_user((float(obs[7]), float(obs[8]), 0.0)), True
         if self.behaviour is not None and not self.behaviour.step(self.driver):
             self.behaviour = None
         cmd = self.driver.cmd if self.behaviour else (0.0, 0.0)
@@ -173,6 +180,40 @@ def _steps_per_second(env_id: str, steps: int, vector: int = 0, clock=None, **kw
     return steps / dt
 
 
+def _random_drive(physics_hz: float, seed: int, seconds: float) -> np.ndarray:
+    """The base's true (x m, y m, yaw rad) every 0.1 s, shape (10·seconds, 3), while it is
+    commanded a random (v, ω) each second (v in −0.3…0.5 m/s, ω in −1.5…1.5 rad/s)."""
+    from ..sim.world import World
+
+    rng = np.random.default_rng(seed)
+    out = []
+    with World(seed=1, physics_hz=physics_hz) as world:
+        robot = world.add_turtlebot()
+        for k in range(round(seconds * 10)):
+            if k % 10 == 0:
+                v, omega = rng.uniform(-0.3, 0.5), rng.uniform(-1.5, 1.5)
+            robot.command(v, omega)
+            world.run(0.1)
+            out.append(robot.true_pose())
+    return np.asarray(out)
+
+
+def physics_fidelity(physics_hz: float, reference_hz: float = 480.0, seeds=(3, 4, 5),
+                     seconds: float = 60.0) -> list[tuple[float, float, float]]:  # fmt: skip
+    """How far the base's path at ``physics_hz`` strays from the same random drive at
+    ``reference_hz``: per seed (largest position gap m, largest heading gap rad, metres
+    driven at the reference rate)."""
+    out = []
+    for seed in seeds:
+        ref = _random_drive(reference_hz, seed, seconds)
+        got = _random_drive(physics_hz, seed, seconds)
+        gap = np.hypot(*(got[:, :2] - ref[:, :2]).T)
+        yaw = np.abs(np.angle(np.exp(1j * (got[:, 2] - ref[:, 2]))))
+        driven = np.hypot(*np.diff(ref[:, :2], axis=0).T).sum()
+        out.append((float(gap.max()), float(yaw.max()), float(driven)))
+    return out
+
+
 def main_bench_env(args) -> int:
     from . import register_envs
 
@@ -182,6 +223,8 @@ def main_bench_env(args) -> int:
     print(f"env steps per second ({n} steps per run, resets excluded at the start)", flush=True)
     cases = [
         ("GestureBot-v0, no rendering", "gesturebot/GestureBot-v0", 0, {}),
+        ("GestureBot-v0, no rendering, 240 Hz physics", "gesturebot/GestureBot-v0", 0,
+         {"config": {"physics_hz": 240.0}}),
         (
             "GestureBot-v0, depth rendered",
             "gesturebot/GestureBot-v0",
@@ -195,8 +238,11 @@ def main_bench_env(args) -> int:
         ("GestureRecognition-v0, simulated takes", "gesturebot/GestureRecognition-v0", 0,
          {"config": {"takes": "simulated"}}),
     ]  # fmt: skip
-    goals = {"GestureBot-v0, no rendering": "  (goal ≥ 800 on one core; 200 until issue 26)",
-             "GestureRecognition-v0, recorded takes": "  (goal ≥ 1000 on one core)"}  # fmt: skip
+    goals = {"GestureBot-v0, no rendering": "  (120 Hz physics; goal ≥ 800 on one core; 404 at "
+             "240 Hz when issue 26 was filed)",
+             "GestureBot-v0, no rendering, 240 Hz physics": "  (the scenarios' rate)",
+             "GestureRecognition-v0, recorded takes": "  (goal ≥ 1000 on one core; 5 when "
+             "issue 26 was filed)"}  # fmt: skip
     # the recorded takes are recorded once (a minute or two) into the user's cache, before
     # anything is timed; later runs read them
     from .recognition_env import default_config, recorded_pool
@@ -206,16 +252,28 @@ def main_bench_env(args) -> int:
         # simulated takes: the cost is in the resets (each performs an episode's takes, some
         # seconds), so time three episodes, two resets included
         steps = n if "simulated" not in label else 3 * default_config()["inputs"]
-        if label == "GestureBot-v0, no rendering":
+        timed = label.startswith("GestureBot-v0, no rendering") and not vec
+        if timed:
             with _PhysicsClock() as clock:
                 sps = _steps_per_second(env_id, steps, vec, clock=clock, **kw)
         else:
             sps = _steps_per_second(env_id, steps, vec, **kw)
-        print(f"  {label:<42}{sps:9.0f} steps/s{goals.get(label, '')}", flush=True)
-        if label == "GestureBot-v0, no rendering" and clock.calls:
-            # what PyBullet's physics alone leaves: 24 steps of 1/240 s per env step
+        print(f"  {label:<46}{sps:9.0f} steps/s{goals.get(label, '')}", flush=True)
+        if timed and clock.calls:
+            # what PyBullet's physics alone leaves: 12 (24) steps of 1/120 (1/240) s a step
             print(f"    (physics: {clock.calls / steps:.1f} PyBullet steps per env step, "
                   f"{clock.seconds / clock.calls * 1e6:.0f} µs each, "
                   f"{clock.seconds * sps / steps * 100:.0f} % of the time: physics alone "
                   f"allows {steps / clock.seconds:.0f} steps/s)", flush=True)  # fmt: skip
+    # what the env's coarser physics costs: the base's path on a random drive, per seed
+    print(
+        "the base's true path over 60 s of random driving against the same at 480 Hz "
+        "(seeds 3, 4, 5: largest gap, largest heading gap, metres driven):",
+        flush=True,
+    )
+    for hz in (120.0, 240.0):
+        rows = physics_fidelity(hz)
+        print(f"  {hz:.0f} Hz: " + ", ".join(
+            f"{g * 100:.1f} cm / {np.degrees(y):.1f}° of {d:.1f} m" for g, y, d in rows),
+            flush=True)  # fmt: skip
     return 0

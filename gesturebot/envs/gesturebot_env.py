@@ -27,6 +27,12 @@ Reward per step (each term in ``info["reward_terms"]``, weights in the config):
 * ``tracked`` — +1 while the tracker has the user;
 * ``wrong_motion`` — −(|v|/v_max + |ω|/ω_max) while no command is active.
 
+Physics: PyBullet steps at ``physics_hz`` (default 120 Hz, half the scenarios' 240 Hz: an
+env step is 12 physics steps, the env about 1.3× faster; under random driving the base's
+path strays 0.5–1.5 % of the distance driven from a 480 Hz world's, 2.4–3.7 times the
+240 Hz world's error — docs/envs.md). ``config={"physics_hz": 240}`` gives the scenarios'
+physics rate; multiples of 30 from 120 to 1980 Hz are accepted.
+
 Observation: pluggable (``observation``: "vector" default, or "dict"), see
 :mod:`gesturebot.envs.observations`.
 """
@@ -34,6 +40,7 @@ Observation: pluggable (``observation``: "vector" default, or "dict"), see
 from __future__ import annotations
 
 import math
+import numbers
 from copy import deepcopy
 from typing import ClassVar
 
@@ -63,6 +70,7 @@ def default_config() -> dict:
         "distance": STANDING_DISTANCE_M,  # m between robot and user
         "render_depth": False,  # render depth + segmentation (occlusion) in the tracker
         "calibration_delay": 3.0,
+        "physics_hz": 120.0,  # PyBullet steps per simulated second (the scenarios' is 240)
         "action_type": "continuous",
         "observation": "vector",
         "max_steps": 1200,  # 120 s
@@ -124,6 +132,14 @@ class GestureBotEnv(gym.Env):
                 raise KeyError(
                     f"gesture {g!r} has no behaviour of that name; known: {', '.join(BEHAVIOURS)}"
                 )
+        hz = cfg["physics_hz"]
+        # whole steps per tracker frame (the env advances in 1/30 s); below 120 Hz the base's
+        # odometry drifts from its true pose by degrees a turn, and a parked base slides
+        if not (isinstance(hz, numbers.Real) and not isinstance(hz, bool) and math.isfinite(hz)
+                and 120 <= hz <= 1980 and float(hz / 30.0).is_integer()):  # fmt: skip
+            raise ValueError(f"physics_hz must be a multiple of 30 (the tracker's rate) from "
+                             f"120 to 1980 Hz, got {hz!r}")  # fmt: skip
+        cfg["physics_hz"] = float(hz)
         lim = DriveLimits()
         self._scale = np.array([lim.max_speed, lim.max_turn_rate])
         if cfg["action_type"] == "continuous":  # normalised: (v / v_max, ω / ω_max)
@@ -146,8 +162,13 @@ class GestureBotEnv(gym.Env):
         super().reset(seed=seed)
         changes = (options or {}).get("config")
         if changes:
-            self.config = _merge(self._base_config, changes)
-            self._configure()
+            before, self.config = self.config, _merge(self._base_config, changes)
+            try:
+                self._configure()
+            except (KeyError, ValueError):  # refused: the config in force stays in force
+                self.config = before
+                self._configure()
+                raise
         episode_seed = int(self.np_random.integers(2**31 - 1))
         # what rebuilds this episode exactly (pickling): its seed, the config in force, the
         # generator's state for later resets, and the actions since
@@ -245,10 +266,13 @@ class GestureBotEnv(gym.Env):
         }
 
     def __setstate__(self, state):
-        self.__init__(state["config"], state["render_mode"])
+        # pickled before the env had its own physics rate: it ran at the World's 240 Hz
+        config = {"physics_hz": 240.0, **state["config"]}
+        self.__init__(config, state["render_mode"])
         replay = state["replay"]
         if replay is not None:
             episode_seed, config, rng_state, actions = replay
+            config = {"physics_hz": 240.0, **config}
             self.config = deepcopy(config)
             self._configure()
             self._np_random = np.random.Generator(np.random.PCG64())
@@ -270,7 +294,7 @@ class GestureBotEnv(gym.Env):
         cfg = self.config
         self._rng = np.random.default_rng(episode_seed)
         self.user = Population(cfg["preset"], seed=episode_seed).draw(1)[0]
-        self._world = World(seed=episode_seed)
+        self._world = World(seed=episode_seed, physics_hz=float(cfg["physics_hz"]))
         self.robot = self._world.add_turtlebot()
         self.human = self._world.add_humanoid(self.user.height, x=cfg["distance"])
         render = bool(cfg["render_depth"])

@@ -46,8 +46,10 @@ class Turn:
         if self._goal is None:
             self._goal = odom.theta + self.angle
         err = _wrap(self._goal - odom.theta)
-        if abs(err) < math.radians(1.0) and abs(odom.omega) < 0.1:
-            return None
+        if abs(err) < math.radians(1.0):
+            # at the goal: brake and end once still. Commanding the dead band's minimum
+            # rate here instead would overshoot the 2° window and hunt around the goal
+            return None if abs(odom.omega) < 0.1 else (0.0, 0.0)
         rate = max(-self.max_rate, min(self.max_rate, self.gain * err))
         if abs(rate) < 0.15:
             rate = math.copysign(0.15, err)  # overcome the ramp's dead band near the goal

@@ -31,9 +31,18 @@ WHEEL_SEPARATION = 0.230  # m
 TICKS_PER_TURN = 2578.33  # Kobuki encoder ticks per wheel revolution
 WHEEL_TORQUE = 1.5  # N·m, more than the ramps ever ask for (≈ 0.1 N·m)
 CONTROL_HZ = 50.0  # the Kobuki's control and odometry rate
-_SETTLE_STEPS = 24  # physics steps (0.1 s at 240 Hz) a parked base must be still for
-_STILL_SPEED = 1e-3  # m/s and rad/s: a base slower than this is still
-_STILL_WHEEL = 2e-2  # rad/s (0.7 mm/s at the rim)
+_SETTLE_S = 0.1  # s a parked base must be still for (24 physics steps at 240 Hz)
+# A stopped base whose speeds stay below these for _SETTLE_S is still. PyBullet's solver (10
+# iterations) does not hold the wheels' zero-velocity motors exactly: after a turn a
+# stopped base creeps at about 0.4 mm/s (wheels 0.03 rad/s) at 240 Hz and 0.9 mm/s (0.06)
+# at 120 Hz, where a stopped Kobuki stands; the thresholds of a base that has moved sit
+# above that creep. A base that has never moved keeps the tighter ones its settling on the
+# ground was measured with (0.16 mm/s of creep at most), so that the recordings of dry runs,
+# where the base never moves, stay bit for bit what they were (docs/simulation.md)
+_STILL_SPEED = 3e-3  # m/s and rad/s, a base that has moved
+_STILL_WHEEL = 0.15  # rad/s (5 mm/s at the rim), a base that has moved
+_SETTLING_SPEED = 1e-3  # m/s and rad/s, a base that has never moved
+_SETTLING_WHEEL = 2e-2  # rad/s (0.7 mm/s at the rim), a base that has never moved
 
 
 @dataclass(frozen=True, slots=True)
@@ -113,6 +122,8 @@ class SimTurtleBot(BaseDriver):
         self._last_control: float | None = None
         self._motors_set = False
         self._still = 0  # physics steps the parked base has been still for (_at_rest)
+        self._still_below = (_SETTLING_SPEED, _SETTLING_WHEEL)  # until it first moves
+        self._settle_steps = max(1, round(_SETTLE_S * world.physics_hz))
         self._odom = Odometry(world.time, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     # -- BaseDriver -------------------------------------------------------------------
@@ -160,24 +171,25 @@ class SimTurtleBot(BaseDriver):
     def _at_rest(self) -> bool:
         """Whether the base is parked: no command to move, the wheels' motors set to zero
         and the base and wheels still (below ``_STILL_SPEED`` m/s and rad/s, wheels below
-        ``_STILL_WHEEL`` rad/s) for the last ``_SETTLE_STEPS`` physics steps. Then a
-        physics step changes nothing that matters and the World may skip it
-        (:attr:`World.skip_at_rest`)."""
+        ``_STILL_WHEEL`` rad/s; ``_SETTLING_*`` until the base first moves) for the last
+        ``_SETTLE_S`` seconds of physics steps. Then a physics step changes nothing that
+        matters and the World may skip it (:attr:`World.skip_at_rest`)."""
         if self._driven_target(self.world.time) != (0.0, 0.0) or self._moving():
             self._still = 0
             return False
         if not self._motors_set:
             return False
-        if self._still < _SETTLE_STEPS:
+        if self._still < self._settle_steps:
             p, cid = self._p, self.world.client
             lin, ang = p.getBaseVelocity(self.body, physicsClientId=cid)
             wheels = p.getJointStates(self.body, self._wheels, physicsClientId=cid)
-            # PyBullet's resting contacts let a parked base creep (measured: 0.16 mm/s and
-            # 0.013 °/s, wheels 5e-3 rad/s); a parked Kobuki does not: below these, still
-            still = (max(map(abs, (*lin, *ang))) < _STILL_SPEED
-                     and max(abs(wheels[0][1]), abs(wheels[1][1])) < _STILL_WHEEL)  # fmt: skip
+            # PyBullet lets a stopped base creep (see _STILL_SPEED); a parked Kobuki does
+            # not: below these, still
+            speed, wheel = self._still_below
+            still = (max(map(abs, (*lin, *ang))) < speed
+                     and max(abs(wheels[0][1]), abs(wheels[1][1])) < wheel)  # fmt: skip
             self._still = self._still + 1 if still else 0
-        return self._still >= _SETTLE_STEPS
+        return self._still >= self._settle_steps
 
     def _moving(self) -> bool:
         """Whether the ramped command is not zero: then :meth:`_at_rest` answers False
@@ -188,7 +200,7 @@ class SimTurtleBot(BaseDriver):
     def _parked(self) -> bool:
         """Whether :meth:`_at_rest` answers True until the next control tick, with no
         effect: its own tests, once settled (an expired command timeout stays expired)."""
-        return self._still >= _SETTLE_STEPS and self._motors_set and not self._moving() and (
+        return self._still >= self._settle_steps and self._motors_set and not self._moving() and (
             self._driven_target(self.world.time) == (0.0, 0.0))  # fmt: skip
 
     # -- called by the World before each physics step ----------------------------------
@@ -199,13 +211,16 @@ class SimTurtleBot(BaseDriver):
         if now < self._next_control - 1e-9:
             return
         self._next_control += 1.0 / CONTROL_HZ
-        # ticks fall on physics steps, so periods vary by a step (4 or 5 at 240 Hz)
+        # ticks fall on physics steps, so periods vary by a step (4 or 5 at 240 Hz, 2 or 3
+        # at 120 Hz)
         period = now - self._last_control if self._last_control is not None else 1.0 / CONTROL_HZ
         self._last_control = now
         self._integrate_odometry(now, period)
         target = self._driven_target(now)
         before = (self._limiter.v, self._limiter.omega)
         v, omega = self._limiter.step(target[0], target[1], period)
+        if (v, omega) != (0.0, 0.0):
+            self._still_below = (_STILL_SPEED, _STILL_WHEEL)  # it has moved
         if (v, omega) != before or not self._motors_set:
             left, right = wheel_speeds(v, omega, WHEEL_RADIUS, WHEEL_SEPARATION)
             self._p.setJointMotorControlArray(
