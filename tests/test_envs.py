@@ -285,10 +285,15 @@ def test_a_physics_rate_the_env_cannot_run_is_refused(hz):
     env = gym.make("gesturebot/GestureBot-v0", config={"physics_hz": np.int64(240)})
     env.reset(seed=1)
     assert env.unwrapped._world.physics_hz == 240.0  # numpy numbers are numbers
+    space = env.action_space
     with pytest.raises(ValueError, match="physics_hz"):
         env.reset(options={"config": {"physics_hz": hz}})
-    env.reset(seed=1)  # the refused change is not kept
+    with pytest.raises(TypeError, match="gestures"):
+        env.reset(options={"config": {"gestures": 5}})
+    assert env.action_space is space  # nothing rebuilt (a seeded space keeps its seed)
+    env.reset(seed=1)  # the refused changes are not kept
     assert env.unwrapped._world.physics_hz == 240.0 and env.unwrapped.config["physics_hz"] == 240
+    assert env.unwrapped.config["gestures"] == GESTURES
     env.close()
 
 

@@ -255,7 +255,7 @@ def test_a_base_stopped_after_moving_parks_instead_of_creeping(physics_hz, comma
         robot.command(*command)
         world.run(2.0)
         robot.command(0.0, 0.0)
-        world.run(1.5)  # at most 0.5 s of ramp from these speeds, then a 0.1 s settle
+        world.run(1.5)  # measured: parked 0.65–1.1 s after the stop (the ramp, then a settle)
         before, pose = world.physics_steps, robot.true_pose()
         world.run(30.0)
         assert world.physics_steps == before and robot.true_pose() == pose

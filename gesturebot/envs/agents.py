@@ -4,8 +4,8 @@ environments' speed (``gesturebot env-agents``, ``gesturebot bench-env``).
 * GestureBot-v0: a **random** agent (uniform actions) and a **scripted** agent that reads
   the commanded gesture from the observation (the one-hot and the "command active" flag),
   runs that behaviour closed-loop on the observed odometry and then turns to face the
-  user (their torso in the observation), as the robot's loop does — using nothing but the
-  observation.
+  user (their torso in the observation), a simpler version of the loop's re-centring —
+  using nothing but the observation.
 * GestureRecognition-v0: a random agent, the paper's rule (the lowest J if < 1), and
   "accept always" (the lowest J, whatever it is).
 """
@@ -39,8 +39,9 @@ class _ObservedDriver(BaseDriver):
 
 
 class ScriptedAgent:
-    """Runs the commanded behaviour, then turns back to face the user as the robot's loop
-    does (while the command stays active, once the tracker sees them), from the
+    """Runs the commanded behaviour, then turns to face the user (while the command stays
+    active, once the tracker sees them: a simpler version of the loop's re-centring, which
+    waits for a fresh frame after the base stops and may drive back into range), from the
     observation alone (vector observation)."""
 
     def __init__(self, gestures: list[str]) -> None:

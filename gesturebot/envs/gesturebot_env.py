@@ -29,7 +29,7 @@ Reward per step (each term in ``info["reward_terms"]``, weights in the config):
 
 Physics: PyBullet steps at ``physics_hz`` (default 120 Hz, half the scenarios' 240 Hz: an
 env step is 12 physics steps, the env about 1.3× faster; under random driving the base's
-path strays 0.5–1.5 % of the distance driven from a 480 Hz world's, 2.4–3.7 times the
+path strays 0.5–1.5 % of the distance driven from a 480 Hz world's, about three times the
 240 Hz world's error — docs/envs.md). ``config={"physics_hz": 240}`` gives the scenarios'
 physics rate; multiples of 30 from 120 to 1980 Hz are accepted.
 
@@ -126,8 +126,17 @@ class GestureBotEnv(gym.Env):
         self._replay: tuple | None = None
 
     def _configure(self) -> None:
-        cfg = self.config
-        for g in cfg["gestures"]:
+        """Check ``self.config`` and build the spaces from it."""
+        self._use(self._built(self.config))
+
+    @staticmethod
+    def _built(cfg: dict) -> dict:
+        """What a config makes (spaces, observer, the checked physics rate), or an error;
+        nothing of the env changes here, so a refused config leaves the env as it was."""
+        gestures = cfg["gestures"]
+        if isinstance(gestures, str) or not isinstance(gestures, list | tuple):
+            raise TypeError(f"gestures must be a list of behaviour names, got {gestures!r}")
+        for g in gestures:
             if g not in BEHAVIOURS:
                 raise KeyError(
                     f"gesture {g!r} has no behaviour of that name; known: {', '.join(BEHAVIOURS)}"
@@ -139,36 +148,42 @@ class GestureBotEnv(gym.Env):
                 and 120 <= hz <= 1980 and float(hz / 30.0).is_integer()):  # fmt: skip
             raise ValueError(f"physics_hz must be a multiple of 30 (the tracker's rate) from "
                              f"120 to 1980 Hz, got {hz!r}")  # fmt: skip
-        cfg["physics_hz"] = float(hz)
-        lim = DriveLimits()
-        self._scale = np.array([lim.max_speed, lim.max_turn_rate])
+        out: dict = {"physics_hz": float(hz), "behaviour_names": None}
         if cfg["action_type"] == "continuous":  # normalised: (v / v_max, ω / ω_max)
-            self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+            out["action_space"] = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         elif cfg["action_type"] == "discrete":  # stay, or one of the registered behaviours
-            self.behaviour_names = tuple(BEHAVIOURS)
-            self.action_space = gym.spaces.Discrete(1 + len(self.behaviour_names))
+            out["behaviour_names"] = tuple(BEHAVIOURS)
+            out["action_space"] = gym.spaces.Discrete(1 + len(out["behaviour_names"]))
         else:
             raise ValueError("action_type must be 'continuous' or 'discrete'")
         try:
-            self.observer = OBSERVATIONS[cfg["observation"]](list(cfg["gestures"]))
-        except KeyError:
+            out["observer"] = OBSERVATIONS[cfg["observation"]](list(gestures))
+        except (KeyError, TypeError):
             raise KeyError(
                 f"unknown observation {cfg['observation']!r}; known: {', '.join(OBSERVATIONS)}"
             ) from None
+        return out
+
+    def _use(self, built: dict) -> None:
+        self.config["physics_hz"] = built["physics_hz"]
+        lim = DriveLimits()
+        self._scale = np.array([lim.max_speed, lim.max_turn_rate])
+        if built["behaviour_names"] is not None:
+            self.behaviour_names = built["behaviour_names"]
+        self.action_space = built["action_space"]
+        self.observer = built["observer"]
         self.observation_space = self.observer.space()
 
     # -- gymnasium API ------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
         changes = (options or {}).get("config")
+        if changes:  # a refused config raises here, before anything changes
+            config = _merge(self._base_config, changes)
+            built = self._built(config)
+        super().reset(seed=seed)
         if changes:
-            before, self.config = self.config, _merge(self._base_config, changes)
-            try:
-                self._configure()
-            except (KeyError, ValueError):  # refused: the config in force stays in force
-                self.config = before
-                self._configure()
-                raise
+            self.config = config
+            self._use(built)
         episode_seed = int(self.np_random.integers(2**31 - 1))
         # what rebuilds this episode exactly (pickling): its seed, the config in force, the
         # generator's state for later resets, and the actions since
