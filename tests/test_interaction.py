@@ -417,6 +417,8 @@ def test_whole_body_gestures_are_taught_and_commanded_through_the_robots_loop(tm
         ("users:\n  count: 3\n  populaton: 4\n", r":3: users\.populaton: unknown key"),
         ("users:\n  count: three\n", r":2: users\.count: expected int"),
         ("seed: -1\n", r":1: seed: -1 is out of range"),
+        ("world:\n  physics_hz: 100\n", r":2: world\.physics_hz: 100\.0 is out of range \(.*30"),
+        ("world:\n  physics_hz: 60\n", r":2: world\.physics_hz: 60\.0 is out of range"),
         ("wrld:\n  render: true\n", r":1: unknown key 'wrld' \(did you mean 'world'\?\)"),
         ("protocol:\n  teach: [moonwalk]\n", r"protocol\.teach: unknown gesture 'moonwalk'"),
         ("users: [1, 2]\n", r":1: users: expected a mapping"),

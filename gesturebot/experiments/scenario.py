@@ -33,7 +33,14 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "description": (str, "", None, "free text"),
     },
     "world": {
-        "physics_hz": (float, 240.0, lambda v: 30 <= v <= 2000, "physics steps per second"),
+        # whole physics steps per tracker frame (sessions advance in 1/30 s); below 120 Hz
+        # the base's odometry drifts from its pose by degrees a turn (docs/envs.md)
+        "physics_hz": (
+            float,
+            240.0,
+            lambda v: 120 <= v <= 1980 and float(v / 30.0).is_integer(),
+            "physics steps per second: a multiple of 30 from 120 to 1980",
+        ),
         "render": (
             bool,
             True,
