@@ -134,20 +134,27 @@ def _study(root: Path) -> None:
     replace_block(root / "README.md", "study", "\n".join(rows))
 
 
+def _gesturebot(root: Path, argv) -> str:
+    """Run ``gesturebot ARGV`` in a new process in ``root`` (as a user would): what it
+    prints; a RuntimeError with the end of its stderr when it fails."""
+    import subprocess
+
+    done = subprocess.run([sys.executable, "-m", "gesturebot", *argv], cwd=root,
+                          capture_output=True, text=True, check=False)  # fmt: skip
+    if done.returncode != 0:
+        raise RuntimeError(f"gesturebot {' '.join(argv)} failed ({done.returncode}):\n"
+                           f"{done.stderr[-2000:]}")  # fmt: skip
+    return done.stdout
+
+
 def _rejection(root: Path) -> None:
     import shutil
-    import subprocess
     import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:
-        argv = ["evaluate", "--scenario", "scenarios/mixed.yaml", "--preset", "novice",
-                "--seeds", "0,1", "--cache", "runs/cache", "--protocol", "ceiling",
-                "--out", tmp]  # fmt: skip
-        done = subprocess.run([sys.executable, "-m", "gesturebot", *argv], cwd=root,
-                              capture_output=True, text=True, check=False)  # fmt: skip
-        if done.returncode != 0:
-            raise RuntimeError(f"gesturebot {' '.join(argv)} failed ({done.returncode}):\n"
-                               f"{done.stderr[-2000:]}")  # fmt: skip
+        _gesturebot(root, ["evaluate", "--scenario", "scenarios/mixed.yaml", "--preset",
+                           "novice", "--seeds", "0,1", "--cache", "runs/cache", "--protocol",
+                           "ceiling", "--out", tmp])  # fmt: skip
         made = Path(tmp) / "rejection_ceiling.png"
         if not made.exists():
             raise RuntimeError("gesturebot evaluate drew no rejection_ceiling.png: is "
@@ -160,17 +167,11 @@ def _command(doc: str, block: str, argv: tuple[str, ...]) -> Callable[[Path], No
     what it prints, verbatim, into the ``block`` of ``doc``."""
 
     def run(root: Path) -> None:
-        import subprocess
-
         start = time.perf_counter()
-        done = subprocess.run([sys.executable, "-m", "gesturebot", *argv], cwd=root,
-                              capture_output=True, text=True, check=False)  # fmt: skip
-        if done.returncode != 0:
-            raise RuntimeError(f"gesturebot {' '.join(argv)} failed ({done.returncode}):\n"
-                               f"{done.stderr[-2000:]}")  # fmt: skip
+        stdout = _gesturebot(root, argv)
         wall = time.perf_counter() - start
         text = (f"```text\n$ gesturebot {' '.join(argv)}   # {wall:.0f} s on this machine\n"
-                f"{done.stdout.rstrip()}\n```")  # fmt: skip
+                f"{stdout.rstrip()}\n```")  # fmt: skip
         replace_block(root / doc, block, text)
 
     return run

@@ -321,7 +321,7 @@ def test_the_physics_fidelity_measure_is_zero_for_the_same_rate_and_not_for_anot
     rate must replay exactly, a coarser one must show a gap (so the measure can see one)."""
     from gesturebot.envs.agents import physics_fidelity
 
-    same = physics_fidelity(120.0, reference_hz=120.0, seeds=(3,), seconds=5.0)
-    other = physics_fidelity(120.0, reference_hz=240.0, seeds=(3,), seconds=5.0)
+    same = physics_fidelity((120.0,), reference_hz=120.0, seeds=(3,), seconds=5.0)[120.0]
+    other = physics_fidelity((120.0,), reference_hz=240.0, seeds=(3,), seconds=5.0)[120.0]
     assert same[0][:2] == (0.0, 0.0) and same[0][2] > 0.5  # it drove
     assert other[0][0] > 1e-4 and other[0][2] == pytest.approx(same[0][2], rel=0.05)

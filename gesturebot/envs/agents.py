@@ -66,7 +66,7 @@ class ScriptedAgent:
             self.behaviour, self.label, self.turned = make(label), label, False
         if self.behaviour is None and not self.turned and obs[6] > 0.5:
             # the behaviour is over but the command is not: the loop waits to face the user
-            self.behaviour, self.turned = face_user((float(obs[7]), float(obs[8]), 0.0)), True
+            self.behaviour, self.turned = face_user(obs[7:10]), True
         if self.behaviour is not None and not self.behaviour.step(self.driver):
             self.behaviour = None
         cmd = self.driver.cmd if self.behaviour else (0.0, 0.0)
@@ -199,19 +199,20 @@ def _random_drive(physics_hz: float, seed: int, seconds: float) -> np.ndarray:
     return np.asarray(out)
 
 
-def physics_fidelity(physics_hz: float, reference_hz: float = 480.0, seeds=(3, 4, 5),
-                     seconds: float = 60.0) -> list[tuple[float, float, float]]:  # fmt: skip
-    """How far the base's path at ``physics_hz`` strays from the same random drive at
-    ``reference_hz``: per seed (largest position gap m, largest heading gap rad, metres
-    driven at the reference rate)."""
-    out = []
+def physics_fidelity(rates=(120.0, 240.0), reference_hz: float = 480.0, seeds=(3, 4, 5),
+                     seconds: float = 60.0) -> dict[float, list[tuple]]:  # fmt: skip
+    """How far the base's path at each of ``rates`` (Hz) strays from the same random drive
+    at ``reference_hz`` (driven once per seed): per rate, per seed (largest position gap m,
+    largest heading gap rad, metres driven at the reference rate)."""
+    out: dict[float, list[tuple[float, float, float]]] = {hz: [] for hz in rates}
     for seed in seeds:
         ref = _random_drive(reference_hz, seed, seconds)
-        got = _random_drive(physics_hz, seed, seconds)
-        gap = np.hypot(*(got[:, :2] - ref[:, :2]).T)
-        yaw = np.abs(np.angle(np.exp(1j * (got[:, 2] - ref[:, 2]))))
-        driven = np.hypot(*np.diff(ref[:, :2], axis=0).T).sum()
-        out.append((float(gap.max()), float(yaw.max()), float(driven)))
+        driven = float(np.hypot(*np.diff(ref[:, :2], axis=0).T).sum())
+        for hz in rates:
+            got = _random_drive(hz, seed, seconds)
+            gap = np.hypot(*(got[:, :2] - ref[:, :2]).T)
+            yaw = np.abs(np.angle(np.exp(1j * (got[:, 2] - ref[:, 2]))))
+            out[hz].append((float(gap.max()), float(yaw.max()), driven))
     return out
 
 
@@ -272,8 +273,7 @@ def main_bench_env(args) -> int:
         "(seeds 3, 4, 5: largest gap, largest heading gap, metres driven):",
         flush=True,
     )
-    for hz in (120.0, 240.0):
-        rows = physics_fidelity(hz)
+    for hz, rows in physics_fidelity((120.0, 240.0)).items():
         print(f"  {hz:.0f} Hz: " + ", ".join(
             f"{g * 100:.1f} cm / {np.degrees(y):.1f}° of {d:.1f} m" for g, y, d in rows),
             flush=True)  # fmt: skip

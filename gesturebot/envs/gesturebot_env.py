@@ -40,7 +40,6 @@ Observation: pluggable (``observation``: "vector" default, or "dict"), see
 from __future__ import annotations
 
 import math
-import numbers
 from copy import deepcopy
 from typing import ClassVar
 
@@ -76,6 +75,10 @@ def default_config() -> dict:
         "max_steps": 1200,  # 120 s
         "weights": {"follow": 1.0, "complete": 5.0, "tracked": 0.1, "wrong_motion": 0.2},
     }
+
+
+#: What a config pickled before the env had its own physics rate lacks: it ran at 240 Hz.
+_BEFORE_PHYSICS_HZ = {"physics_hz": 240.0}
 
 
 def _merge(base: dict, changes: dict | None) -> dict:
@@ -120,19 +123,17 @@ class GestureBotEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
         self.render_mode = render_mode
-        self.config = self._base_config
-        self._configure()
+        lim = DriveLimits()
+        self._scale = np.array([lim.max_speed, lim.max_turn_rate])  # actions are normalised
+        self._configure(self._base_config)
         self._world = None
         self._replay: tuple | None = None
 
-    def _configure(self) -> None:
-        """Check ``self.config`` and build the spaces from it."""
-        self._use(self._built(self.config))
+    def _configure(self, cfg: dict) -> None:
+        """Check ``cfg`` and make it the config in force, with its spaces. A refused
+        config raises before anything of the env changes."""
+        from ..sim.world import LOOP_PHYSICS_HZ, loop_physics_hz_ok  # PyBullet when built
 
-    @staticmethod
-    def _built(cfg: dict) -> dict:
-        """What a config makes (spaces, observer, the checked physics rate), or an error;
-        nothing of the env changes here, so a refused config leaves the env as it was."""
         gestures = cfg["gestures"]
         if isinstance(gestures, str) or not isinstance(gestures, list | tuple):
             raise TypeError(f"gestures must be a list of behaviour names, got {gestures!r}")
@@ -141,49 +142,33 @@ class GestureBotEnv(gym.Env):
                 raise KeyError(
                     f"gesture {g!r} has no behaviour of that name; known: {', '.join(BEHAVIOURS)}"
                 )
-        hz = cfg["physics_hz"]
-        # whole steps per tracker frame (the env advances in 1/30 s); below 120 Hz the base's
-        # odometry drifts from its true pose by degrees a turn, and a parked base slides
-        if not (isinstance(hz, numbers.Real) and not isinstance(hz, bool) and math.isfinite(hz)
-                and 120 <= hz <= 1980 and float(hz / 30.0).is_integer()):  # fmt: skip
-            raise ValueError(f"physics_hz must be a multiple of 30 (the tracker's rate) from "
-                             f"120 to 1980 Hz, got {hz!r}")  # fmt: skip
-        out: dict = {"physics_hz": float(hz), "behaviour_names": None}
+        if not loop_physics_hz_ok(cfg["physics_hz"]):
+            raise ValueError(f"physics_hz must be {LOOP_PHYSICS_HZ}, got {cfg['physics_hz']!r}")
+        names = None
         if cfg["action_type"] == "continuous":  # normalised: (v / v_max, ω / ω_max)
-            out["action_space"] = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+            action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         elif cfg["action_type"] == "discrete":  # stay, or one of the registered behaviours
-            out["behaviour_names"] = tuple(BEHAVIOURS)
-            out["action_space"] = gym.spaces.Discrete(1 + len(out["behaviour_names"]))
+            names = tuple(BEHAVIOURS)
+            action_space = gym.spaces.Discrete(1 + len(names))
         else:
             raise ValueError("action_type must be 'continuous' or 'discrete'")
-        try:
-            out["observer"] = OBSERVATIONS[cfg["observation"]](list(gestures))
-        except (KeyError, TypeError):
-            raise KeyError(
-                f"unknown observation {cfg['observation']!r}; known: {', '.join(OBSERVATIONS)}"
-            ) from None
-        return out
-
-    def _use(self, built: dict) -> None:
-        self.config["physics_hz"] = built["physics_hz"]
-        lim = DriveLimits()
-        self._scale = np.array([lim.max_speed, lim.max_turn_rate])
-        if built["behaviour_names"] is not None:
-            self.behaviour_names = built["behaviour_names"]
-        self.action_space = built["action_space"]
-        self.observer = built["observer"]
-        self.observation_space = self.observer.space()
+        observation = cfg["observation"]
+        if not isinstance(observation, str) or observation not in OBSERVATIONS:
+            raise KeyError(f"unknown observation {observation!r}; known: {', '.join(OBSERVATIONS)}")
+        observer = OBSERVATIONS[observation](list(gestures))
+        cfg["physics_hz"] = float(cfg["physics_hz"])
+        self.config = cfg
+        if names is not None:
+            self.behaviour_names = names
+        self.action_space, self.observer = action_space, observer
+        self.observation_space = observer.space()
 
     # -- gymnasium API ------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         changes = (options or {}).get("config")
         if changes:  # a refused config raises here, before anything changes
-            config = _merge(self._base_config, changes)
-            built = self._built(config)
+            self._configure(_merge(self._base_config, changes))
         super().reset(seed=seed)
-        if changes:
-            self.config = config
-            self._use(built)
         episode_seed = int(self.np_random.integers(2**31 - 1))
         # what rebuilds this episode exactly (pickling): its seed, the config in force, the
         # generator's state for later resets, and the actions since
@@ -281,15 +266,11 @@ class GestureBotEnv(gym.Env):
         }
 
     def __setstate__(self, state):
-        # pickled before the env had its own physics rate: it ran at the World's 240 Hz
-        config = {"physics_hz": 240.0, **state["config"]}
-        self.__init__(config, state["render_mode"])
+        self.__init__({**_BEFORE_PHYSICS_HZ, **state["config"]}, state["render_mode"])
         replay = state["replay"]
         if replay is not None:
             episode_seed, config, rng_state, actions = replay
-            config = {"physics_hz": 240.0, **config}
-            self.config = deepcopy(config)
-            self._configure()
+            self._configure(deepcopy({**_BEFORE_PHYSICS_HZ, **config}))
             self._np_random = np.random.Generator(np.random.PCG64())
             self._np_random.bit_generator.state = deepcopy(rng_state)
             self._replay = (episode_seed, deepcopy(config), deepcopy(rng_state), [])

@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "NEGATIVES_RATE",
     "cue_oracle",
     "fit_logistic",
     "j_scores",
@@ -57,6 +58,8 @@ __all__ = [
 _EPS_M = 0.02
 #: Cap of the margin cue when there is no second gesture (or its J is infinite).
 _MAX_MARGIN = 5.0
+#: The share of the negatives a cut-off may accept (issue 23: at most 2 %).
+NEGATIVES_RATE = 0.02
 
 
 def sequence_cues(query: np.ndarray, example: np.ndarray) -> np.ndarray:
@@ -137,7 +140,7 @@ def fit_logistic(x: np.ndarray, y: np.ndarray, l2: float = 1.0,
     return mean, scale, w
 
 
-def cue_oracle(trials: Sequence[Mapping[str, Any]], negatives_rate: float = 0.02,
+def cue_oracle(trials: Sequence[Mapping[str, Any]], negatives_rate: float = NEGATIVES_RATE,
               folds: int = 5, keep: float = 0.95,
               l2s: Sequence[float] = (0.01, 0.1, 1.0, 10.0, 100.0)
               ) -> dict[str, Any] | None:  # fmt: skip
@@ -220,7 +223,7 @@ def tradeoff(trials: Sequence[Mapping[str, Any]], scored: Sequence[Mapping[str, 
 
 
 def score_point(trials: Sequence[Mapping[str, Any]], scored: Sequence[Mapping[str, Any]],
-                scores: np.ndarray, negatives_rate: float = 0.02,
+                scores: np.ndarray, negatives_rate: float = NEGATIVES_RATE,
                 keep: float = 0.95) -> dict[str, Any]:  # fmt: skip
     """:func:`~.evaluate.operating_point`'s counts for a score per trial of ``scored`` (a
     subset of ``trials``; accepted iff its score is above the cut, every other trial

@@ -61,7 +61,7 @@ import numpy as np
 from ..recognition import Recognizer, configuration
 from ..sensing.features import features as compute_features
 from ..sensing.takefolder import LabelledTake, is_negative, load_takes
-from .cueoracle import cue_oracle, j_scores, score_point, trial_cues
+from .cueoracle import NEGATIVES_RATE, cue_oracle, j_scores, score_point, trial_cues
 
 __all__ = ["DEFAULT_PROTOCOLS", "NEGATIVES_RATE", "PROTOCOLS", "Config", "default_configs",
            "evaluate_takes", "length_spread", "main_evaluate", "operating_point",
@@ -70,8 +70,6 @@ __all__ = ["DEFAULT_PROTOCOLS", "NEGATIVES_RATE", "PROTOCOLS", "Config", "defaul
 #: Every protocol; :data:`DEFAULT_PROTOCOLS` are run unless others are asked for.
 PROTOCOLS = ("one-shot", "stream", "paper", "ceiling")
 DEFAULT_PROTOCOLS = ("one-shot", "stream", "paper")
-#: The share of negatives the report's other cut-off of J may accept (issue 23's target).
-NEGATIVES_RATE = 0.02
 #: Commands per gesture the paper's protocol presents after the demonstration (§V).
 PAPER_COMMANDS = 4
 

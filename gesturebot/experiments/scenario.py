@@ -25,6 +25,12 @@ class ScenarioError(ValueError):
     """A scenario file that does not validate; the message names the file, line and key."""
 
 
+def _loop_physics_hz_ok(hz: float) -> bool:
+    from ..sim.world import loop_physics_hz_ok  # PyBullet-free, but not needed to load
+
+    return loop_physics_hz_ok(hz)
+
+
 # key: (type, default, check or None, help). Types: int, float, bool, str, list, dict.
 SCHEMA: dict[str, dict[str, tuple]] = {
     "": {
@@ -33,12 +39,11 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "description": (str, "", None, "free text"),
     },
     "world": {
-        # whole physics steps per tracker frame (sessions advance in 1/30 s); below 120 Hz
-        # the base's odometry drifts from its pose by degrees a turn (docs/envs.md)
+        # sessions advance in the tracker's frames (sim.world.loop_physics_hz_ok)
         "physics_hz": (
             float,
             240.0,
-            lambda v: 120 <= v <= 1980 and float(v / 30.0).is_integer(),
+            _loop_physics_hz_ok,
             "physics steps per second: a multiple of 30 from 120 to 1980",
         ),
         "render": (

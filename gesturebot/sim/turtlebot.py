@@ -122,7 +122,7 @@ class SimTurtleBot(BaseDriver):
         self._last_control: float | None = None
         self._motors_set = False
         self._still = 0  # physics steps the parked base has been still for (_at_rest)
-        self._still_below = (_SETTLING_SPEED, _SETTLING_WHEEL)  # until it first moves
+        self._moved = False  # the motors have been driven (then the looser thresholds)
         self._settle_steps = max(1, round(_SETTLE_S * world.physics_hz))
         self._odom = Odometry(world.time, 0.0, 0.0, 0.0, 0.0, 0.0)
 
@@ -185,7 +185,8 @@ class SimTurtleBot(BaseDriver):
             wheels = p.getJointStates(self.body, self._wheels, physicsClientId=cid)
             # PyBullet lets a stopped base creep (see _STILL_SPEED); a parked Kobuki does
             # not: below these, still
-            speed, wheel = self._still_below
+            speed, wheel = ((_STILL_SPEED, _STILL_WHEEL) if self._moved
+                            else (_SETTLING_SPEED, _SETTLING_WHEEL))  # fmt: skip
             still = (max(map(abs, (*lin, *ang))) < speed
                      and max(abs(wheels[0][1]), abs(wheels[1][1])) < wheel)  # fmt: skip
             self._still = self._still + 1 if still else 0
@@ -219,9 +220,9 @@ class SimTurtleBot(BaseDriver):
         target = self._driven_target(now)
         before = (self._limiter.v, self._limiter.omega)
         v, omega = self._limiter.step(target[0], target[1], period)
-        if (v, omega) != (0.0, 0.0):
-            self._still_below = (_STILL_SPEED, _STILL_WHEEL)  # it has moved
         if (v, omega) != before or not self._motors_set:
+            # the ramp starts at zero: its first non-zero output always lands here
+            self._moved = self._moved or (v, omega) != (0.0, 0.0)
             left, right = wheel_speeds(v, omega, WHEEL_RADIUS, WHEEL_SEPARATION)
             self._p.setJointMotorControlArray(
                 self.body, self._wheels, self._p.VELOCITY_CONTROL,

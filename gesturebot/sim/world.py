@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import numbers
 import os
 
 import numpy as np
@@ -40,7 +41,20 @@ from .humanoid import BodyProportions, Humanoid
 from .tracker import SkeletonTracker, TrackerConfig
 from .turtlebot import OdometryNoise, SimTurtleBot
 
-__all__ = ["World"]
+__all__ = ["LOOP_PHYSICS_HZ", "World", "loop_physics_hz_ok"]
+
+#: The physics rates a loop advancing in the tracker's frames (1/30 s: the scenarios'
+#: sessions, GestureBot-v0) runs on, in words; :func:`loop_physics_hz_ok` checks them.
+LOOP_PHYSICS_HZ = "a multiple of 30 (the tracker's rate) from 120 to 1980 Hz"
+
+
+def loop_physics_hz_ok(hz: object) -> bool:
+    """Whether ``hz`` is one of :data:`LOOP_PHYSICS_HZ`: whole physics steps per tracker
+    frame, and not below 120 Hz, where the base's odometry drifts from its true pose by
+    degrees a turn and a stopped base slides (docs/envs.md). The World itself runs at any
+    rate in 30–2000 Hz."""
+    return (isinstance(hz, numbers.Real) and not isinstance(hz, bool) and math.isfinite(hz)
+            and 120 <= hz <= 1980 and float(hz / 30.0).is_integer())  # fmt: skip
 
 
 def _import_pybullet():
