@@ -541,7 +541,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev = sub.add_parser(
         "evaluate",
         help="recognisers on recorded takes of people (a folder, or a scenario's simulated "
-        "people): one-shot, stream with and without learning, the paper's protocol",
+        "people): one-shot, stream with and without learning (and with an oracle teacher), "
+        "the paper's protocol",
     )
     what = ev.add_mutually_exclusive_group(required=True)
     what.add_argument("folder", nargs="?", help="a folder of takes (docs/recordings.md)")

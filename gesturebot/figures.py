@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "LEARNING_STYLES",
     "FigureError",
     "confusion_figure",
     "fig4_figure",
@@ -225,22 +226,31 @@ def confusion_figure(summary: Mapping[str, Any], title: str):
     return fig
 
 
-def learning_figure(curves: Sequence[tuple[str, Sequence[tuple[float, float]], bool]],
+#: Line styles of :func:`learning_figure`'s runs, by the protocol's name.
+LEARNING_STYLES = {"stream": "-", "stream, no learning": "--", "stream, right answers learned": ":"}
+
+
+def learning_figure(curves: Sequence[tuple[str, Sequence[tuple[float, float]], str]],
                     title: str):  # fmt: skip
     """True positives along the stream: ``curves`` of (label, [(position 0–1, TP %)],
-    learning); learning solid, the control (no learning) dashed."""
+    protocol), the protocol one of :data:`LEARNING_STYLES`' keys: learning solid, the
+    control (no learning) dashed, the oracle teacher (right answers learned) dotted."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 3.8))
-    for label, curve, learning in curves:
+    for label, curve, protocol in curves:
+        if protocol not in LEARNING_STYLES:
+            raise ValueError(f"unknown stream run {protocol!r}; known: "
+                             f"{', '.join(LEARNING_STYLES)}")  # fmt: skip
         if curve:
             xs, ys = zip(*curve, strict=True)
+            kind = "learning" if protocol == "stream" else protocol.removeprefix("stream, ")
             ax.plot(
                 [100 * x for x in xs],
                 ys,
-                "-" if learning else "--",
+                LEARNING_STYLES[protocol],
                 marker="o",
                 markersize=3,
-                label=f"{label} ({'learning' if learning else 'no learning'})",
+                label=f"{label} ({kind})",
             )
     ax.set_xlabel("position in each person's stream (%)")
     ax.set_ylabel("true positives (%)")

@@ -86,6 +86,35 @@ def test_each_protocol_presents_what_it_says(folder):
     assert [t["truth"] for t in rounds[:6]] == ["circle", "lift", "swipe"] * 2
 
 
+def test_the_oracle_teacher_learns_right_answers_and_nothing_else(folder):
+    from dataclasses import replace
+
+    from gesturebot.experiments.evaluate import RIGHT_ONLY
+
+    takes, _ = load_takes(folder)
+    # p1's later takes of "lift" are made as swipes: taken for "swipe", a wrong answer
+    swipe = {t.source[-6:]: t for t in takes if t.person == "p1" and t.label == "swipe"}
+    takes = [replace(t, frames=swipe[t.source[-6:]].frames)
+             if t.person == "p1" and t.label == "lift" and not t.source.endswith("t0.csv")
+             else t for t in takes]  # fmt: skip
+    paper = Config("paper", configuration("paper"))
+    policy = run_protocol("stream", paper, takes, seed=1)
+    oracle = run_protocol("stream", paper, takes, seed=1, learn=RIGHT_ONLY)
+    control = run_protocol("stream", paper, takes, seed=1, learn=False)
+    assert [t["source"] for t in oracle] == [t["source"] for t in control]  # the same order
+    wrong = [t for t in oracle if not t["negative"] and t["answer"] not in (None, t["truth"])]
+    assert wrong and all(t["answer"] == "swipe" for t in wrong)
+    # the paper's policy learns its wrong answers; the oracle only the right ones
+    assert any(t["learned"] and t["answer"] != t["truth"] for t in policy)
+    for t in oracle:
+        assert t["learned"] == (t["answer"] is not None and t["answer"] == t["truth"])
+        assert "cues" not in t  # the library changes as it goes: no oracle of rejection
+    assert not any(t["learned"] for t in oracle if t["negative"])
+    # what it learns is stored: the later showings of a gesture meet more examples
+    circle = [t["stored"] for t in oracle if t["truth"] == "circle" and t["person"] == "p2"]
+    assert circle == [1, 2]
+
+
 @pytest.mark.parametrize("name", ["paper", "jackknife"])
 def test_the_ceiling_stores_every_other_take_of_the_person_and_never_the_query(folder, name):
     takes, _ = load_takes(folder)
@@ -127,7 +156,11 @@ def test_the_report_adds_up_and_shows_the_paper_and_the_peer(folder, tmp_path):
     names = {r["config"] for r in rep["results"]}
     assert names == {"paper", "recommended", "jackknife"}
     protocols = [r["protocol"] for r in rep["results"] if r["config"] == "paper"]
-    assert protocols == ["one-shot", "stream", "stream, no learning", "paper"]
+    assert protocols == ["one-shot", "stream", "stream, no learning",
+                         "stream, right answers learned", "paper"]  # fmt: skip
+    # the peer keeps one example: an oracle teacher would learn nothing, so it is not run
+    peer = [r["protocol"] for r in rep["results"] if r["config"] == "jackknife"]
+    assert peer == ["one-shot", "stream", "stream, no learning", "paper"]
     for r in rep["results"]:
         s = r["summary"]
         assert s["tp"] + s["fp"] + s["fn"] == s["commands"]
@@ -149,6 +182,17 @@ def test_the_report_adds_up_and_shows_the_paper_and_the_peer(folder, tmp_path):
     pointed = {r["protocol"] for r in rep["results"] if "operating_point" in r["summary"]}
     assert pointed == {"one-shot", "stream, no learning"}
     assert "## Another cut-off of J (runs that learn nothing)" in text
+    # what learning adds: one row per configuration, gains against the control
+    rows = {
+        line.split(" | ")[0][2:]: line
+        for line in text.split("## What learning adds")[1].split("\n## ")[0].splitlines()
+        if line.startswith("| ") and "---" not in line
+    }
+    assert set(rows) == {"configuration", "paper", "recommended", "jackknife"}
+    runs = {(r["config"], r["protocol"]): r["summary"] for r in rep["results"]}
+    s, c = runs[("paper", "stream, right answers learned")], runs[("paper", "stream, no learning")]
+    assert f"{100 * (s['tp_rate'] - c['tp_rate']):+.1f}" in rows["paper"]
+    assert rows["jackknife"].rstrip(" |").endswith("– | – | –")  # no oracle teacher run
 
 
 def _trial(truth, candidate, cost):
@@ -277,3 +321,10 @@ def test_the_spread_of_take_lengths_is_over_one_persons_takes_of_one_gesture(fol
     rep = evaluate_takes(folder_takes, [Config("paper", configuration("paper"))], ["one-shot"])
     assert rep["length_spread"]["max"] == pytest.approx(50 / 44 - 1)
     assert "differ in length by a median of 6.8 %" in report_markdown(rep)
+
+
+def test_every_stream_run_has_a_line_style_in_the_learning_figure():
+    from gesturebot.experiments.evaluate import STREAM_RUNS
+    from gesturebot.figures import LEARNING_STYLES
+
+    assert set(LEARNING_STYLES) == {name for _, name in STREAM_RUNS}

@@ -89,9 +89,12 @@ def test_the_study_figures_are_readable_and_deterministic(tmp_path):
 def test_evaluate_and_sweep_figures_are_readable(tmp_path):
     summary = {"confusion": {"wave": {"wave": 3, "(none)": 1}, "negative": {"point": 2}}}
     read_png(save(confusion_figure(summary, "answers"), tmp_path / "c.png"))
-    curves = [("paper", [(0.1, 80.0), (0.5, 90.0)], True),
-              ("paper", [(0.1, 80.0), (0.5, 85.0)], False)]  # fmt: skip
+    curves = [("paper", [(0.1, 80.0), (0.5, 90.0)], "stream"),
+              ("paper", [(0.1, 80.0), (0.5, 85.0)], "stream, no learning"),
+              ("paper", [(0.1, 82.0), (0.5, 93.0)], "stream, right answers learned")]  # fmt: skip
     read_png(save(learning_figure(curves, "learning"), tmp_path / "l.png"))
+    with pytest.raises(ValueError, match="unknown stream run 'one-shot'"):
+        learning_figure([("paper", [(0.1, 80.0)], "one-shot")], "learning")
     pts = [{"label": "a", "tp": 90.0, "negatives": 20.0, "paper": False},
            {"label": "p", "tp": 88.0, "negatives": 70.0, "paper": True}]  # fmt: skip
     read_png(save(sweep_figure(pts, "sweep"), tmp_path / "s.png"))

@@ -10,7 +10,13 @@ protocols (a fourth, ``ceiling``, when asked for), per person, each person with 
 * **stream** — teach the first take of each gesture; then present all the person's other
   takes, of every gesture and the negatives, in a random order (seeded by ``seed`` and the
   person) through ``recognize(learn=True)``; and the same order with ``learn=False``, the
-  control (``stream, no learning``);
+  control (``stream, no learning``); and, for a configuration that can learn
+  (``max_examples`` above 1), the same order with an oracle for a teacher (``stream, right
+  answers learned``): nothing is learned by the recogniser's own policy, but every command
+  it accepts as its own gesture is learned (``Recognizer.learn``), and nothing else — no
+  negative, no wrong answer, no rejected command. What a policy choosing which accepted
+  inputs to learn could reach if it never erred, with this matcher and acceptance rule;
+  its gain over the control is the room any such policy has;
 * **paper** — the paper's §V: teach the first take of each gesture, then up to four more of
   each, round by round (every gesture's next take in teaching order), learning online; no
   negatives;
@@ -36,10 +42,10 @@ the true gesture, examples stored, the k-th showing; each run's ``operating_poin
 ``cue_oracle``; the takes' :func:`length_spread`), and figures when matplotlib is
 installed: ``fig4.png`` (J of the true gesture
 against its number of stored examples, the paper's Fig. 4), ``kth.png`` (true positives of
-the k-th showing) and ``learning.png`` (true positives along the stream, with and without
-learning), one line per configuration; ``rejection_<protocol>.png`` (true positives
-against negatives accepted, J's cut-off and the cue oracle's) for the runs that learn
-nothing.
+the k-th showing) and ``learning.png`` (true positives along the stream: with learning,
+without, and with the oracle teacher), one line per configuration and run;
+``rejection_<protocol>.png`` (true positives against negatives accepted, J's cut-off and
+the cue oracle's) for the runs that learn nothing.
 """
 
 from __future__ import annotations
@@ -63,12 +69,18 @@ from ..sensing.features import features as compute_features
 from ..sensing.takefolder import LabelledTake, is_negative, load_takes
 from .cueoracle import NEGATIVES_RATE, cue_oracle, j_scores, score_point, trial_cues
 
-__all__ = ["DEFAULT_PROTOCOLS", "NEGATIVES_RATE", "PROTOCOLS", "Config", "default_configs",
+__all__ = ["DEFAULT_PROTOCOLS", "NEGATIVES_RATE", "PROTOCOLS", "RIGHT_ONLY", "STREAM_RUNS",
+           "Config", "default_configs",
            "evaluate_takes", "length_spread", "main_evaluate", "operating_point",
            "report_markdown", "simulated_takes", "summarise"]  # fmt: skip
 
 #: Every protocol; :data:`DEFAULT_PROTOCOLS` are run unless others are asked for.
 PROTOCOLS = ("one-shot", "stream", "paper", "ceiling")
+#: ``run_protocol``'s ``learn`` for the stream's oracle teacher: right answers learned only.
+RIGHT_ONLY = "right answers learned"
+#: The stream's runs: how each learns and the name its results go by.
+STREAM_RUNS = ((True, "stream"), (False, "stream, no learning"),
+               (RIGHT_ONLY, f"stream, {RIGHT_ONLY}"))  # fmt: skip
 DEFAULT_PROTOCOLS = ("one-shot", "stream", "paper")
 #: Commands per gesture the paper's protocol presents after the demonstration (§V).
 PAPER_COMMANDS = 4
@@ -133,8 +145,18 @@ def _by_person(takes: Sequence[LabelledTake]) -> dict[str, dict[str, list[Labell
     return out
 
 
-def _trial(rec: Recognizer, take: LabelledTake, seq: np.ndarray | None, learn: bool,
+def _trial(rec: Recognizer, take: LabelledTake, seq: np.ndarray | None, learn: bool | str,
            kth: int, position: int) -> dict[str, Any]:  # fmt: skip
+    """One decision. ``learn``: True, the recogniser's own policy (``recognize(learn=True)``);
+    False, nothing learned; :data:`RIGHT_ONLY`, the oracle teacher (module docstring): the
+    input is learned iff it was accepted as its own gesture."""
+    if learn == RIGHT_ONLY:
+        out = _trial(rec, take, seq, False, kth, position)
+        out.pop("cues", None)  # learning follows: the library will not be as it was
+        if out["answer"] is not None and out["answer"] == out["truth"]:
+            with contextlib.suppress(ValueError):
+                out["learned"] = rec.learn(take.label, seq, out["cost"]) is not None
+        return out
     truth = None if take.negative else take.label
     stored = len(rec.examples(truth)) if truth in rec else 0
     row = {"person": take.person, "truth": take.label, "negative": take.negative,
@@ -179,9 +201,11 @@ def _teach(rec: Recognizer, gestures: Mapping[str, list[LabelledTake]], name: st
 
 
 def run_protocol(protocol: str, config: Config, takes: Sequence[LabelledTake], seed: int = 0,
-                 learn: bool = True, cache: dict | None = None
+                 learn: bool | str = True, cache: dict | None = None
                  ) -> list[dict[str, Any]]:  # fmt: skip
-    """Every trial of ``protocol`` for ``config`` over ``takes`` (module docstring). A
+    """Every trial of ``protocol`` for ``config`` over ``takes`` (module docstring).
+    ``learn`` (the stream only): True, the recogniser's policy; False, the control;
+    :data:`RIGHT_ONLY`, the oracle teacher (right answers learned, nothing else). A
     trial decided without learning (one-shot, ceiling, the stream with ``learn=False``)
     also carries ``cues``, :func:`~.cueoracle.trial_cues` of its decision (when it has a
     nearest example; None when its J is not finite), which :func:`evaluate_takes` gives
@@ -323,15 +347,21 @@ def evaluate_takes(takes: Sequence[LabelledTake], configs: Sequence[Config],
             raise ValueError(f"unknown protocol {p!r}; known: {', '.join(PROTOCOLS)}")
     cache: dict = {}
     results = []
-    runs = [(c, p, learn) for c in configs for p in protocols
-            for learn in ((True, False) if p == "stream" else (True,))]  # fmt: skip
-    for k, (c, p, learn) in enumerate(runs, start=1):
+    runs = []
+    for c in configs:
+        learns = c.recognizer().max_examples > 1  # else the oracle teacher learns nothing
+        for p in protocols:
+            if p != "stream":
+                runs.append((c, p, True, p))
+                continue
+            runs += [(c, p, learn, name) for learn, name in STREAM_RUNS
+                     if learn != RIGHT_ONLY or learns]  # fmt: skip
+    for k, (c, p, learn, name) in enumerate(runs, start=1):
         t0 = time.perf_counter()
         trials = run_protocol(p, c, takes, seed, learn, cache)
-        name = p if learn or p != "stream" else "stream, no learning"
         summary = summarise(trials)
         # nothing learned: another cut-off changes nothing else
-        if p in ("one-shot", "ceiling") or not learn:
+        if p in ("one-shot", "ceiling") or learn is False:
             summary["operating_point"] = operating_point(trials)
             summary["cue_oracle"] = cue_oracle(trials)
         for t in trials:  # the cues are the oracle's; report.json keeps the decisions
@@ -343,7 +373,7 @@ def evaluate_takes(takes: Sequence[LabelledTake], configs: Sequence[Config],
         if progress:
             s = results[-1]["summary"]
             progress(
-                f"[{k}/{len(runs)}] {c.name:<12} {name:<20} TP {100 * s['tp_rate']:5.1f} % "
+                f"[{k}/{len(runs)}] {c.name:<12} {name:<29} TP {100 * s['tp_rate']:5.1f} % "
                 f"FP {s['fp']} negatives {s['negatives_accepted']}/{s['negatives']}"
             )
     labels = sorted({t.label for t in takes})
@@ -463,6 +493,7 @@ def report_markdown(rep: Mapping[str, Any], title: str = "Evaluation on recorded
             at = r["summary"]["cue_oracle"]["negatives_at_keep"]
             cells = [f"{at[k][0]}/{at[k][1]}" if k in at else "–" for k in labels]
             out.append(f"| {r['config']} | {r['protocol']} | " + " | ".join(cells) + " |")
+    out += _learning_lines(rep["results"])
     stream = [r for r in rep["results"] if r["protocol"] == "stream"]
     paper = [r for r in rep["results"] if r["protocol"] == "paper"]
     out += _by_count("True positives of the k-th showing (stream, with learning)", stream,
@@ -484,6 +515,41 @@ def report_markdown(rep: Mapping[str, Any], title: str = "Evaluation on recorded
             out.append(f"| {truth} | " + " | ".join(str(conf[truth].get(c, "")) for c in cols)
                        + " |")  # fmt: skip
     return "\n".join(out) + "\n"
+
+
+def _learning_lines(results) -> list[str]:
+    """The table of what learning adds on the stream, per configuration that ran it: true
+    positives without learning, with the recogniser's policy and with the oracle teacher
+    (right answers learned only), each gain in points over the control."""
+    runs = {(r["config"], r["protocol"]): r["summary"] for r in results}
+    names = dict.fromkeys(c for c, p in runs if p == "stream")
+    if not names:
+        return []
+    out = ["", "## What learning adds (stream)", "",
+           "True positives of the stream without learning (the control), with the "
+           "recogniser's own policy, and with an oracle for a teacher: every command accepted "
+           "as its own gesture learned, nothing else (what a policy choosing which accepted "
+           "inputs to learn reaches if it never errs); gains in points over the control; "
+           "false positives (negatives included) in the first half of the stream → the "
+           "second.", "",
+           "| configuration | no learning | policy | gain | FP halves | right answers "
+           "learned | gain | FP halves |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+
+    def cells(s, control) -> list[str]:
+        if s is None:
+            return ["–", "–", "–"]
+        gain = "–" if control is None else f"{100 * (s['tp_rate'] - control['tp_rate']):+.1f}"
+        halves = f"{s['false_positives_first_half']} → {s['false_positives_second_half']}"
+        return [f"{_pct(s['tp_rate'])} ({s['tp']})", gain, halves]
+
+    for name in names:
+        control = runs.get((name, "stream, no learning"))
+        row = ["–" if control is None else f"{_pct(control['tp_rate'])} ({control['tp']})",
+               *cells(runs[(name, "stream")], control),
+               *cells(runs.get((name, f"stream, {RIGHT_ONLY}")), control)]  # fmt: skip
+        out.append(f"| {name} | " + " | ".join(row) + " |")
+    return out
 
 
 def _by_count(title: str, results, key: str, head: str, cell) -> list[str]:
@@ -540,8 +606,7 @@ def write_figures(rep: Mapping[str, Any], out: Path) -> list[str]:
         save(lines_figure(series, f"True positives of the k-th showing (stream; {n})",
                           "k-th showing of the gesture in the stream (count)",
                           "true positives (%)"), out / "kth.png")  # fmt: skip
-        curves = [(r["config"], _learning_curve(r["trials"]), r["protocol"] == "stream")
-                  for r in stream]  # fmt: skip
+        curves = [(r["config"], _learning_curve(r["trials"]), r["protocol"]) for r in stream]
         save(
             learning_figure(curves, f"Learning curve against no learning ({n})"),
             out / "learning.png",
