@@ -551,6 +551,10 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--seeds", help="with --scenario: seeds, e.g. 0,1 (default: the scenario's)")
     ev.add_argument("--cache", help="with --scenario: keep recorded sessions here")
     ev.add_argument("--workers", type=int, default=1, help="with --scenario: processes")
+    ev.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                    help="with --scenario: override a scenario key, e.g. tracker.noise=false "
+                    "or 'users.overrides={jitter: 0}' (repeat; part of the cache's "
+                    "key)")  # fmt: skip
     ev.add_argument("--config", action="append",
                     help="another configuration beside paper, recommended and jackknife: a "
                     "name, or label:setting=value;setting=value (e.g. "

@@ -233,10 +233,12 @@ LEARNING_STYLES = {"stream": "-", "stream, no learning": "--", "stream, right an
 def learning_figure(curves: Sequence[tuple[str, Sequence[tuple[float, float]], str]],
                     title: str):  # fmt: skip
     """True positives along the stream: ``curves`` of (label, [(position 0–1, TP %)],
-    protocol), the protocol one of :data:`LEARNING_STYLES`' keys: learning solid, the
-    control (no learning) dashed, the oracle teacher (right answers learned) dotted."""
+    protocol), the protocol one of :data:`LEARNING_STYLES`' keys: one colour per label (a
+    configuration), learning solid, the control (no learning) dashed, the oracle teacher
+    (right answers learned) dotted."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 3.8))
+    colours = {label: f"C{i % 10}" for i, label in enumerate(dict.fromkeys(c[0] for c in curves))}
     for label, curve, protocol in curves:
         if protocol not in LEARNING_STYLES:
             raise ValueError(f"unknown stream run {protocol!r}; known: "
@@ -248,6 +250,7 @@ def learning_figure(curves: Sequence[tuple[str, Sequence[tuple[float, float]], s
                 [100 * x for x in xs],
                 ys,
                 LEARNING_STYLES[protocol],
+                color=colours[label],
                 marker="o",
                 markersize=3,
                 label=f"{label} ({kind})",

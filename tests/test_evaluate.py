@@ -86,33 +86,110 @@ def test_each_protocol_presents_what_it_says(folder):
     assert [t["truth"] for t in rounds[:6]] == ["circle", "lift", "swipe"] * 2
 
 
-def test_the_oracle_teacher_learns_right_answers_and_nothing_else(folder):
+def _lifts_made_as_swipes(takes):
+    """p1's later takes of "lift" made as swipes: taken for "swipe", wrong answers."""
     from dataclasses import replace
 
+    swipe = {t.source[-6:]: t for t in takes if t.person == "p1" and t.label == "swipe"}
+    return [replace(t, frames=swipe[t.source[-6:]].frames)
+            if t.person == "p1" and t.label == "lift" and not t.source.endswith("t0.csv")
+            else t for t in takes]  # fmt: skip
+
+
+def test_the_oracle_teacher_learns_right_answers_and_nothing_else(folder, monkeypatch):
+    from gesturebot.experiments import evaluate
     from gesturebot.experiments.evaluate import RIGHT_ONLY
 
-    takes, _ = load_takes(folder)
-    # p1's later takes of "lift" are made as swipes: taken for "swipe", a wrong answer
-    swipe = {t.source[-6:]: t for t in takes if t.person == "p1" and t.label == "swipe"}
-    takes = [replace(t, frames=swipe[t.source[-6:]].frames)
-             if t.person == "p1" and t.label == "lift" and not t.source.endswith("t0.csv")
-             else t for t in takes]  # fmt: skip
+    takes = _lifts_made_as_swipes(load_takes(folder)[0])
     paper = Config("paper", configuration("paper"))
-    policy = run_protocol("stream", paper, takes, seed=1)
-    oracle = run_protocol("stream", paper, takes, seed=1, learn=RIGHT_ONLY)
-    control = run_protocol("stream", paper, takes, seed=1, learn=False)
+    # seed 5: p1's two lifts (answered "swipe") come before p1's two swipes
+    policy = run_protocol("stream", paper, takes, seed=5)
+    control = run_protocol("stream", paper, takes, seed=5, learn=False)
+
+    def no_cues(*args):
+        raise AssertionError("the oracle teacher's library changes: it describes no decision")
+
+    monkeypatch.setattr(evaluate, "trial_cues", no_cues)
+    oracle = run_protocol("stream", paper, takes, seed=5, learn=RIGHT_ONLY)
     assert [t["source"] for t in oracle] == [t["source"] for t in control]  # the same order
-    wrong = [t for t in oracle if not t["negative"] and t["answer"] not in (None, t["truth"])]
-    assert wrong and all(t["answer"] == "swipe" for t in wrong)
-    # the paper's policy learns its wrong answers; the oracle only the right ones
-    assert any(t["learned"] and t["answer"] != t["truth"] for t in policy)
-    for t in oracle:
-        assert t["learned"] == (t["answer"] is not None and t["answer"] == t["truth"])
-        assert "cues" not in t  # the library changes as it goes: no oracle of rejection
-    assert not any(t["learned"] for t in oracle if t["negative"])
-    # what it learns is stored: the later showings of a gesture meet more examples
-    circle = [t["stored"] for t in oracle if t["truth"] == "circle" and t["person"] == "p2"]
-    assert circle == [1, 2]
+    p1 = [(t["truth"], t["answer"]) for t in oracle if t["person"] == "p1" and not t["negative"]]
+    assert p1.index(("lift", "swipe")) < p1.index(("swipe", "swipe"))
+    # the paper's policy stores its wrong answers as swipes: p1's swipes meet 3 and 4 examples
+    swipes = [t["stored"] for t in policy if t["person"] == "p1" and t["truth"] == "swipe"]
+    assert swipes == [3, 4]
+    # the oracle stored none of them: the demonstration, then the first swipe itself
+    swipes = [t["stored"] for t in oracle if t["person"] == "p1" and t["truth"] == "swipe"]
+    assert swipes == [1, 2]
+    assert [t["learned"] for t in oracle if t["answer"] == "swipe" and t["truth"] == "lift"] == [
+        False, False]  # fmt: skip
+    assert all(t["learned"] for t in oracle if t["answer"] == t["truth"])
+    assert not any(t["learned"] for t in oracle if t["negative"] or t["answer"] is None)
+    assert not any("cues" in t for t in oracle)
+
+
+def _shrinking_circles(person="p3"):
+    """A person whose circles shrink take by take (radius 0.30, 0.22, 0.14, 0.08 m): under
+    a tight bound each is near the one before it only, so what is learned decides."""
+    from gesturebot.sensing.takefolder import LabelledTake
+
+    def circle(r):
+        return lambda ph: (-0.2, r * np.cos(ph), 0.3 + r * np.sin(ph))
+
+    radii = (0.30, 0.22, 0.14, 0.08)
+    return [LabelledTake(person, "circle", tuple(take(45, seed=40 + k, hand_path=circle(r))),
+                         f"{person}/circle/t{k}") for k, r in enumerate(radii)]  # fmt: skip
+
+
+def _big_and_small_circles(person="p5"):
+    """A person with a big and a small circle (radius 0.30 and 0.08 m) whose big circles
+    are drawn smaller (0.14: nearer the small one, a wrong answer; 0.20: nearer the big
+    one, unless the wrong answer was learned as a small circle)."""
+    from gesturebot.sensing.takefolder import LabelledTake
+
+    def circle(r):
+        return lambda ph: (-0.2, r * np.cos(ph), 0.3 + r * np.sin(ph))
+
+    spec = [("big", 0.30), ("small", 0.08), ("big", 0.14), ("big", 0.20), ("small", 0.085)]
+    return [LabelledTake(person, label, tuple(take(45, seed=60 + k, hand_path=circle(r))),
+                         f"{person}/{label}/t{k}")
+            for k, (label, r) in enumerate(spec)]  # fmt: skip
+
+
+def test_what_learning_adds_is_reported_against_the_control(folder):
+    from gesturebot.recognition.configs import config_from_text
+
+    takes = (_lifts_made_as_swipes(load_takes(folder)[0]) + _shrinking_circles()
+             + _big_and_small_circles())  # fmt: skip
+    tight = Config("tight", config_from_text("tight:rule=paper:bound=0.15")[1])
+    rep = evaluate_takes(takes, [tight, Config("jackknife", configuration("jackknife"))],
+                         ["stream"], seed=1)  # fmt: skip
+    runs = {(r["config"], r["protocol"]): r["summary"] for r in rep["results"]}
+    text = report_markdown(rep)
+    table = text.split("## What learning adds (stream)")[1].split("\n## ")[0]
+    rows = {
+        line.split(" | ")[0][2:]: line.strip("| ").split(" | ")
+        for line in table.splitlines()
+        if line.startswith("| ") and "---" not in line
+    }
+    control = runs[("tight", "stream, no learning")]
+    policy, oracle = runs[("tight", "stream")], runs[("tight", "stream, right answers learned")]
+    # learning the shrinking circles helps; the policy also learns a wrong answer, which
+    # costs it a later command: the three runs differ, so each column is its own run's
+    assert control["tp"] < oracle["tp"] and policy["tp"] < oracle["tp"]
+    assert policy["false_positives_second_half"] != oracle["false_positives_second_half"]
+    cells = rows["tight"]
+    assert cells[1] == f"{100 * control['tp_rate']:.1f} % ({control['tp']})"
+    assert cells[2] == f"{100 * policy['tp_rate']:.1f} % ({policy['tp']})"
+    assert cells[3] == f"{100 * (policy['tp_rate'] - control['tp_rate']):+.1f}"
+    assert cells[4] == (f"{policy['false_positives_first_half']} → "
+                        f"{policy['false_positives_second_half']}")  # fmt: skip
+    assert cells[5] == f"{100 * oracle['tp_rate']:.1f} % ({oracle['tp']})"
+    assert cells[6] == f"{100 * (oracle['tp_rate'] - control['tp_rate']):+.1f}"
+    assert cells[7] == (f"{oracle['false_positives_first_half']} → "
+                        f"{oracle['false_positives_second_half']}")  # fmt: skip
+    # the peer keeps one example: it is said to learn nothing, and has no oracle run
+    assert "keeps one example" in rows["jackknife"][2]
+    assert ("jackknife", "stream, right answers learned") not in runs
 
 
 @pytest.mark.parametrize("name", ["paper", "jackknife"])
@@ -182,17 +259,6 @@ def test_the_report_adds_up_and_shows_the_paper_and_the_peer(folder, tmp_path):
     pointed = {r["protocol"] for r in rep["results"] if "operating_point" in r["summary"]}
     assert pointed == {"one-shot", "stream, no learning"}
     assert "## Another cut-off of J (runs that learn nothing)" in text
-    # what learning adds: one row per configuration, gains against the control
-    rows = {
-        line.split(" | ")[0][2:]: line
-        for line in text.split("## What learning adds")[1].split("\n## ")[0].splitlines()
-        if line.startswith("| ") and "---" not in line
-    }
-    assert set(rows) == {"configuration", "paper", "recommended", "jackknife"}
-    runs = {(r["config"], r["protocol"]): r["summary"] for r in rep["results"]}
-    s, c = runs[("paper", "stream, right answers learned")], runs[("paper", "stream, no learning")]
-    assert f"{100 * (s['tp_rate'] - c['tp_rate']):+.1f}" in rows["paper"]
-    assert rows["jackknife"].rstrip(" |").endswith("– | – | –")  # no oracle teacher run
 
 
 def _trial(truth, candidate, cost):
@@ -292,6 +358,66 @@ def test_simulated_people_are_evaluated_from_their_recorded_sessions(tmp_path, c
     stream = next(r for r in rep["results"] if r["config"] == "paper"
                   and r["protocol"] == "stream")["summary"]  # fmt: skip
     assert stream["commands"] == 2 * 2 and stream["negatives"] == 1
+    assert f"people from {path} (novice; seeds 0)," in (out / "report.md").read_text()
+
+
+def test_a_scenario_key_overridden_is_another_recording_in_the_cache(tmp_path):
+    from gesturebot.experiments.scenario import load_scenario
+    from gesturebot.experiments.takesets import cache_path, population_scenario
+
+    path = tmp_path / "tiny.yaml"
+    path.write_text(SCENARIO)
+    plain = population_scenario(load_scenario(path), "novice", 0)
+    quiet = population_scenario(load_scenario(path, overrides=["tracker.noise=false"]),
+                                "novice", 0)  # fmt: skip
+    assert quiet["tracker"]["noise"] is False
+    # another recording: a session of the plain scenario is never read back for it
+    assert cache_path(plain, 0, tmp_path) != cache_path(quiet, 0, tmp_path)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--scenario", "{tiny}", "--set", "tracker.nosie=false"], "did you mean 'noise'"),
+    (["--scenario", "{tiny}", "--seeds", "0,x"], "--seeds: integers ≥ 0 such as 0,1, got '0,x'"),
+    (["--scenario", "{tiny}", "--preset", "novice,bogus"], "unknown preset 'bogus'"),
+    (["--scenario", "{tiny}", "--protocol", "one-shot,foo"], "unknown protocol 'foo'"),
+    (["--scenario", "{tiny}", "--config", "x:bogus=1"], "--config: bogus"),
+    (["--scenario", "{missing}"], "cannot read"),
+    (["{folder}", "--set", "tracker.noise=false"], "--set changes a scenario: give --scenario"),
+    (["--scenario", "{tiny}", "--seeds=-1"], "--seeds: integers ≥ 0"),
+    (["--scenario", "{tiny}", "--seeds", "0,0"], "--seeds: 0, 0 names one twice"),
+    (["--scenario", "{tiny}", "--preset", "novice,novice"], "names one twice"),
+    (["--scenario", "{tiny}", "--config", "x:features=bogus"], "unknown feature set 'bogus'"),
+    (["--scenario", "{tiny}", "--set", "users.overrides=[1"], "users.overrides"),
+    (["{missing}"], "not a folder of takes"),
+    (["{folder}", "--preset", "novice"], "choose simulated people: give --scenario"),
+])  # fmt: skip
+def test_bad_arguments_are_refused_before_anything_is_recorded(tmp_path, folder, argv, message):
+    path = tmp_path / "tiny.yaml"
+    path.write_text(SCENARIO)
+    names = {"tiny": path, "missing": tmp_path / "missing.yaml", "folder": folder}
+    cache = tmp_path / "cache"
+    with pytest.raises(SystemExit) as err:
+        main(["evaluate", *(a.format(**names) for a in argv), "--cache", str(cache),
+              "--out", str(tmp_path / "out")])  # fmt: skip
+    assert str(err.value).startswith("gesturebot evaluate: ")
+    assert message in str(err.value) and "\n" not in str(err.value)
+    assert not cache.exists() and not (tmp_path / "out").exists()
+
+
+def test_an_output_folder_that_cannot_be_written_is_refused_before_the_work(tmp_path, folder):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    with pytest.raises(SystemExit, match=r"--out .*file/out"):
+        main(["evaluate", str(folder), "--out", str(blocker / "out")])
+
+
+def test_a_run_without_trials_draws_no_confusion_matrix(tmp_path, folder):
+    from gesturebot.experiments.evaluate import write_figures
+
+    takes = [t for t in load_takes(folder)[0] if t.source.endswith("t0.csv")]  # one take each
+    rep = evaluate_takes(takes, [Config("paper", configuration("paper"))], ["paper"])
+    assert rep["results"][0]["trials"] == []  # nothing to present after the demonstrations
+    assert not any(n.startswith("confusion_") for n in write_figures(rep, tmp_path))
 
 
 def test_the_spread_of_take_lengths_is_over_one_persons_takes_of_one_gesture(folder):

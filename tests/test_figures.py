@@ -93,6 +93,10 @@ def test_evaluate_and_sweep_figures_are_readable(tmp_path):
               ("paper", [(0.1, 80.0), (0.5, 85.0)], "stream, no learning"),
               ("paper", [(0.1, 82.0), (0.5, 93.0)], "stream, right answers learned")]  # fmt: skip
     read_png(save(learning_figure(curves, "learning"), tmp_path / "l.png"))
+    fig = learning_figure([*curves, ("peer", [(0.1, 30.0)], "stream")], "learning")
+    colours = [line.get_color() for line in fig.axes[0].lines]
+    assert len(set(colours[:3])) == 1 and colours[3] != colours[0]  # one per configuration
+    assert [line.get_linestyle() for line in fig.axes[0].lines[:3]] == ["-", "--", ":"]
     with pytest.raises(ValueError, match="unknown stream run 'one-shot'"):
         learning_figure([("paper", [(0.1, 80.0)], "one-shot")], "learning")
     pts = [{"label": "a", "tp": 90.0, "negatives": 20.0, "paper": False},

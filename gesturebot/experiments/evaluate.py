@@ -12,11 +12,14 @@ protocols (a fourth, ``ceiling``, when asked for), per person, each person with 
   person) through ``recognize(learn=True)``; and the same order with ``learn=False``, the
   control (``stream, no learning``); and, for a configuration that can learn
   (``max_examples`` above 1), the same order with an oracle for a teacher (``stream, right
-  answers learned``): nothing is learned by the recogniser's own policy, but every command
-  it accepts as its own gesture is learned (``Recognizer.learn``), and nothing else — no
-  negative, no wrong answer, no rejected command. What a policy choosing which accepted
-  inputs to learn could reach if it never erred, with this matcher and acceptance rule;
-  its gain over the control is the room any such policy has;
+  answers learned``): nothing is learned by the recogniser's own policy (its guards are not
+  asked), but every command it accepts with its true label is learned
+  (``Recognizer.learn``, the configuration's cap and replacement policy applying), and
+  nothing else — no negative, no wrong answer, no rejected command. A reference for
+  policies that choose which accepted inputs to learn: what learning every right answer
+  and nothing else gives with this matcher and acceptance. Not an upper bound: learning is
+  not monotone (a learned example can draw other gestures' inputs and negatives), so a
+  policy that skips some right answers could do better;
 * **paper** — the paper's §V: teach the first take of each gesture, then up to four more of
   each, round by round (every gesture's next take in teaching order), learning online; no
   negatives;
@@ -36,14 +39,15 @@ rejection (a negative) and is counted in ``unusable``.
 
 Outputs (``--out``, default ``runs/evaluate``): ``report.md`` (the tables, among them
 :func:`operating_point`'s: what another cut-off of J would reach in the runs that learn
-nothing, and :func:`~.cueoracle.cue_oracle`'s: what a rejection that sees many cues could reach
-in them), ``report.json`` (every trial: person, truth, answer, the candidate and its J, J of
-the true gesture, examples stored, the k-th showing; each run's ``operating_point`` and
+nothing, :func:`~.cueoracle.cue_oracle`'s: what a rejection that sees many cues could reach
+in them, and "What learning adds": the stream's runs side by side, gains over the
+control), ``report.json`` (every trial: person, truth, answer, the candidate and its J, J
+of the true gesture, examples stored, the k-th showing; each run's ``operating_point`` and
 ``cue_oracle``; the takes' :func:`length_spread`), and figures when matplotlib is
-installed: ``fig4.png`` (J of the true gesture
-against its number of stored examples, the paper's Fig. 4), ``kth.png`` (true positives of
-the k-th showing) and ``learning.png`` (true positives along the stream: with learning,
-without, and with the oracle teacher), one line per configuration and run;
+installed: ``fig4.png`` (J of the true gesture against its number of stored examples, the
+paper's Fig. 4), ``kth.png`` (true positives of the k-th showing) and ``learning.png``
+(true positives along the stream: one colour per configuration, with learning solid,
+without dashed, with the oracle teacher dotted);
 ``rejection_<protocol>.png`` (true positives against negatives accepted, J's cut-off and
 the cue oracle's) for the runs that learn nothing.
 """
@@ -65,6 +69,7 @@ from typing import Any
 import numpy as np
 
 from ..recognition import Recognizer, configuration
+from ..sensing.features import feature_set
 from ..sensing.features import features as compute_features
 from ..sensing.takefolder import LabelledTake, is_negative, load_takes
 from .cueoracle import NEGATIVES_RATE, cue_oracle, j_scores, score_point, trial_cues
@@ -146,16 +151,19 @@ def _by_person(takes: Sequence[LabelledTake]) -> dict[str, dict[str, list[Labell
 
 
 def _trial(rec: Recognizer, take: LabelledTake, seq: np.ndarray | None, learn: bool | str,
-           kth: int, position: int) -> dict[str, Any]:  # fmt: skip
+           kth: int, position: int, cues: bool = True) -> dict[str, Any]:  # fmt: skip
     """One decision. ``learn``: True, the recogniser's own policy (``recognize(learn=True)``);
     False, nothing learned; :data:`RIGHT_ONLY`, the oracle teacher (module docstring): the
-    input is learned iff it was accepted as its own gesture."""
+    input is learned iff it was accepted with its true label (the recogniser's guards,
+    ``learn_margin`` and ``learn_below``, are not asked). ``cues``: describe a decision
+    that learned nothing for the cue oracle."""
     if learn == RIGHT_ONLY:
-        out = _trial(rec, take, seq, False, kth, position)
-        out.pop("cues", None)  # learning follows: the library will not be as it was
+        # no cues: learning follows, so the library will not stay as the decision saw it
+        out = _trial(rec, take, seq, False, kth, position, cues=False)
         if out["answer"] is not None and out["answer"] == out["truth"]:
+            cost = math.nan if out["cost"] is None else out["cost"]
             with contextlib.suppress(ValueError):
-                out["learned"] = rec.learn(take.label, seq, out["cost"]) is not None
+                out["learned"] = rec.learn(take.label, seq, cost) is not None
         return out
     truth = None if take.negative else take.label
     stored = len(rec.examples(truth)) if truth in rec else 0
@@ -173,7 +181,7 @@ def _trial(rec: Recognizer, take: LabelledTake, seq: np.ndarray | None, learn: b
     out = {**row, "answer": r.label, "candidate": r.candidate, "cost": _num(r.cost),
            "true_cost": _num(tc), "learned": r.learned is not None,
            "unusable": False}  # fmt: skip
-    if not learn and r.nearest is not None:  # the library is as it was: describe the decision
+    if cues and not learn and r.nearest is not None:  # the library is as it was: describe it
         example = rec.examples(r.nearest.label)[r.nearest.index].sequence
         exact = {g: v for g, v in r.costs.items() if g in r.exact}  # not lower bounds
         out["cues"] = trial_cues(seq, example, r.candidate, r.cost, exact)
@@ -423,9 +431,10 @@ def _cut(v: float | None) -> str:
 
 def report_markdown(rep: Mapping[str, Any], title: str = "Evaluation on recorded takes") -> str:
     """The tables of a report (see the module docstring)."""
+    source = f" from {rep['source']}" if rep.get("source") else ""
     out = [f"# {title}", "",
-           f"{rep['takes']} takes of {rep['persons']} people, {len(rep['labels'])} labels "
-           f"(negatives: labels `negative…`); stream order seed {rep['seed']}.", "",
+           f"{rep['takes']} takes of {rep['persons']} people{source}, {len(rep['labels'])} "
+           f"labels (negatives: labels `negative…`); stream order seed {rep['seed']}.", "",
            *_spread_line(rep.get("length_spread")),
            "| configuration | protocol | commands | true positives | false positives | "
            "false negatives | negatives accepted | FP first half → second | unusable |",
@@ -522,14 +531,17 @@ def _learning_lines(results) -> list[str]:
     positives without learning, with the recogniser's policy and with the oracle teacher
     (right answers learned only), each gain in points over the control."""
     runs = {(r["config"], r["protocol"]): r["summary"] for r in results}
+    # a configuration keeping one example per gesture learns nothing, by its own policy or not
+    keeps_one = {r["config"]: int(r["settings"].get("max_examples", 2)) <= 1 for r in results}
     names = dict.fromkeys(c for c, p in runs if p == "stream")
     if not names:
         return []
     out = ["", "## What learning adds (stream)", "",
            "True positives of the stream without learning (the control), with the "
            "recogniser's own policy, and with an oracle for a teacher: every command accepted "
-           "as its own gesture learned, nothing else (what a policy choosing which accepted "
-           "inputs to learn reaches if it never errs); gains in points over the control; "
+           "with its true label learned, nothing else, the guards not asked (a reference "
+           "for a policy that chooses which accepted inputs to learn, not an upper bound: "
+           "an example can draw other gestures' inputs); gains in points over the control; "
            "false positives (negatives included) in the first half of the stream → the "
            "second.", "",
            "| configuration | no learning | policy | gain | FP halves | right answers "
@@ -545,9 +557,12 @@ def _learning_lines(results) -> list[str]:
 
     for name in names:
         control = runs.get((name, "stream, no learning"))
-        row = ["–" if control is None else f"{_pct(control['tp_rate'])} ({control['tp']})",
-               *cells(runs[(name, "stream")], control),
-               *cells(runs.get((name, f"stream, {RIGHT_ONLY}")), control)]  # fmt: skip
+        head = "–" if control is None else f"{_pct(control['tp_rate'])} ({control['tp']})"
+        if keeps_one[name]:
+            row = [head, "– (keeps one example: learns nothing)", "–", "–", "–", "–", "–"]
+        else:
+            row = [head, *cells(runs[(name, "stream")], control),
+                   *cells(runs.get((name, f"stream, {RIGHT_ONLY}")), control)]  # fmt: skip
         out.append(f"| {name} | " + " | ".join(row) + " |")
     return out
 
@@ -628,6 +643,8 @@ def write_figures(rep: Mapping[str, Any], out: Path) -> list[str]:
         save(fig, out / f"rejection_{slug}.png")
         written.append(f"rejection_{slug}.png")
     for r in rep["results"]:
+        if not r["trials"]:  # e.g. the paper's protocol on people with one take a gesture
+            continue
         slug = re.sub(r"[^A-Za-z0-9]+", "_", f"{r['config']}_{r['protocol']}").strip("_")
         name = f"confusion_{slug}.png"
         save(
@@ -691,12 +708,57 @@ def main_evaluate(args) -> int:
 
     say = print
     t0 = time.perf_counter()
+    overrides = list(getattr(args, "set", None) or [])
+    if overrides and not args.scenario:
+        raise SystemExit("gesturebot evaluate: --set changes a scenario: give --scenario")
+    configs = default_configs()
+    try:
+        for text in args.config or []:
+            label, settings = config_from_text(text)
+            feature_set(settings["features"])  # the recogniser only keeps the name
+            configs.append(Config(label, settings))
+    except ValueError as exc:
+        raise SystemExit(f"gesturebot evaluate: --config: {exc}") from None
+    protocols = args.protocol.split(",") if args.protocol else list(DEFAULT_PROTOCOLS)
+    unknown = [p for p in protocols if p not in PROTOCOLS]
+    if unknown:
+        raise SystemExit(f"gesturebot evaluate: unknown protocol {unknown[0]!r}; known: "
+                         f"{', '.join(PROTOCOLS)}")  # fmt: skip
     if args.scenario:
-        from .scenario import load_scenario
+        from ..sim.users import PRESETS
+        from .scenario import ScenarioError, load_scenario
 
-        scenario = load_scenario(args.scenario)
+        try:
+            scenario = load_scenario(args.scenario, overrides=overrides)
+        except ScenarioError as exc:  # a YAML parser's message spans lines: one line here
+            raise SystemExit(f"gesturebot evaluate: {' '.join(str(exc).split())}") from None
+        try:
+            seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else [scenario.seed]
+            if any(s < 0 for s in seeds):
+                raise ValueError
+        except ValueError:
+            raise SystemExit(f"gesturebot evaluate: --seeds: integers ≥ 0 such as 0,1, got "
+                             f"{args.seeds!r}") from None  # fmt: skip
         presets = args.preset.split(",") if args.preset else [scenario["users"]["preset"]]
-        seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else [scenario.seed]
+        unknown = [p for p in presets if p not in PRESETS]
+        if unknown:
+            raise SystemExit(f"gesturebot evaluate: --preset: unknown preset {unknown[0]!r}; "
+                             f"known: {', '.join(PRESETS)}")  # fmt: skip
+        for flag, values in (("--seeds", seeds), ("--preset", presets)):
+            if len(set(values)) != len(values):  # the same people twice, merged into one
+                raise SystemExit(f"gesturebot evaluate: {flag}: "
+                                 f"{', '.join(map(str, values))} names one twice")  # fmt: skip
+    elif not Path(args.folder).is_dir():
+        raise SystemExit(f"gesturebot evaluate: {args.folder}: not a folder of takes")
+    elif args.preset or args.seeds or args.cache:
+        raise SystemExit("gesturebot evaluate: --preset, --seeds and --cache choose simulated "
+                         "people: give --scenario")  # fmt: skip
+    out = Path(args.out)
+    try:  # before the recording: a folder that cannot be written fails now, not at the end
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SystemExit(f"gesturebot evaluate: --out {out}: {exc.strerror or exc}") from None
+    if args.scenario:
         say(
             f"recording the simulated people of {scenario.name} ({', '.join(presets)}; seeds "
             f"{', '.join(map(str, seeds))}) through the simulated study"
@@ -708,6 +770,8 @@ def main_evaluate(args) -> int:
                                     progress)  # fmt: skip
         problems: list[str] = []
         source = f"{args.scenario} ({', '.join(presets)}; seeds {', '.join(map(str, seeds))})"
+        if overrides:
+            source += " with " + ", ".join(overrides)
     else:
         takes, problems = load_takes(args.folder)
         source = str(args.folder)
@@ -719,11 +783,6 @@ def main_evaluate(args) -> int:
     if not takes:
         say(f"no takes found in {source}")
         return 2
-    configs = default_configs()
-    for text in args.config or []:
-        label, settings = config_from_text(text)
-        configs.append(Config(label, settings))
-    protocols = args.protocol.split(",") if args.protocol else list(DEFAULT_PROTOCOLS)
     say(
         f"{len(takes)} takes of {len({t.person for t in takes})} people from {source}; "
         f"{len(configs)} configurations × {len(protocols)} protocols"
@@ -732,8 +791,6 @@ def main_evaluate(args) -> int:
     rep = evaluate_takes(takes, configs, protocols, args.seed, say, timing)
     rep["source"] = source
     rep["problems"] = problems
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     (out / "report.md").write_text(report_markdown(rep), encoding="utf-8")
     (out / "report.json").write_text(json.dumps(rep, indent=1), encoding="utf-8")
     timing["total"] = round(time.perf_counter() - t0, 3)
