@@ -127,32 +127,30 @@ def test_the_oracle_teacher_learns_right_answers_and_nothing_else(folder, monkey
     assert not any("cues" in t for t in oracle)
 
 
-def _shrinking_circles(person="p3"):
-    """A person whose circles shrink take by take (radius 0.30, 0.22, 0.14, 0.08 m): under
-    a tight bound each is near the one before it only, so what is learned decides."""
+def _circles(person, spec, seed):
+    """Takes of ``person``: one circle of the right hand per (label, radius m) of ``spec``."""
     from gesturebot.sensing.takefolder import LabelledTake
 
     def circle(r):
         return lambda ph: (-0.2, r * np.cos(ph), 0.3 + r * np.sin(ph))
 
-    radii = (0.30, 0.22, 0.14, 0.08)
-    return [LabelledTake(person, "circle", tuple(take(45, seed=40 + k, hand_path=circle(r))),
-                         f"{person}/circle/t{k}") for k, r in enumerate(radii)]  # fmt: skip
+    return [LabelledTake(person, label, tuple(take(45, seed=seed + k, hand_path=circle(r))),
+                         f"{person}/{label}/t{k}")
+            for k, (label, r) in enumerate(spec)]  # fmt: skip
+
+
+def _shrinking_circles(person="p3"):
+    """A person whose circles shrink take by take (radius 0.30, 0.22, 0.14, 0.08 m): under
+    a tight bound each is near the one before it only, so what is learned decides."""
+    return _circles(person, [("circle", r) for r in (0.30, 0.22, 0.14, 0.08)], seed=40)
 
 
 def _big_and_small_circles(person="p5"):
     """A person with a big and a small circle (radius 0.30 and 0.08 m) whose big circles
     are drawn smaller (0.14: nearer the small one, a wrong answer; 0.20: nearer the big
     one, unless the wrong answer was learned as a small circle)."""
-    from gesturebot.sensing.takefolder import LabelledTake
-
-    def circle(r):
-        return lambda ph: (-0.2, r * np.cos(ph), 0.3 + r * np.sin(ph))
-
     spec = [("big", 0.30), ("small", 0.08), ("big", 0.14), ("big", 0.20), ("small", 0.085)]
-    return [LabelledTake(person, label, tuple(take(45, seed=60 + k, hand_path=circle(r))),
-                         f"{person}/{label}/t{k}")
-            for k, (label, r) in enumerate(spec)]  # fmt: skip
+    return _circles(person, spec, seed=60)
 
 
 def test_what_learning_adds_is_reported_against_the_control(folder):

@@ -267,3 +267,17 @@ def test_the_command_writes_the_table_and_the_figures(scenario, tmp_path, capsys
     assert "scripted" not in best
     assert "| scripted |" in (out / "sweep.md").read_text()
     assert report["table"][0]["commands"] == 3 and os.path.exists(out / "sweep.md")
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--seeds", "0,-1"], "--seeds: integers ≥ 0 such as 0,1, got '0,-1'"),
+    (["--seeds", "1,1"], "--seeds: 1, 1 names one twice"),
+    (["--preset", "novice,bogus"], "--preset: unknown preset 'bogus'"),
+])  # fmt: skip
+def test_the_sweep_refuses_the_populations_evaluate_refuses(tmp_path, flags, message):
+    from gesturebot.cli import main
+
+    with pytest.raises(SystemExit) as err:
+        main(["sweep", "scenarios/paper_study.yaml", *flags, "--out", str(tmp_path / "out")])
+    assert str(err.value).startswith(f"gesturebot sweep: {message}")
+    assert not (tmp_path / "out").exists()

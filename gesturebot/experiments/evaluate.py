@@ -531,8 +531,6 @@ def _learning_lines(results) -> list[str]:
     positives without learning, with the recogniser's policy and with the oracle teacher
     (right answers learned only), each gain in points over the control."""
     runs = {(r["config"], r["protocol"]): r["summary"] for r in results}
-    # a configuration keeping one example per gesture learns nothing, by its own policy or not
-    keeps_one = {r["config"]: int(r["settings"].get("max_examples", 2)) <= 1 for r in results}
     names = dict.fromkeys(c for c, p in runs if p == "stream")
     if not names:
         return []
@@ -549,8 +547,6 @@ def _learning_lines(results) -> list[str]:
            "| --- | --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
 
     def cells(s, control) -> list[str]:
-        if s is None:
-            return ["–", "–", "–"]
         gain = "–" if control is None else f"{100 * (s['tp_rate'] - control['tp_rate']):+.1f}"
         halves = f"{s['false_positives_first_half']} → {s['false_positives_second_half']}"
         return [f"{_pct(s['tp_rate'])} ({s['tp']})", gain, halves]
@@ -558,11 +554,11 @@ def _learning_lines(results) -> list[str]:
     for name in names:
         control = runs.get((name, "stream, no learning"))
         head = "–" if control is None else f"{_pct(control['tp_rate'])} ({control['tp']})"
-        if keeps_one[name]:
+        oracle = runs.get((name, f"stream, {RIGHT_ONLY}"))
+        if oracle is None:  # evaluate_takes runs it for every configuration that can learn
             row = [head, "– (keeps one example: learns nothing)", "–", "–", "–", "–", "–"]
         else:
-            row = [head, *cells(runs[(name, "stream")], control),
-                   *cells(runs.get((name, f"stream, {RIGHT_ONLY}")), control)]  # fmt: skip
+            row = [head, *cells(runs[(name, "stream")], control), *cells(oracle, control)]
         out.append(f"| {name} | " + " | ".join(row) + " |")
     return out
 
@@ -725,29 +721,17 @@ def main_evaluate(args) -> int:
         raise SystemExit(f"gesturebot evaluate: unknown protocol {unknown[0]!r}; known: "
                          f"{', '.join(PROTOCOLS)}")  # fmt: skip
     if args.scenario:
-        from ..sim.users import PRESETS
         from .scenario import ScenarioError, load_scenario
+        from .takesets import population_choice
 
         try:
             scenario = load_scenario(args.scenario, overrides=overrides)
         except ScenarioError as exc:  # a YAML parser's message spans lines: one line here
             raise SystemExit(f"gesturebot evaluate: {' '.join(str(exc).split())}") from None
         try:
-            seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else [scenario.seed]
-            if any(s < 0 for s in seeds):
-                raise ValueError
-        except ValueError:
-            raise SystemExit(f"gesturebot evaluate: --seeds: integers ≥ 0 such as 0,1, got "
-                             f"{args.seeds!r}") from None  # fmt: skip
-        presets = args.preset.split(",") if args.preset else [scenario["users"]["preset"]]
-        unknown = [p for p in presets if p not in PRESETS]
-        if unknown:
-            raise SystemExit(f"gesturebot evaluate: --preset: unknown preset {unknown[0]!r}; "
-                             f"known: {', '.join(PRESETS)}")  # fmt: skip
-        for flag, values in (("--seeds", seeds), ("--preset", presets)):
-            if len(set(values)) != len(values):  # the same people twice, merged into one
-                raise SystemExit(f"gesturebot evaluate: {flag}: "
-                                 f"{', '.join(map(str, values))} names one twice")  # fmt: skip
+            presets, seeds = population_choice(scenario, args.preset, args.seeds)
+        except ValueError as exc:
+            raise SystemExit(f"gesturebot evaluate: {exc}") from None
     elif not Path(args.folder).is_dir():
         raise SystemExit(f"gesturebot evaluate: {args.folder}: not a folder of takes")
     elif args.preset or args.seeds or args.cache:

@@ -49,6 +49,7 @@ from .pool import pool_map
 from .takesets import (
     SessionTake,
     load_session,
+    population_choice,
     population_scenario,
     record_session,
     replay_session,
@@ -472,13 +473,14 @@ def main_sweep(args) -> int:
     from .scenario import load_scenario, parse_band
 
     scenario = load_scenario(args.scenario)
+    presets, seeds = population_choice(scenario, args.preset, args.seeds)
     report = run_sweep(
         scenario,
         bands=[parse_band(b) for b in args.band.split(",")],
         feature_sets=args.features.split(","),
         rules=args.rule,
-        presets=args.preset.split(",") if args.preset else [scenario["users"]["preset"]],
-        seeds=[int(s) for s in args.seeds.split(",")] if args.seeds else [scenario.seed],
+        presets=presets,
+        seeds=seeds,
         learn_below=[
             parse_setting("learn_below", x, "--learn-below")["learn_below"]
             for x in args.learn_below.split(",")

@@ -37,8 +37,8 @@ from ..sensing.skeleton import SkeletonFrame
 from ..sim.takes import Take
 from .outcomes import outcome
 
-__all__ = ["Act", "SessionTake", "population_scenario", "record_session", "replay_session",
-           "scripted_session"]  # fmt: skip
+__all__ = ["Act", "SessionTake", "population_choice", "population_scenario", "record_session",
+           "replay_session", "scripted_session"]  # fmt: skip
 
 _CACHE_VERSION = 5  # 5: whole sessions through the one loop (takes cut by the detectors)
 
@@ -130,6 +130,30 @@ class SessionTake:
         if len(take.mine) != len(frames) or int(take.tick_frames.sum()) != len(frames):
             raise ValueError("a session whose frames and ticks do not add up")
         return take
+
+
+def population_choice(scenario, presets: str | None, seeds: str | None
+                      ) -> tuple[list[str], list[int]]:  # fmt: skip
+    """The populations a command line names: ``presets`` and ``seeds`` comma-separated
+    (``--preset``, ``--seeds``; None: the scenario's own), checked — known presets, integer
+    seeds ≥ 0, none named twice (the same people twice would be merged into one).
+    ValueError naming the flag otherwise."""
+    from ..sim.users import PRESETS
+
+    names = presets.split(",") if presets else [scenario["users"]["preset"]]
+    unknown = [p for p in names if p not in PRESETS]
+    if unknown:
+        raise ValueError(f"--preset: unknown preset {unknown[0]!r}; known: {', '.join(PRESETS)}")
+    try:
+        numbers = [int(s) for s in seeds.split(",")] if seeds else [scenario.seed]
+        if any(s < 0 for s in numbers):
+            raise ValueError
+    except ValueError:
+        raise ValueError(f"--seeds: integers ≥ 0 such as 0,1, got {seeds!r}") from None
+    for flag, values in (("--seeds", numbers), ("--preset", names)):
+        if len(set(values)) != len(values):
+            raise ValueError(f"{flag}: {', '.join(map(str, values))} names one twice")
+    return names, numbers
 
 
 def population_scenario(scenario, preset: str, seed: int, users: int | None = None):
