@@ -781,3 +781,72 @@ def test_after_a_behaviour_a_user_beyond_the_sensors_range_is_driven_back_into_i
     assert moved == pytest.approx(recentred.distance, abs=0.03)
     with pytest.raises(ValueError, match="recentre_range"):
         LoopConfig(recentre_range=(3.0, 2.0))
+
+
+def _node_classes() -> list[type]:
+    """Every class of the package that ticks the loop as a node (LoopTicker's subclasses),
+    the hardware modules imported first (ROS itself is imported only when a node starts)."""
+    import importlib
+    import pkgutil
+
+    import gesturebot.hardware as hw
+    from gesturebot.hardware.nodecore import LoopTicker
+
+    for info in pkgutil.iter_modules(hw.__path__):
+        importlib.import_module(f"gesturebot.hardware.{info.name}")
+    found, todo = [], [LoopTicker]
+    while todo:
+        for sub in todo.pop().__subclasses__():
+            found.append(sub)
+            todo.append(sub)
+    return found
+
+
+def _self_attributes(cls: type) -> set[str]:
+    """The names ``cls``'s own methods assign as ``self.NAME`` (plain, annotated,
+    augmented and unpacking assignments)."""
+    import ast
+    import inspect
+    import textwrap
+
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    names: set[str] = set()
+
+    def collect(target: ast.expr) -> None:
+        if isinstance(target, (ast.Tuple, ast.List)):
+            for t in target.elts:
+                collect(t)
+        elif isinstance(target, ast.Starred):
+            collect(target.value)
+        elif (
+            isinstance(target, ast.Attribute)
+            and isinstance(target.value, ast.Name)
+            and target.value.id == "self"
+        ):
+            names.add(target.attr)
+
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Assign):
+            for t in node.targets:
+                collect(t)
+        elif isinstance(node, (ast.AnnAssign, ast.AugAssign)):
+            collect(node.target)
+    return names
+
+
+def test_no_attribute_of_a_node_hides_a_method_of_the_node_or_its_bases():
+    """``self._watch = Thread(...)`` once hid ``LoopTicker._watch``, the method that thread
+    runs, and the ROS 2 node's stall watch died at start: no node may assign an attribute
+    named as a method (or property) of its class or of a base."""
+    nodes = _node_classes()
+    assert {c.__name__ for c in nodes} >= {"RosNode", "Ros2Node"}
+    for cls in nodes:
+        classes = [c for c in cls.__mro__ if c is not object]
+        methods = {
+            name
+            for c in classes
+            for name, v in vars(c).items()
+            if callable(v) or isinstance(v, (property, staticmethod, classmethod))
+        }
+        clashes = sorted(n for c in classes for n in _self_attributes(c) if n in methods)
+        assert not clashes, f"{cls.__name__} assigns over its methods: {clashes}"

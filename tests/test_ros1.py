@@ -25,6 +25,7 @@ import pytest
 
 from gesturebot.hardware.ros1 import missing_ros
 from gesturebot.sensing.recording import SkeletonWriter, read_recording
+from tests.stalled_node import STALLED_NODE, check_stall, stall_times
 
 REQUIRED = os.environ.get("GESTUREBOT_REQUIRE_ROS") == "1"
 GESTURE = "turn_back_and_forth"
@@ -177,9 +178,9 @@ class Listener:
         self._answer_pub.unregister()
 
 
-def _start_node(ros, library, *extra):
+def _start_node(ros, library, *extra, program=("-m", "gesturebot")):
     proc = subprocess.Popen(
-        [sys.executable, "-m", "gesturebot", "live", "--ros", "--library", str(library),
+        [sys.executable, *program, "live", "--ros", "--library", str(library),
          "--ask", "topic", "--cmd-topic", "/test/cmd_vel", "--odom-topic", "/test/odom",
          *extra],
         env=ros.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
@@ -202,9 +203,9 @@ def _start_node(ros, library, *extra):
 
 
 @contextmanager
-def _robot(ros, library, *extra, answer: str | None = None):
+def _robot(ros, library, *extra, answer: str | None = None, program=("-m", "gesturebot")):
     """The node (its own process), the base and the person answering; torn down after."""
-    node = _start_node(ros, library, *extra)
+    node = _start_node(ros, library, *extra, program=program)
     base = Base("/test/cmd_vel", "/test/odom")
     people = Listener(answer=answer)
     try:
@@ -309,13 +310,11 @@ def test_the_node_is_taught_through_the_t_pose_then_runs_the_behaviour_it_recogn
     assert next(e for e in result["events"] if e.kind == "recognised").label == GESTURE
 
 
-def test_a_lost_user_stops_the_base_within_the_watchdog_time(ros, teach_take, command_take,
-                                                             tmp_path):  # fmt: skip
+def _taught(library, teach_take) -> None:
+    """``library`` taught offline, with the same loop, from the teaching half of a take."""
     from gesturebot.interaction import CommandedBase, InteractionLoop
     from gesturebot.recognition import Recognizer
 
-    library = tmp_path / "robot.gbl"
-    # teach the library offline, with the same loop, from the teaching half of a take
     with Recognizer.open(library) as rec:
         clock = [0.0]
         loop = InteractionLoop(rec, CommandedBase(lambda v, w: None, lambda: clock[0]),
@@ -325,6 +324,34 @@ def test_a_lost_user_stops_the_base_within_the_watchdog_time(ros, teach_take, co
             if any(e.kind == "labelled" for e in loop.step(f.stamp, [f])):
                 break
         assert rec.gestures == (GESTURE,)
+
+
+def test_a_stalled_tick_stops_the_base_while_it_is_still_stalled(
+    ros, teach_take, command_take, tmp_path
+):
+    """The stall watch of ``gesturebot live --ros`` (a rospy timer): a tick that stalls 6 s
+    in the middle of a behaviour (``tests/stalled_node.py``), 12 times the default
+    ``stall_timeout`` of 0.5 s, gets the base a zero Twist before the tick returns, and
+    only zeros after it; the behaviour is cancelled and the node says so (the checks are
+    tests/stalled_node.py's, shared with the ROS 2 node's test)."""
+    library = tmp_path / "robot.gbl"
+    _taught(library, teach_take)
+    with _robot(ros, library, program=(STALLED_NODE, "6")) as (node, base, people):
+        _play(command_take)
+        stall = stall_times(node.lines, command_take[-1].stamp + 30)
+        cancelled = people.wait_for("behaviour_cancelled", 10)
+        time.sleep(1.0)
+        with base._lock:
+            twists = list(base.twists)
+        assert _stop_node(node) == 0, "".join(node.lines)
+    check_stall(twists, stall, cancelled, node.lines)
+
+
+def test_a_lost_user_stops_the_base_within_the_watchdog_time(
+    ros, teach_take, command_take, tmp_path
+):
+    library = tmp_path / "robot.gbl"
+    _taught(library, teach_take)
     watchdog = 0.5
     stop = threading.Event()
     with _robot(ros, library, "--watchdog", str(watchdog), "--watch-turning") as (

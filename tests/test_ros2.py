@@ -38,6 +38,7 @@ from gesturebot.hardware.ros2 import (
     topic_name,
 )
 from gesturebot.sensing.recording import SkeletonWriter, read_recording
+from tests.stalled_node import STALLED_NODE, check_stall, stall_times
 
 GESTURE = "turn_back_and_forth"
 #: a domain of its own, so that nothing else on the machine talks to these tests
@@ -369,9 +370,9 @@ class Events:
         return None
 
 
-def _start_node(env, library, *extra):
+def _start_node(env, library, *extra, program=("-m", "gesturebot")):
     proc = subprocess.Popen(
-        [sys.executable, "-m", "gesturebot", "live", "--ros2", "--library", str(library),
+        [sys.executable, *program, "live", "--ros2", "--library", str(library),
          "--ask", "topic", "--cmd-topic", "/test/cmd_vel", "--odom-topic", "/test/odom",
          *extra],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
@@ -403,10 +404,10 @@ def _stop_node(proc) -> int:
 
 
 @contextmanager
-def _robot(dds, library, *extra, markers=False, stamped=False):
+def _robot(dds, library, *extra, markers=False, stamped=False, program=("-m", "gesturebot")):
     dp, env = dds
     base, tracker, events = Base(dp, stamped), Tracker(dp, markers), Events(dp)
-    node = _start_node(env, library, *extra)
+    node = _start_node(env, library, *extra, program=program)
     try:
         time.sleep(1.0)  # discovery between the participants
         yield node, base, tracker, events
@@ -500,6 +501,22 @@ def test_markers_in_twist_stamped_out_and_the_watchdog_stops_the_base(
         "recognised" in kinds
         and next(e for e in result["events"] if e.kind == "recognised").label == GESTURE
     ), kinds
+
+
+def test_a_stalled_tick_stops_the_base_while_it_is_still_stalled(dds, library, command_take):
+    """The stall watch of ``gesturebot live --ros2`` (a thread of its own): a tick that
+    stalls 6 s in the middle of a behaviour (``tests/stalled_node.py``), 12 times the
+    default ``stall_timeout`` of 0.5 s, gets the base a zero Twist before the tick returns, and
+    only zeros after it; the behaviour is cancelled and the node says so."""
+    program = (STALLED_NODE, "6")
+    with _robot(dds, library, program=program) as (node, base, tracker, events):
+        tracker.play(command_take)
+        stall = stall_times(node.lines, command_take[-1].stamp + 30)
+        cancelled = events.wait_for("behaviour_cancelled", 10)
+        time.sleep(1.0)
+        twists = list(base.twists)
+        assert _stop_node(node) == 0, "".join(node.lines)
+    check_stall(twists, stall, cancelled, node.lines)
 
 
 def test_sigint_stops_the_base_and_the_node_exits_cleanly(dds, library):

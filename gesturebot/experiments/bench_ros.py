@@ -1,6 +1,6 @@
 """``gesturebot bench-ros``: the ROS node's CPU use at 30 Hz.
 
-Starts a private ``roscore`` on loopback, a node (``gesturebot live --ros``) with a
+Starts a private ROS master on loopback, a node (``gesturebot live --ros``) with a
 20-example library (the paper's four gestures × 5 examples), and a publisher that plays a
 simulated user commanding a gesture, over and over, as openni_tracker's ``/tf`` at 30 Hz
 (15 messages per skeleton, as openni_tracker sends them). It reads the node's CPU time

@@ -46,6 +46,7 @@ from pathlib import Path
 from typing import Any
 
 from .pool import pool_map
+from .raylocal import LOOPBACK, loopback_ray
 from .takesets import (
     SessionTake,
     load_session,
@@ -317,14 +318,28 @@ def _throughput(results: list[dict], by_pop: dict, populations, phases: dict[str
 
 
 def _run_ray(address: str, scenarios, jobs, by_pop, say):
+    """The jobs on Ray: a local instance on loopback (``local``; :mod:`.raylocal`), a
+    cluster at ``address``, or the instance this process has already joined."""
     try:
         import ray
     except ImportError:
         raise RuntimeError("--ray needs the ray package: pip install -e '.[sweep]'") from None
+    if address == "local":
+        with loopback_ray() as ray:
+            return _on_ray(ray, address, scenarios, jobs, by_pop, say)
+    return _on_ray(ray, address, scenarios, jobs, by_pop, say)
+
+
+def _on_ray(ray, address: str, scenarios, jobs, by_pop, say):
     started = False
     if not ray.is_initialized():
         if address == "local":
-            ray.init(num_cpus=os.cpu_count(), include_dashboard=False, log_to_driver=False)
+            ray.init(
+                num_cpus=os.cpu_count(),
+                include_dashboard=False,
+                log_to_driver=False,
+                _node_ip_address=LOOPBACK,
+            )
         else:
             ray.init(address=address, log_to_driver=False)
         started = True
@@ -554,16 +569,21 @@ def ray_node_scaling(scenario, users: int = 10, nodes: Sequence[int] = (1, 2),
     "speedup": [...]}`` (``alive``: the nodes Ray counted alive in each run; speedup
     against the first size)."""
     try:
-        import ray
         from ray.cluster_utils import Cluster
     except ImportError:
         raise RuntimeError("bench-ray needs the ray package: pip install -e '.[sweep]'") from None
+    with loopback_ray() as ray:
+        return _node_scaling(ray, Cluster, scenario, users, nodes, out)
+
+
+def _node_scaling(ray, Cluster, scenario, users, nodes, out) -> dict[str, Any]:
     say = (lambda text: print(text, file=out, flush=True)) if out is not None else (lambda t: None)
     if ray.is_initialized():
         raise RuntimeError("bench-ray starts its own cluster: Ray is already initialised here")
     sizes = sorted(set(int(n) for n in nodes))
     if not sizes or sizes[0] < 1:
         raise ValueError(f"nodes must be ≥ 1, got {list(nodes)!r}")
+    # every node on loopback (loopback_ray's mode: Ray gives each node 127.0.0.1)
     cluster = Cluster(initialize_head=True,
                       head_node_args={"num_cpus": 1, "include_dashboard": False})  # fmt: skip
     report: dict[str, Any] = {"users": users, "nodes": [], "seconds": [], "acts_per_s": [],

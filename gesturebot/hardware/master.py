@@ -1,9 +1,15 @@
 """A private ROS master on loopback, for tests and benchmarks.
 
-``with RosCore() as core:`` starts ``roscore`` on a free port of 127.0.0.1 with its logs in
-a temporary ROS_HOME, waits until the master answers, and stops it (and its rosout) on
-exit; ``core.env`` is the environment a child node needs to find it. Nothing is left
-running, and a robot's own master on 11311 is never touched.
+``with RosCore() as core:`` starts a ROS master (``rosmaster --core``, what ``roscore``
+runs) on a free port of 127.0.0.1 with its logs in a temporary ROS_HOME, waits until it
+answers, and stops it on exit; ``core.env`` is the environment a child node needs to find
+it (``ROS_IP=127.0.0.1``: rospy's servers then bind to loopback). Nothing is left running,
+and a robot's own master on 11311 is never touched.
+
+``roscore`` would also start ``rosout``, the C++ log aggregator, whose XML-RPC server
+(xmlrpcpp) binds the wildcard address 0.0.0.0 whatever ``ROS_IP`` says; nothing here reads
+``/rosout_agg``, so the master runs alone and everything it starts listens on loopback
+(tests/test_loopback.py).
 """
 
 from __future__ import annotations
@@ -28,7 +34,7 @@ def free_port() -> int:
 
 
 class RosCore:
-    """``roscore -p PORT`` on loopback (see the module docstring)."""
+    """``rosmaster --core -p PORT`` on loopback (see the module docstring)."""
 
     def __init__(self, port: int | None = None, timeout: float = 30.0) -> None:
         self.port = port or free_port()
@@ -54,20 +60,20 @@ class RosCore:
             return False
 
     def __enter__(self) -> RosCore:
-        exe = shutil.which("roscore")
+        exe = shutil.which("rosmaster")
         if exe is None:
-            raise RuntimeError("roscore not found: apt-get install ros-core (docs/hardware.md)")
+            raise RuntimeError("rosmaster not found: apt-get install ros-core (docs/hardware.md)")
         self._home = tempfile.mkdtemp(prefix="gesturebot-roshome-")
-        self._proc = subprocess.Popen([exe, "-p", str(self.port)], env=self.env,
+        self._proc = subprocess.Popen([exe, "--core", "-p", str(self.port)], env=self.env,
                                       stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
                                       start_new_session=True)  # fmt: skip
         deadline = time.monotonic() + self.timeout
         while not self.online():
             if self._proc.poll() is not None:
-                raise RuntimeError(f"roscore exited with {self._proc.returncode}")
+                raise RuntimeError(f"rosmaster exited with {self._proc.returncode}")
             if time.monotonic() > deadline:
                 self.__exit__(None, None, None)
-                raise RuntimeError(f"roscore did not answer on {self.uri} in {self.timeout} s")
+                raise RuntimeError(f"rosmaster did not answer on {self.uri} in {self.timeout} s")
             time.sleep(0.1)
         return self
 

@@ -102,7 +102,9 @@ class LoopTicker:
             events = self.loop.step(now, frames)
             end = self._now()
             if self._stalled:  # the watch stopped the base: the behaviour ends here
-                events += self.loop.cancel(end, f"the loop stalled for {end - now:.2f} s")
+                why = f"the loop stalled for {end - now:.2f} s"
+                events += self.loop.cancel(end, why)  # unless the tick ended it already
+                self._warn(f"gesturebot: {why}; the watch stopped the base")
                 self._stalled = False
             if self._asked:  # the loop waited for an answer: skeletons from then are stale
                 self._asked = False

@@ -322,8 +322,8 @@ class Ros2Node(LoopTicker):
         ask = ask_console if c.ask == "console" else self._ask_topic
         self.loop = InteractionLoop(self.recognizer, self.driver, self._asking(ask),
                                     c.behaviours, c.loop, on_event=self._publish_event)  # fmt: skip
-        self._watch = threading.Thread(target=self._watch_loop, daemon=True, name="watch")
-        self._watch.start()
+        self._watch_thread = threading.Thread(target=self._watch_loop, daemon=True, name="watch")
+        self._watch_thread.start()
 
     # -- discovery ---------------------------------------------------------------------------
     def _announce(self) -> None:
