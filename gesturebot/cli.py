@@ -563,6 +563,11 @@ def build_parser() -> argparse.ArgumentParser:
                     "stream, paper; ceiling — every other take of the person stored — only "
                     "when named)")  # fmt: skip
     ev.add_argument("--seed", type=int, default=0, help="seed of the stream's order")
+    ev.add_argument("--order", choices=("first", "drawn"), default="first",
+                    help="the stream's order: first (the first take of each gesture taught, "
+                    "the rest shuffled; default) or drawn (the taught take drawn too, "
+                    "numpy's default_rng([seed, person's index]): the real takes' README "
+                    "order, docs/real.md)")  # fmt: skip
     ev.add_argument("--strict", action="store_true",
                     help="refuse to evaluate when any file is damaged or unlabelled")  # fmt: skip
     ev.add_argument("--out", default="runs/evaluate", help="folder for report.md, report.json "

@@ -73,11 +73,26 @@ from ..sensing.features import feature_set
 from ..sensing.features import features as compute_features
 from ..sensing.takefolder import LabelledTake, is_negative, load_takes
 from .cueoracle import NEGATIVES_RATE, cue_oracle, j_scores, score_point, trial_cues
+from .sensorstats import take_statistics
 
-__all__ = ["DEFAULT_PROTOCOLS", "NEGATIVES_RATE", "PROTOCOLS", "RIGHT_ONLY", "STREAM_RUNS",
-           "Config", "default_configs",
-           "evaluate_takes", "length_spread", "main_evaluate", "operating_point",
-           "report_markdown", "simulated_takes", "summarise"]  # fmt: skip
+__all__ = [
+    "DEFAULT_PROTOCOLS",
+    "NEGATIVES_RATE",
+    "ORDERS",
+    "PROTOCOLS",
+    "RIGHT_ONLY",
+    "STREAM_RUNS",
+    "Config",
+    "default_configs",
+    "evaluate_takes",
+    "length_spread",
+    "main_evaluate",
+    "operating_point",
+    "report_markdown",
+    "sensor_lines",
+    "simulated_takes",
+    "summarise",
+]  # fmt: skip
 
 #: Every protocol; :data:`DEFAULT_PROTOCOLS` are run unless others are asked for.
 PROTOCOLS = ("one-shot", "stream", "paper", "ceiling")
@@ -87,6 +102,8 @@ RIGHT_ONLY = "right answers learned"
 STREAM_RUNS = ((True, "stream"), (False, "stream, no learning"),
                (RIGHT_ONLY, f"stream, {RIGHT_ONLY}"))  # fmt: skip
 DEFAULT_PROTOCOLS = ("one-shot", "stream", "paper")
+#: The stream's orders (:func:`run_protocol`): ``first`` (the default) and ``drawn``.
+ORDERS = ("first", "drawn")
 #: Commands per gesture the paper's protocol presents after the demonstration (§V).
 PAPER_COMMANDS = 4
 
@@ -193,11 +210,38 @@ def _num(v) -> float | None:
 
 
 def _teach(rec: Recognizer, gestures: Mapping[str, list[LabelledTake]], name: str, cache):
+    """Each gesture's first take taught (negatives left out); the labels taught."""
+    chosen = [(label, ts[0]) for label, ts in gestures.items() if not is_negative(label)]
+    return _teach_takes(rec, chosen, name, cache)
+
+
+def _drawn(
+    seed: int, index: int, gestures: Mapping[str, list[LabelledTake]]
+) -> tuple[list[tuple[str, LabelledTake]], list[LabelledTake]]:
+    """The ``drawn`` stream order of the person at ``index`` (people sorted): with
+    ``rng = numpy.random.default_rng([seed, index])``, each gesture (sorted) draws
+    ``rng.permutation`` of its takes (in file order); the first drawn is taught, the rest,
+    then the negatives (sorted, file order), are presented in ``rng.permutation`` order.
+    Returns (the takes to teach, as (label, take), the takes to present)."""
+    rng = np.random.default_rng([seed, index])
+    teach, rest = [], []
+    for label in sorted(g for g in gestures if not is_negative(g)):
+        ts = gestures[label]
+        perm = rng.permutation(len(ts)).tolist()
+        teach.append((label, ts[perm[0]]))
+        rest += [ts[k] for k in perm[1:]]
+    rest += [t for label in sorted(g for g in gestures if is_negative(g)) for t in gestures[label]]
+    return teach, [rest[k] for k in rng.permutation(len(rest)).tolist()]
+
+
+def _teach_takes(
+    rec: Recognizer, chosen: Sequence[tuple[str, LabelledTake]], name: str, cache
+) -> list[str]:
+    """Each (label, take) of ``chosen`` taught, unless its features cannot be computed or
+    the recogniser refuses them; the labels taught."""
     taught = []
-    for label, ts in gestures.items():
-        if is_negative(label):
-            continue
-        seq = _features(ts[0], name, cache)
+    for label, take in chosen:
+        seq = _features(take, name, cache)
         if seq is None:
             continue
         try:
@@ -209,7 +253,7 @@ def _teach(rec: Recognizer, gestures: Mapping[str, list[LabelledTake]], name: st
 
 
 def run_protocol(protocol: str, config: Config, takes: Sequence[LabelledTake], seed: int = 0,
-                 learn: bool | str = True, cache: dict | None = None
+                 learn: bool | str = True, cache: dict | None = None, order: str = "first"
                  ) -> list[dict[str, Any]]:  # fmt: skip
     """Every trial of ``protocol`` for ``config`` over ``takes`` (module docstring).
     ``learn`` (the stream only): True, the recogniser's policy; False, the control;
@@ -217,39 +261,52 @@ def run_protocol(protocol: str, config: Config, takes: Sequence[LabelledTake], s
     trial decided without learning (one-shot, ceiling, the stream with ``learn=False``)
     also carries ``cues``, :func:`~.cueoracle.trial_cues` of its decision (when it has a
     nearest example; None when its J is not finite), which :func:`evaluate_takes` gives
-    to the cue oracle and leaves out of the report."""
+    to the cue oracle and leaves out of the report. ``order`` (the stream only, one of
+    :data:`ORDERS`): ``first``, the first take of each gesture taught and the rest in a
+    random order; ``drawn``, the teaching take drawn too (:func:`_drawn`)."""
+    if order not in ORDERS:
+        raise ValueError(f"unknown order {order!r}; known: {', '.join(ORDERS)}")
     cache = {} if cache is None else cache
     trials = []
-    for person, gestures in _by_person(takes).items():
+    people = _by_person(takes)
+    index = {p: k for k, p in enumerate(sorted(people))}
+    for person, gestures in people.items():
         if protocol == "ceiling":
             trials += _ceiling(config, person, gestures, cache)
             continue
         rec = config.recognizer()
-        taught = _teach(rec, gestures, config.features, cache)
+        if protocol == "stream" and order == "drawn":
+            chosen, drawn_order = _drawn(seed, index[person], gestures)
+            taught = _teach_takes(rec, chosen, config.features, cache)
+        else:
+            taught = _teach(rec, gestures, config.features, cache)
         negatives = [t for label, ts in gestures.items() if is_negative(label) for t in ts]
-        if protocol == "one-shot":
-            order = [ts[1] for label, ts in gestures.items() if label in taught and len(ts) > 1]
-            order += negatives
+        if protocol == "stream" and order == "drawn":
+            presented = [t for t in drawn_order if t.negative or t.label in taught]
+            learn_now = learn
+        elif protocol == "one-shot":
+            presented = [ts[1] for label, ts in gestures.items() if label in taught and len(ts) > 1]
+            presented += negatives
             learn_now = False
         elif protocol == "stream":
-            order = [t for label, ts in gestures.items() if label in taught for t in ts[1:]]
-            order += negatives
-            perm = _person_rng(seed, person).permutation(len(order))
-            order = [order[i] for i in perm]
+            presented = [t for label, ts in gestures.items() if label in taught for t in ts[1:]]
+            presented += negatives
+            perm = _person_rng(seed, person).permutation(len(presented))
+            presented = [presented[i] for i in perm]
             learn_now = learn
         elif protocol == "paper":
-            order = [gestures[label][k] for k in range(1, PAPER_COMMANDS + 1)
+            presented = [gestures[label][k] for k in range(1, PAPER_COMMANDS + 1)
                      for label in taught if len(gestures[label]) > k]  # fmt: skip
             learn_now = True
         else:
             raise ValueError(f"unknown protocol {protocol!r}; known: {', '.join(PROTOCOLS)}")
         shown: dict[str, int] = defaultdict(int)
-        for position, take in enumerate(order):
+        for position, take in enumerate(presented):
             shown[take.label] += 1
             seq = _features(take, config.features, cache)
             trials.append(_trial(rec, take, seq, learn_now, shown[take.label], position))
-        for t in trials[len(trials) - len(order) :]:
-            t["length"] = len(order)
+        for t in trials[len(trials) - len(presented) :]:
+            t["length"] = len(presented)
     return trials
 
 
@@ -346,10 +403,14 @@ def operating_point(trials: Sequence[Mapping[str, Any]],
 def evaluate_takes(takes: Sequence[LabelledTake], configs: Sequence[Config],
                    protocols: Sequence[str] = DEFAULT_PROTOCOLS, seed: int = 0,
                    progress: Callable[[str], None] | None = None,
-                   timing: dict[str, float] | None = None) -> dict[str, Any]:  # fmt: skip
+                   timing: dict[str, float] | None = None,
+                   order: str = "first") -> dict[str, Any]:  # fmt: skip
     """Run every protocol for every configuration; the report as a dict (report.json: the
-    same takes, configurations and seed give the same dict). ``timing``, if given, receives
-    each run's wall time, s (kept out of the report, so that it is byte-identical)."""
+    same takes, configurations, seed and ``order`` give the same dict). ``timing``, if
+    given, receives each run's wall time, s (kept out of the report, so that it is
+    byte-identical). ``order``: the stream's (:func:`run_protocol`)."""
+    if order not in ORDERS:
+        raise ValueError(f"unknown order {order!r}; known: {', '.join(ORDERS)}")
     for p in protocols:
         if p not in PROTOCOLS:
             raise ValueError(f"unknown protocol {p!r}; known: {', '.join(PROTOCOLS)}")
@@ -366,7 +427,7 @@ def evaluate_takes(takes: Sequence[LabelledTake], configs: Sequence[Config],
                      if learn != RIGHT_ONLY or learns]  # fmt: skip
     for k, (c, p, learn, name) in enumerate(runs, start=1):
         t0 = time.perf_counter()
-        trials = run_protocol(p, c, takes, seed, learn, cache)
+        trials = run_protocol(p, c, takes, seed, learn, cache, order)
         summary = summarise(trials)
         # nothing learned: another cut-off changes nothing else
         if p in ("one-shot", "ceiling") or learn is False:
@@ -385,8 +446,16 @@ def evaluate_takes(takes: Sequence[LabelledTake], configs: Sequence[Config],
                 f"FP {s['fp']} negatives {s['negatives_accepted']}/{s['negatives']}"
             )
     labels = sorted({t.label for t in takes})
-    return {"persons": len({t.person for t in takes}), "takes": len(takes), "labels": labels,
-            "seed": seed, "length_spread": length_spread(takes), "results": results}  # fmt: skip
+    return {
+        "persons": len({t.person for t in takes}),
+        "takes": len(takes),
+        "labels": labels,
+        "seed": seed,
+        "order": order,
+        "length_spread": length_spread(takes),
+        "sensor": take_statistics(takes),
+        "results": results,
+    }
 
 
 def length_spread(takes: Sequence[LabelledTake]) -> dict[str, Any] | None:
@@ -434,7 +503,8 @@ def report_markdown(rep: Mapping[str, Any], title: str = "Evaluation on recorded
     source = f" from {rep['source']}" if rep.get("source") else ""
     out = [f"# {title}", "",
            f"{rep['takes']} takes of {rep['persons']} people{source}, {len(rep['labels'])} "
-           f"labels (negatives: labels `negative…`); stream order seed {rep['seed']}.", "",
+           f"labels (negatives: labels `negative…`); stream order seed {rep['seed']} "
+           f"({rep.get('order', 'first')}).", "",
            *_spread_line(rep.get("length_spread")),
            "| configuration | protocol | commands | true positives | false positives | "
            "false negatives | negatives accepted | FP first half → second | unusable |",
@@ -523,7 +593,48 @@ def report_markdown(rep: Mapping[str, Any], title: str = "Evaluation on recorded
         for truth in sorted(conf):
             out.append(f"| {truth} | " + " | ".join(str(conf[truth].get(c, "")) for c in cols)
                        + " |")  # fmt: skip
+    out += sensor_lines(rep.get("sensor"))
     return "\n".join(out) + "\n"
+
+
+def sensor_lines(stats: Mapping[str, Any] | None) -> list[str]:
+    """The tracker's joints, as :func:`~.sensorstats.take_statistics` measures them: the
+    residual from a centred 5-frame moving average, in still frames and over all frames,
+    its lag-1 autocorrelation; the takes' durations and distance."""
+    if not stats:
+        return []
+    out = [
+        "",
+        "## The tracker's joints (gesturebot.experiments.sensorstats)",
+        "",
+        "| joints | residual RMS, still frames | over all frames (90th percentile) | "
+        "lag-1 autocorrelation | still frames |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+
+    def mm(v: float | None) -> str:
+        return "—" if v is None else f"{v:.2f} mm"
+
+    for name, g in stats["joints"].items():
+        lag = "—" if g["lag1"] is None else f"{g['lag1']:+.2f}"
+        out.append(
+            f"| {name} | {mm(g['still_rms_mm'])} | {mm(g['all_rms_mm'])} "
+            f"({mm(g['all_p90_mm'])}) | {lag} | {g['still_frames']} of {g['frames']} |"
+        )
+    d, t = stats.get("durations"), stats.get("torso_distance_m")
+    if d:
+        out += [
+            "",
+            f"One person's longest take of a gesture over their shortest: median "
+            f"{d['median']:.2f}, at most {d['max']:.2f} ({d['groups']} person × gesture).",
+        ]
+    if t:
+        out += [
+            "",
+            f"The torso's distance from the sensor: median {t['median']:.2f} m "
+            f"(10th–90th percentile {t['p10']:.2f}–{t['p90']:.2f} m).",
+        ]
+    return out
 
 
 def _learning_lines(results) -> list[str]:
@@ -772,7 +883,9 @@ def main_evaluate(args) -> int:
         f"{len(configs)} configurations × {len(protocols)} protocols"
     )
     timing: dict[str, float] = {}
-    rep = evaluate_takes(takes, configs, protocols, args.seed, say, timing)
+    rep = evaluate_takes(
+        takes, configs, protocols, args.seed, say, timing, getattr(args, "order", "first")
+    )
     rep["source"] = source
     rep["problems"] = problems
     (out / "report.md").write_text(report_markdown(rep), encoding="utf-8")

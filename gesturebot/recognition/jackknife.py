@@ -25,10 +25,14 @@ The method, as the paper describes it:
    demonstration followed by a random piece of another's, the second moved to continue
    where the first ends) and *positives* made from the template itself by stochastic
    resampling along its path (gesture path stochastic resampling, GPSR, by the same
-   authors: points at random spacing, the unit vectors between them laid end to end, a
-   few points dropped). The threshold is the score that
-   maximises F_β (β = 1) between the template's positive and negative scores. An input is
-   accepted iff its best score is below that template's threshold.
+   authors: :data:`GPSR_POINTS` + :data:`GPSR_DROP` points at random spacing, a few
+   dropped, the unit vectors between the rest laid end to end). The counts and the GPSR
+   settings are the published training's (:data:`NEGATIVES`, :data:`POSITIVES`, 4 points,
+   2 dropped, variance 0.25): at 4 points a variation is as coarse as a person's own from
+   one take to the next (docs/recognition.md says why 16 rejected a third of real people's
+   right answers). The threshold is the score that maximises F_β (β = 1) between the
+   template's positive and negative scores. An input is accepted iff its best score is
+   below that template's threshold.
 
 In the project's terms the threshold plays the role of eq. 3: ``J = score / threshold``,
 so "accepted iff J < 1" holds as for every other rule. Use it as
@@ -45,7 +49,8 @@ moving one's); :data:`NEGATIVES` splices are shared by every template and drawn 
 demonstrations only (so learning one example costs one template's scores, not the whole
 library's); :data:`POSITIVES` per template.
 
-numpy only (the batch DTW over fixed-length sequences is a few hundred vector steps).
+numpy only (the batch DTW over fixed-length sequences is a few hundred vector steps; the
+synthetic data are made in batches, every dimension at once).
 """
 
 from __future__ import annotations
@@ -85,17 +90,22 @@ __all__ = [
 POINTS = 16
 #: Sakoe-Chiba half-width over the direction vectors: 10 % of the points, rounded up.
 BAND = 2
-#: Synthetic negatives spliced from the demonstrations (shared by all templates).
-NEGATIVES = 200
-#: Synthetic positives per template (stochastic resamplings of it).
-POSITIVES = 24
+#: Synthetic negatives spliced from the demonstrations (shared by all templates): the
+#: published training's count.
+NEGATIVES = 1000
+#: Synthetic positives per template (stochastic resamplings of it): the published count.
+POSITIVES = 1000
 #: Lowest inner product of the correction vectors (caps each factor at 1 / MIN_INNER).
 MIN_INNER = 0.01
 #: F_β's β for the threshold (1: precision and recall weigh the same).
 BETA = 1.0
-#: GPSR: the variance of its random spacing and the points it drops (:func:`gpsr`).
+#: GPSR: the points a synthetic positive keeps (the published training's n), the variance
+#: of its random spacing and the points it drops (:func:`gpsr`).
+GPSR_POINTS = 4
 GPSR_VARIANCE = 0.25
 GPSR_DROP = 2
+#: Scores of at most this many (input, template, cell) triples at once (memory bound).
+_CHUNK_CELLS = 4_000_000
 
 
 def resample_path(x: np.ndarray, n: int = POINTS) -> np.ndarray:
@@ -115,6 +125,43 @@ def _along(x: np.ndarray, fractions: np.ndarray) -> np.ndarray:
     out = np.empty((len(fractions), x.shape[1]))
     for d in range(x.shape[1]):
         out[:, d] = np.interp(fractions, s, x[:, d])
+    return out
+
+
+def _along_batch(x: np.ndarray, fractions: np.ndarray) -> np.ndarray:
+    """Points of each polyline ``x`` (B, N, D) at ``fractions`` (B, K) of its length:
+    (B, K, D), every dimension in one pass. For synthetic data only (its last bits may
+    differ from :func:`_along`'s per-dimension ``np.interp``); a polyline of length 0
+    gives its first point."""
+    seg = np.linalg.norm(np.diff(x, axis=1), axis=2)  # (B, N-1)
+    total = seg.sum(axis=1, keepdims=True)
+    s = np.concatenate([np.zeros((len(x), 1)), np.cumsum(seg, axis=1)], axis=1)
+    s = s / np.where(total > 1e-12, total, 1.0)
+    n = x.shape[1]
+    idx = np.empty(fractions.shape, dtype=np.int64)
+    for b in range(len(x)):
+        idx[b] = np.searchsorted(s[b], fractions[b], side="right") - 1
+    idx = np.clip(idx, 0, n - 2)
+    lo = np.take_along_axis(s, idx, axis=1)
+    hi = np.take_along_axis(s, idx + 1, axis=1)
+    w = np.clip(np.divide(fractions - lo, hi - lo, out=np.zeros_like(lo), where=hi > lo), 0, 1)
+    a = np.take_along_axis(x, idx[..., None], axis=1)
+    b = np.take_along_axis(x, idx[..., None] + 1, axis=1)
+    out = a + w[..., None] * (b - a)
+    still = total[:, 0] <= 1e-12
+    out[still] = x[still, :1]
+    return out
+
+
+def _prepared_batch(points: np.ndarray) -> list[Prepared]:
+    """Direction and correction vectors of resampled takes ``points`` (B, n, D)."""
+    d = np.diff(points, axis=1)
+    norm = np.linalg.norm(d, axis=2, keepdims=True)
+    vec = np.divide(d, norm, out=np.zeros_like(d), where=norm > 1e-12)
+    out = []
+    for k in range(len(points)):
+        a, b = correction_vectors(points[k])
+        out.append(Prepared(vec[k], a, b))
     return out
 
 
@@ -202,6 +249,16 @@ def scores(
     return out[0] if one else out
 
 
+def _chunked_scores(inputs: Sequence[Prepared], vectors: np.ndarray, abs_length: np.ndarray,
+                    extent: np.ndarray, band: int = BAND) -> np.ndarray:  # fmt: skip
+    """:func:`scores` (S, K) in chunks of inputs, so that memory stays bounded."""
+    cells = max(1, len(vectors) * vectors.shape[1] ** 2)
+    step = max(1, _CHUNK_CELLS // cells)
+    parts = [scores(list(inputs[i : i + step]), vectors, abs_length, extent, band)
+             for i in range(0, len(inputs), step)]  # fmt: skip
+    return np.concatenate(parts) if parts else np.empty((0, len(vectors)))
+
+
 def best_threshold(positives: np.ndarray, negatives: np.ndarray, beta: float = BETA) -> float:
     """The threshold that maximises F_β when scores below it are taken as the template's:
     midway between the score it keeps last and the next score above (ties: the lowest).
@@ -250,30 +307,39 @@ def splice_negatives(
             start = int(rng.integers(0, max(1, len(x) - length + 1)))
             parts.append(x[start : start + length])
         second = parts[1] - parts[1][0] + parts[0][-1]
-        out.append(prepare(np.concatenate([parts[0], second[1:]]), n))
+        path = np.concatenate([parts[0], second[1:]])[None]
+        out += _prepared_batch(_along_batch(path, np.linspace(0.0, 1.0, n)[None]))
     return out
 
 
-def gpsr(sequence: np.ndarray, count: int, rng: np.random.Generator,
-         n: int = POINTS) -> list[Prepared]:  # fmt: skip
+def gpsr(sequence: np.ndarray, count: int, rng: np.random.Generator, n: int = POINTS,
+         points: int = GPSR_POINTS) -> list[Prepared]:  # fmt: skip
     """``count`` synthetic positives of ``sequence`` (N, D) by gesture path stochastic
-    resampling: n points at random spacing along its path (gaps drawn from
-    U(1, 1 + √(12 σ²)), σ² = :data:`GPSR_VARIANCE`, normalised to the path's length), the unit
-    vectors between them laid end to end as a new path — subpaths that got more points are
-    lengthened, the others shortened — then :data:`GPSR_DROP` interior points removed."""
-    out = []
+    resampling (Taranta et al., UIST 2016): ``points`` + :data:`GPSR_DROP` points at random
+    spacing along its path (gaps drawn from U(1, 1 + √(12 σ²)), σ² = :data:`GPSR_VARIANCE`,
+    normalised to the path's length), :data:`GPSR_DROP` of them removed at random (an end
+    too: a start or finish cut short), and the unit vectors between the rest laid end to
+    end as a new path, which is prepared as any take (resampled to ``n`` points). With the
+    published training's 4 points the variations are as coarse as a person's own from one
+    take to the next (docs/recognition.md)."""
     x = np.asarray(sequence, dtype=np.float64)
+    if count <= 0:
+        return []
     top = math.sqrt(12.0 * GPSR_VARIANCE)
-    for _ in range(count):
-        gaps = 1.0 + rng.uniform(0.0, top, n + GPSR_DROP - 1)
-        fractions = np.concatenate([[0.0], np.cumsum(gaps)]) / gaps.sum()
-        unit = direction_vectors(_along(x, fractions))
-        points = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(unit, axis=0)])
-        drop = rng.choice(np.arange(1, len(points) - 1), GPSR_DROP, replace=False)
-        points = resample_path(np.delete(points, drop, axis=0), n)
-        a, b = correction_vectors(points)
-        out.append(Prepared(direction_vectors(points), a, b))
-    return out
+    k = points + GPSR_DROP
+    gaps = 1.0 + rng.uniform(0.0, top, (count, k - 1))
+    fractions = np.concatenate([np.zeros((count, 1)), np.cumsum(gaps, axis=1)], axis=1)
+    fractions /= fractions[:, -1:]
+    along = _along_batch(np.broadcast_to(x, (count, *x.shape)), fractions)  # (count, k, D)
+    keep = np.ones((count, k), dtype=bool)
+    for row in range(count):
+        keep[row, rng.choice(k, GPSR_DROP, replace=False)] = False
+    kept = along[keep].reshape(count, points, x.shape[1])
+    d = np.diff(kept, axis=1)
+    norm = np.linalg.norm(d, axis=2, keepdims=True)
+    unit = np.divide(d, norm, out=np.zeros_like(d), where=norm > 1e-12)
+    path = np.concatenate([np.zeros((count, 1, x.shape[1])), np.cumsum(unit, axis=1)], axis=1)
+    return _prepared_batch(_along_batch(path, np.tile(np.linspace(0.0, 1.0, n), (count, 1))))
 
 
 def _drop_stale(memory: Mapping[str, Sequence[Any]], prepared: dict, thresholds: dict,
@@ -358,12 +424,12 @@ class JackknifeIndex:
         vec = np.stack([p.vectors for p in prepared])
         ab = np.stack([p.abs_length for p in prepared])
         ex = np.stack([p.extent for p in prepared])
-        neg = (scores(self._negatives, vec, ab, ex, self.band) if self._negatives
+        neg = (_chunked_scores(self._negatives, vec, ab, ex, self.band) if self._negatives
                else np.empty((0, len(examples))))  # fmt: skip
         for k, e in enumerate(examples):
             rng = _rng(self.seed + 1, [e.sequence])
-            pos = scores(gpsr(e.sequence, POSITIVES, rng, self.points), vec[k : k + 1],
-                         ab[k : k + 1], ex[k : k + 1], self.band)[:, 0]  # fmt: skip
+            pos = _chunked_scores(gpsr(e.sequence, POSITIVES, rng, self.points), vec[k : k + 1],
+                                  ab[k : k + 1], ex[k : k + 1], self.band)[:, 0]  # fmt: skip
             self._thresholds[e.id] = best_threshold(pos, neg[:, k], self.beta)
 
     def threshold(self, example_id: int) -> float:

@@ -16,7 +16,12 @@ Formats (docs/recordings.md has the joint maps and the axes):
   ``.skeleton`` layout of the NTU RGB+D datasets: frame count; per frame a body count, per
   body a line of 10 body values whose first is the tracking id, the joint count 25, then 25
   lines of 12 values: x y z, depth and colour pixel, orientation w x y z, tracking state;
-  30 Hz) — :func:`read_kinect_v2_blocks`, :func:`write_kinect_v2_blocks`.
+  30 Hz) — :func:`read_kinect_v2_blocks`, :func:`write_kinect_v2_blocks`; or one take per
+  binary file, as .NET's BinaryWriter writes it (the gesture's name, the frame count, 21
+  joints × x y z float32 per frame, then the time stamps; recorded at 90 Hz with the
+  ticks that had no new sensor frame written as zeros; recognised by its content, not by
+  its name, which has no extension) — :func:`read_kinect_v2_binary`,
+  :func:`write_kinect_v2_binary`. Its errors give the byte offset where a line would be.
 * **BVH** motion capture (``.bvh``): the hierarchy, then the motion; joints are found by
   their usual names (Mixamo, CMU, the project's own), positions by forward kinematics
   (rotation channels in the order written, degrees; position channels on any joint);
@@ -51,15 +56,20 @@ from .skeleton import (
 __all__ = [
     "AZURE_JOINTS",
     "AZURE_TO_OPENNI",
+    "KINECT_V2_BINARY_JOINTS",
+    "KINECT_V2_BINARY_TO_OPENNI",
     "KINECT_V2_JOINTS",
     "KINECT_V2_TO_OPENNI",
     "SkeletonImportError",
+    "is_kinect_v2_binary",
     "read_azure_kinect",
     "read_bvh",
+    "read_kinect_v2_binary",
     "read_kinect_v2_blocks",
     "read_kinect_v2_rows",
     "write_azure_kinect",
     "write_bvh",
+    "write_kinect_v2_binary",
     "write_kinect_v2_blocks",
     "write_kinect_v2_rows",
 ]
@@ -380,6 +390,185 @@ def write_kinect_v2_blocks(path: str | Path, frames: Sequence[SkeletonFrame],
         for x, y, z in _v2_from_sensor(f):
             out.append(f"{float(x)!r} {float(y)!r} {float(z)!r} 0 0 0 0 1 0 0 0 2")
     Path(path).write_text("\n".join(out) + "\n", encoding="utf-8")
+    return Path(path)
+
+
+# ------------------------------------------------------------------ Kinect v2, binary takes
+#: The 21 joints of a binary Kinect v2 take (the SDK's JointType without its hand tips and
+#: thumbs), in the file's order.
+KINECT_V2_BINARY_JOINTS: tuple[str, ...] = (
+    "SpineBase", "SpineMid", "Neck", "Head", "ShoulderLeft", "ElbowLeft", "WristLeft",
+    "HandLeft", "ShoulderRight", "ElbowRight", "WristRight", "HandRight", "HipLeft",
+    "KneeLeft", "AnkleLeft", "FootLeft", "HipRight", "KneeRight", "AnkleRight", "FootRight",
+    "SpineShoulder",
+)  # fmt: skip
+#: OpenNI joint → binary take joint: the map the data set's README gives (its feet are
+#: Kinect's feet, where :data:`KINECT_V2_TO_OPENNI` takes the ankles).
+KINECT_V2_BINARY_TO_OPENNI: dict[str, str] = {
+    **KINECT_V2_TO_OPENNI,
+    "left_foot": "FootLeft",
+    "right_foot": "FootRight",
+}
+_BIN_INDEX = [KINECT_V2_BINARY_JOINTS.index(KINECT_V2_BINARY_TO_OPENNI[j]) for j in JOINTS]
+_BIN_COMPONENTS = 3 * len(KINECT_V2_BINARY_JOINTS)
+_BIN_MAX_NAME = 1024  # bytes: longer is no gesture name, and no such file
+
+
+def _varint(data: bytes, at: int) -> tuple[int, int] | None:
+    """.NET's 7-bit encoded length at ``at``: (value, offset after it), None if malformed."""
+    value = shift = 0
+    for k in range(5):
+        if at + k >= len(data):
+            return None
+        byte = data[at + k]
+        value |= (byte & 0x7F) << shift
+        if not byte & 0x80:
+            return value, at + k + 1
+        shift += 7
+    return None
+
+
+def _binary_layout(data: bytes) -> tuple[str, int, int, int] | None:
+    """(name, speed, frames, offset of the positions) when ``data`` starts as a binary
+    Kinect v2 take does (a short UTF-8 name, then the counts with 63 components); else
+    None. Only the head is judged; :func:`read_kinect_v2_binary` checks the rest."""
+    got = _varint(data, 0)
+    if got is None or not 0 < got[0] <= _BIN_MAX_NAME or got[1] + got[0] + 12 > len(data):
+        return None
+    n, at = got
+    try:
+        name = data[at : at + n].decode("utf-8")
+    except UnicodeDecodeError:
+        return None
+    if not name.isprintable():
+        return None
+    speed, frames, components = np.frombuffer(data, "<i4", 3, at + n).tolist()
+    if components != _BIN_COMPONENTS or frames < 0:
+        return None
+    return name, speed, frames, at + n + 12
+
+
+def is_kinect_v2_binary(path: str | Path) -> bool:
+    """Whether ``path``'s content is a binary Kinect v2 take (whatever its name says)."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(1 + 5 + _BIN_MAX_NAME + 12)
+    except OSError:
+        return False
+    return _binary_layout(head) is not None
+
+
+def read_kinect_v2_binary(path: str | Path) -> list[SkeletonFrame]:
+    """A binary Kinect v2 take (the ``kinect-v2-takes`` layout, as .NET's BinaryWriter
+    writes it, little-endian): the gesture's name (a 7-bit length prefix, UTF-8), int32
+    speed, int32 frames F, int32 components C = 63, F × C float32 (21 joints × x y z, m,
+    Kinect camera space: x to the sensor's left, y up, z away), int32 F again, F float32
+    time stamps (s). Frames that are all zeros (the recorder's ticks without a new sensor
+    frame) are dropped; the rest become frames in REP 103 (x = z, y = x, z = y), time from
+    the first kept frame. Errors give the byte offset: ``path:offset: message``."""
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise SkeletonImportError(path, 0, f"cannot read: {exc}") from exc
+    layout = _binary_layout(data)
+    if layout is None:
+        raise SkeletonImportError(
+            path,
+            0,
+            "not a binary Kinect v2 take (a name, then int32 "
+            f"speed, frames and {_BIN_COMPONENTS} components)",
+        )
+    _, _, count, at = layout
+    size = count * _BIN_COMPONENTS * 4
+    if at + size + 4 > len(data):
+        raise SkeletonImportError(
+            path,
+            len(data),
+            f"truncated: {count} frames need {size + 4} more bytes from offset {at}",
+        )
+    values = np.frombuffer(data, "<f4", count * _BIN_COMPONENTS, at).reshape(count, -1, 3)
+    stamps_at = at + size
+    (stamps,) = np.frombuffer(data, "<i4", 1, stamps_at).tolist()
+    if stamps != count:
+        raise SkeletonImportError(path, stamps_at, f"{stamps} time stamps for {count} frames")
+    end = stamps_at + 4 + 4 * count
+    if end > len(data):
+        raise SkeletonImportError(
+            path,
+            len(data),
+            f"truncated: {count} time stamps need {4 * count} bytes from offset {stamps_at + 4}",
+        )
+    if end < len(data):
+        raise SkeletonImportError(path, end, f"{len(data) - end} bytes after the time stamps")
+    times = np.frombuffer(data, "<f4", count, stamps_at + 4).astype(np.float64)
+    out: list[tuple[int, SkeletonFrame]] = []
+    t0 = None
+    for k in np.flatnonzero(np.any(values.reshape(count, -1) != 0.0, axis=1)).tolist():
+        offset = at + k * _BIN_COMPONENTS * 4
+        p = values[k].astype(np.float64)
+        if not (np.all(np.isfinite(p)) and math.isfinite(times[k])):
+            where = offset if not np.all(np.isfinite(p)) else stamps_at + 4 + 4 * k
+            raise SkeletonImportError(path, where, f"frame {k}: NaN or infinite value")
+        t0 = times[k] if t0 is None else t0
+        out.append(
+            (
+                stamps_at + 4 + 4 * k,
+                _frame(path, offset, times[k] - t0, _v2_to_sensor(p[_BIN_INDEX])),
+            )
+        )
+    return _increasing(path, out)
+
+
+def write_kinect_v2_binary(
+    path: str | Path,
+    frames: Sequence[SkeletonFrame],
+    name: str = "gesture",
+    speed: int = 1,
+    empty_ticks: int = 2,
+    start: float = 0.0,
+) -> Path:
+    """Write frames as a binary Kinect v2 take (:func:`read_kinect_v2_binary`'s layout),
+    each followed by ``empty_ticks`` all-zero frames as the recorder writes them (stamped
+    between it and the next); the joints OpenNI lacks at their nearest OpenNI joint (the
+    spine base at the torso, the neck at OpenNI's neck, wrists at the hands, ankles at the
+    feet); time stamps from ``start`` s (float32, as the format holds them)."""
+    inverse = {v: k for k, v in KINECT_V2_BINARY_TO_OPENNI.items()}
+    nearest = {
+        "SpineBase": "torso",
+        "Neck": "neck",
+        "WristLeft": "left_hand",
+        "WristRight": "right_hand",
+        "AnkleLeft": "left_foot",
+        "AnkleRight": "right_foot",
+    }
+    index = [JOINTS.index(inverse.get(j) or nearest[j]) for j in KINECT_V2_BINARY_JOINTS]
+    rows, stamps = [], []
+    for k, f in enumerate(frames):
+        p = f.positions
+        rows.append(np.stack([p[:, 1], p[:, 2], p[:, 0]], axis=1)[index].reshape(-1))
+        stamps.append(start + f.stamp)
+        step = (frames[k + 1].stamp - f.stamp if k + 1 < len(frames) else 1 / 30) / (
+            empty_ticks + 1
+        )
+        for e in range(1, empty_ticks + 1):
+            rows.append(np.zeros(_BIN_COMPONENTS))
+            stamps.append(start + f.stamp + e * step)
+    encoded = name.encode("utf-8")
+    head, n = bytearray(), len(encoded)
+    while True:
+        head.append((n & 0x7F) | (0x80 if n > 0x7F else 0))
+        n >>= 7
+        if not n:
+            break
+    body = np.asarray(rows, dtype="<f4").tobytes() if rows else b""
+    Path(path).write_bytes(
+        bytes(head)
+        + encoded
+        + np.array([speed, len(rows), _BIN_COMPONENTS], "<i4").tobytes()
+        + body
+        + np.array([len(rows)], "<i4").tobytes()
+        + np.asarray(stamps, dtype="<f4").tobytes()
+    )
     return Path(path)
 
 

@@ -16,7 +16,9 @@ should match (an everyday motion, a gesture never taught).
 
 Readers by extension: ``.jsonl`` project recordings, ``.json`` Azure Kinect Body Tracking,
 ``.csv``/``.txt`` Kinect v2 rows, ``.skeleton`` Kinect v2 blocks, ``.bvh`` BVH, ``.bag`` (or
-a directory with ``metadata.yaml``) a ROS bag of openni_tracker's ``/tf``
+a directory with ``metadata.yaml``) a ROS bag of openni_tracker's ``/tf``; and, by their
+content whatever their name, binary Kinect v2 takes (the real ``kinect-v2-takes``
+recordings: ``<person>/<gesture>/ex_K_moderate``)
 (:mod:`gesturebot.sensing.importers`, :mod:`~gesturebot.sensing.recording`,
 :mod:`~gesturebot.sensing.rosbag`).
 """
@@ -31,8 +33,10 @@ from pathlib import Path
 
 from .importers import (
     SkeletonImportError,
+    is_kinect_v2_binary,
     read_azure_kinect,
     read_bvh,
+    read_kinect_v2_binary,
     read_kinect_v2_blocks,
     read_kinect_v2_rows,
 )
@@ -90,10 +94,13 @@ def read_skeletons(path: str | Path) -> list[SkeletonFrame]:
         return _bag(path)
     if path.suffix.lower() == ".jsonl":
         return read_recording(path, strict=True).frames
+    if path.is_file() and is_kinect_v2_binary(path):  # known by its content, whatever its name
+        return read_kinect_v2_binary(path)
     reader = READERS.get(path.suffix.lower())
     if reader is None:
         raise SkeletonImportError(path, 0, f"no reader for {path.suffix!r} files; known: "
-                                           f".jsonl, {', '.join(READERS)}")  # fmt: skip
+                                           f".jsonl, {', '.join(READERS)}, and binary "
+                                           "Kinect v2 takes by their content")  # fmt: skip
     return reader(path)
 
 
@@ -139,7 +146,8 @@ def load_takes(folder: str | Path) -> tuple[list[LabelledTake], list[str]]:
                 takes.append(LabelledTake(person, seg.label, tuple(frames),
                                           f"{rel}@{seg.start:.3f}–{seg.end:.3f}"))  # fmt: skip
             continue
-        if path.suffix.lower() not in READERS and not path.is_dir():
+        known = path.suffix.lower() in READERS or path.is_dir()
+        if not known and not is_kinect_v2_binary(path):
             continue
         if len(rel.parts) < 3:
             problems.append(f"{path}:0: cannot tell the person and gesture: put it at "
