@@ -79,8 +79,9 @@ SCHEMA: dict[str, dict[str, tuple]] = {
             str,
             "none",
             lambda v: v in ("none", "kinect_v2"),
-            "body-tracker errors beyond the depth noise: none, or kinect_v2 (jitter, "
-            "snapping and swapped hands and feet, crossed legs lost)",
+            "body-tracker errors: none, or kinect_v2 (fitted to real Kinect v2 takes: "
+            "smoothing, joint noise growing with motion and distance, crossed legs lost; "
+            "with tracker.noise false)",
         ),
     },
     "recognizer": {

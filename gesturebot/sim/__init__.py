@@ -8,7 +8,7 @@ this package. See docs/simulation.md.
 from .bodygestures import BODY_GESTURES
 from .camera import CameraSpec, DepthImage, DepthNoise
 from .humanoid import ANGLE_LIMITS, ANGLES, BodyProportions, Humanoid
-from .tracker import TRACKER_ERRORS, SkeletonTracker, TrackerConfig, TrackerErrors
+from .tracker import TRACKER_ERRORS, JointNoise, SkeletonTracker, TrackerConfig, TrackerErrors
 from .turtlebot import OdometryNoise, SimTurtleBot
 from .world import World
 
@@ -22,6 +22,7 @@ __all__ = [
     "DepthImage",
     "DepthNoise",
     "Humanoid",
+    "JointNoise",
     "OdometryNoise",
     "SimTurtleBot",
     "SkeletonTracker",

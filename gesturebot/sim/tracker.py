@@ -29,11 +29,14 @@ Per capture (30 Hz by default) and per person in the world:
    ``estimate_timeout`` seconds and 0 after.
 
 6. **Body-tracker errors** (:class:`TrackerErrors`, off by default; ``TrackerErrors.kinect_v2()``
-   for a Kinect v2 body tracker's): each seen joint jitters (temporally correlated, σ
-   growing with depth); a hand or foot moving fast now and then *snaps* away for a
-   moment; two hands (or feet) close together are now and then *swapped*; crossed legs
-   are lost (knees and feet held where they were, confidence 0). These draws come from a
-   generator of their own, so switching them on leaves every other draw as it was.
+   for a Kinect v2 body tracker's, fitted to real takes: docs/real.md): the tracker's own
+   smoothing of the joints it sees; a joint noise (:class:`JointNoise`) temporally
+   correlated, growing with the body's and the joint's speed and with depth, on every joint
+   reported; optionally a first-order jitter, a hand or foot moving fast now and then
+   *snapping* away for a moment, two hands (or feet) close together now and then
+   *swapped*; crossed legs lost (knees and feet held where they were, confidence 0). These
+   draws come from a generator of their own, so switching them on leaves every other draw
+   as it was.
 
 Depth images (``render=True``, or :meth:`SkeletonTracker.render_image` on demand) are for
 whoever looks at them — the environments' observations, pictures, rerun logs: they change
@@ -67,7 +70,15 @@ if TYPE_CHECKING:
     from .turtlebot import SimTurtleBot
     from .world import World
 
-__all__ = ["TRACKER_ERRORS", "SkeletonTracker", "TrackerConfig", "TrackerErrors", "UserState"]
+__all__ = [
+    "NOISE_GROUPS",
+    "TRACKER_ERRORS",
+    "JointNoise",
+    "SkeletonTracker",
+    "TrackerConfig",
+    "TrackerErrors",
+    "UserState",
+]
 
 _TORSO = JOINT_INDEX["torso"]
 
@@ -77,6 +88,63 @@ _FEET = (JOINT_INDEX["left_foot"], JOINT_INDEX["right_foot"])
 _KNEES = (JOINT_INDEX["left_knee"], JOINT_INDEX["right_knee"])
 _HIPS = (JOINT_INDEX["left_hip"], JOINT_INDEX["right_hip"])
 _ENDS = (*_HANDS, *_FEET)  # the joints that snap
+
+
+#: The joint groups of :class:`JointNoise` (OpenNI names).
+NOISE_GROUPS: dict[str, tuple[str, ...]] = {
+    "torso": ("torso",),
+    "neck and head": ("neck", "head"),
+    "arms and legs": ("left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
+                      "left_hip", "right_hip", "left_knee", "right_knee"),
+    "hands": ("left_hand", "right_hand"),
+    "feet": ("left_foot", "right_foot"),
+}  # fmt: skip
+
+
+@dataclass(frozen=True, slots=True)
+class JointNoise:
+    """A body tracker's error on each joint it reports: a temporally correlated noise whose
+    size grows with the motion and with the distance (mm, m/s, m).
+
+    Per group of joints (:data:`NOISE_GROUPS`), a tuple in that order: σ = ``still`` +
+    ``body`` × the body's speed (the mean of the 15 joints' true speeds) + ``own`` × the
+    joint's own true speed, × depth / ``reference_m``; the noise itself is white noise
+    through two first-order low passes of gain ``smoothness`` per frame (1: white; 0.45:
+    correlated over about 0.07 s, its residual from a 5-frame average positively
+    autocorrelated, as a real tracker's torso is), scaled to unit variance. Fitted to the
+    real Kinect v2 takes (docs/real.md) with :data:`TrackerErrors.smoothing` 0.1 s."""
+
+    still: tuple[float, ...] = (0.7, 0.5, 0.5, 0.95, 0.6)
+    body: tuple[float, ...] = (1.0, 2.0, 11.0, 15.0, 13.0)
+    own: tuple[float, ...] = (45.0, 60.0, 0.0, 0.0, 0.0)
+    smoothness: tuple[float, ...] = (0.45, 0.45, 0.95, 0.9, 1.0)
+    reference_m: float = 2.87
+
+    def __post_init__(self) -> None:
+        n = len(NOISE_GROUPS)
+        for name in ("still", "body", "own", "smoothness"):
+            v = getattr(self, name)
+            if len(v) != n or not all(math.isfinite(x) and x >= 0 for x in v):
+                raise ValueError(f"JointNoise.{name} must be {n} values ≥ 0, got {v!r}")
+        if not all(0 < x <= 1 for x in self.smoothness):
+            raise ValueError(f"JointNoise.smoothness must be in (0, 1], got {self.smoothness!r}")
+        if not (math.isfinite(self.reference_m) and self.reference_m > 0):
+            raise ValueError(f"JointNoise.reference_m must be > 0, got {self.reference_m!r}")
+
+    def per_joint(self, name: str) -> np.ndarray:
+        """One of the tuples as a value per joint (15,)."""
+        out = np.zeros(15)
+        for k, joints in enumerate(NOISE_GROUPS.values()):
+            for j in joints:
+                out[JOINT_INDEX[j]] = getattr(self, name)[k]
+        return out
+
+
+def _cascade_std(gain: np.ndarray) -> np.ndarray:
+    """The stationary σ of white noise (σ 1) through two first-order low passes of
+    ``gain`` per step: √(g⁴ (1 + p²) / (1 − p²)³), p = 1 − g."""
+    p2 = (1.0 - gain) ** 2
+    return np.sqrt(gain**4 * (1.0 + p2) / (1.0 - p2) ** 3)
 
 
 @dataclass(frozen=True, slots=True)
@@ -105,10 +173,12 @@ class TrackerErrors:
     swap_hazard: float = 0.0
     swap_duration: float = 0.3
     crossed_legs: bool = False
+    joint_noise: JointNoise | None = None
+    smoothing: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("jitter", "snap_speed", "snap_hazard", "snap_size", "snap_duration",
-                     "swap_distance", "swap_hazard", "swap_duration"):  # fmt: skip
+                     "swap_distance", "swap_hazard", "swap_duration", "smoothing"):  # fmt: skip
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"TrackerErrors.{name} must be ≥ 0, got {value!r}")
@@ -118,22 +188,22 @@ class TrackerErrors:
 
     @property
     def enabled(self) -> bool:
-        return bool(self.jitter or self.snap_hazard or self.swap_hazard or self.crossed_legs)
+        return bool(self.jitter or self.snap_hazard or self.swap_hazard or self.crossed_legs
+                    or self.joint_noise is not None or self.smoothing)  # fmt: skip
 
     @classmethod
     def kinect_v2(cls, **changes) -> TrackerErrors:
-        """A Kinect v2 body tracker's errors, as published comparisons with optical motion
-        capture describe them (Wang, Kurillo, Ofli & Bajcsy, "Evaluation of pose tracking
-        accuracy in the first and second generations of Microsoft Kinect", ICHI 2015: joint
-        offsets a Gaussian plus uniform outliers, most at the feet and ankles and in fast
-        motion, legs confused when they cross): 4 mm of jitter per metre (1.6 cm at 3.9 m)
-        over 0.1 s; hands and feet faster than 1.5 m/s snapping 1.5 times per second per m/s
-        above it, by up to 25 cm for 0.1 s; hands or feet within 15 cm swapped twice a
-        second for 0.3 s; crossed legs lost. The values are a model's, not a fit to one
-        sensor: docs/simulation.md."""
-        base = cls(jitter=0.004, jitter_time=0.1, snap_speed=1.5, snap_hazard=1.5,
-                   snap_size=0.25, snap_duration=0.1, swap_distance=0.15, swap_hazard=2.0,
-                   swap_duration=0.3, crossed_legs=True)  # fmt: skip
+        """A Kinect v2 body tracker, fitted to real people's takes (docs/real.md): the
+        tracker's own smoothing (a first-order low pass of 0.1 s on every joint it
+        reports) and its joint noise (:class:`JointNoise`'s defaults: still joints to
+        half a millimetre, hands and feet to 1–2 cm while the body moves, correlated as a
+        real tracker's), and crossed legs lost. Run it with ``tracker.noise: false``:
+        the depth camera's per-pixel noise belongs to the depth images, a tracker fits
+        each joint to thousands of pixels. Snapping and swapped hands or feet are off
+        (the real takes give no measure of them): ``kinect_v2(snap_hazard=1.5,
+        swap_hazard=2.0)`` turns them on with the other defaults of this class."""
+        base = cls(jitter=0.0, snap_hazard=0.0, swap_hazard=0.0, crossed_legs=True,
+                   joint_noise=JointNoise(), smoothing=0.1)  # fmt: skip
         return replace(base, **changes)
 
 
@@ -198,6 +268,8 @@ class UserState:
     # previous true positions (for speeds), each snapping joint's (offset, until), and
     # until when the hands / feet are swapped
     jitter: np.ndarray = field(default_factory=lambda: np.zeros((15, 3)))
+    noise_filter: np.ndarray = field(default_factory=lambda: np.zeros((2, 15, 3)))
+    smoothed: np.ndarray | None = None
     previous: np.ndarray | None = None
     snaps: dict = field(default_factory=dict)
     swapped: list = field(default_factory=lambda: [-np.inf, -np.inf])
@@ -289,8 +361,9 @@ class SkeletonTracker:
             errors = self._error_draws() if cfg.errors.enabled else None
             if user.state == TRACKED:
                 self._frames.append(self._report(user, truth, seen, noise, now, errors))
-            else:
-                user.previous = None
+            else:  # the errors' state starts afresh with the next tracking
+                user.previous = user.smoothed = None
+                user.noise_filter[:] = 0.0
 
     # -- internals ------------------------------------------------------------------------
     def _sync_users(self) -> None:
@@ -421,9 +494,12 @@ class SkeletonTracker:
     def _error_draws(self) -> dict:
         """One fixed set of draws per person and capture for the body-tracker errors."""
         r = self._err_rng
-        return {"jitter": r.standard_normal((15, 3)), "snap": r.random(4),
-                "ball": r.standard_normal((4, 3)), "radius": r.random(4),
-                "swap": r.random(2)}  # fmt: skip
+        d = {"jitter": r.standard_normal((15, 3)), "snap": r.random(4),
+             "ball": r.standard_normal((4, 3)), "radius": r.random(4),
+             "swap": r.random(2)}  # fmt: skip
+        if self.config.errors.joint_noise is not None:  # drawn after the others: they stay
+            d["joint"] = r.standard_normal((15, 3))
+        return d
 
     def _apply_errors(self, user: UserState, truth: np.ndarray, seen: np.ndarray,
                       out: np.ndarray, conf: np.ndarray, now: float, d: dict) -> None:  # fmt: skip
@@ -437,6 +513,24 @@ class SkeletonTracker:
         speeds = (np.zeros(15) if user.previous is None
                   else np.linalg.norm(truth - user.previous, axis=1) / period)  # fmt: skip
         user.previous = truth.copy()
+        if e.smoothing > 0:  # the tracker's own low pass on the joints it sees
+            a = 1.0 - math.exp(-period / e.smoothing)
+            if user.smoothed is None:
+                user.smoothed = out.copy()
+            user.smoothed[seen] += a * (out[seen] - user.smoothed[seen])
+            user.smoothed[~seen] = out[~seen]
+            out[seen] = user.smoothed[seen]
+        if e.joint_noise is not None:
+            n = e.joint_noise
+            gain = n.per_joint("smoothness")[:, None]
+            f = user.noise_filter
+            f[0] += gain * (d["joint"] - f[0])
+            f[1] += gain * (f[0] - f[1])
+            sigma = (n.per_joint("still") + n.per_joint("body") * float(np.mean(speeds))
+                     + n.per_joint("own") * speeds) / 1000.0  # fmt: skip
+            depth = np.maximum(truth[:, 0], 0.0) / n.reference_m
+            # on every joint reported: an estimated (hidden) one jitters as a seen one does
+            out += f[1] / _cascade_std(gain) * (sigma * depth)[:, None]
         for k, j in enumerate(_ENDS):
             if j in user.snaps and user.snaps[j][1] <= now:
                 del user.snaps[j]
