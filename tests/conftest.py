@@ -31,9 +31,10 @@ def pytest_terminal_summary(terminalreporter) -> None:
 # -- the suite listens on loopback only (tests/sockets.py, tests/test_loopback.py) ----------
 # A watch samples, every 0.5 s of the whole run, the sockets that this process and
 # everything it starts listen on; any outside 127.0.0.0/8 and ::1 fails the run, naming
-# the test during which it was first seen. Cyclone DDS's wildcard receive sockets are let
-# through only in a network namespace whose one interface is loopback (./run tests runs
-# the suite in one); elsewhere they are listed as a note.
+# the test during which it was first seen. Cyclone DDS's wildcard receive sockets (it binds
+# them so whatever its configuration) do not fail it: in a network namespace whose one
+# interface is loopback (./run tests runs the suite in one) they reach nothing else, and
+# elsewhere they are listed as a note.
 _CURRENT = {"test": "(collection)"}
 _SUITE_WATCH: ListenWatch | None = None
 
@@ -52,9 +53,10 @@ def _outside() -> tuple[list[str], list[str]]:
     if _SUITE_WATCH is None:
         return [], []
     watch = _SUITE_WATCH
-    contained = loopback_only_namespace()
-    fail = outside_loopback(watch.seen, allow_dds_wildcard=contained)
-    noted = [] if contained else sorted(set(outside_loopback(watch.seen)) - set(fail))
+    fail = outside_loopback(watch.seen, allow_dds_wildcard=True)
+    noted = (
+        [] if loopback_only_namespace() else sorted(set(outside_loopback(watch.seen)) - set(fail))
+    )
     where = {str(s): t for s, t in watch.first.items()}
     return (
         [f"{x}, first seen in {where.get(x, '?')}" for x in fail],

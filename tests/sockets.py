@@ -11,8 +11,9 @@ an IPv4-mapped address (``::ffff:127.0.0.1``) is judged by the IPv4 address it c
 One exception is narrow and named: Cyclone DDS (the ROS 2 node's and the ROS 2 tests'
 middleware) binds every unicast receive socket to the wildcard, whatever its configuration
 says (its ``ddsi_udp.c``: ``bind_to_any`` for ``DDSI_TRAN_QOS_RECV_UC``). Such a socket is
-accepted only in a network namespace whose one interface is loopback, where the wildcard
-reaches nothing else; ``./run tests`` runs the suite in one (docs/sweep.md).
+let through by the suite's watch (tests/conftest.py): in a network namespace whose one
+interface is loopback, where ``./run tests`` runs the suite (docs/sweep.md), the wildcard
+reaches nothing else; elsewhere the watch lists them as a note.
 """
 
 from __future__ import annotations
@@ -75,13 +76,18 @@ def _tree(root: int) -> dict[int, str]:
 
 
 def _has_dds(pid: int, cache: dict[int, bool]) -> bool:
-    if pid not in cache:
-        try:
-            with open(f"/proc/{pid}/maps") as f:
-                cache[pid] = "libddsc" in f.read()
-        except OSError:
-            cache[pid] = False
-    return cache[pid]
+    """Whether ``pid`` has Cyclone DDS's library loaded (only a yes is cached: a process
+    may load it later)."""
+    if cache.get(pid):
+        return True
+    try:
+        with open(f"/proc/{pid}/maps") as f:
+            found = "libddsc" in f.read()
+    except OSError:
+        return False
+    if found:
+        cache[pid] = True
+    return found
 
 
 def listening(root: int, dds_cache: dict[int, bool] | None = None) -> set[Listening]:

@@ -33,7 +33,9 @@ def _inject(seconds: float) -> None:
     state: dict[str, float | bool] = {"done": False}
 
     def stalling_step(self, now, frames=()):
-        if not state["done"] and self.busy and self.driver.moving:
+        if not (self.busy and self.driver.moving):
+            state.pop("since", None)  # 1 s into one behaviour, not across two
+        elif not state["done"]:
             state.setdefault("since", time.monotonic())
             if time.monotonic() - float(state["since"]) >= 1.0:
                 state["done"] = True

@@ -793,7 +793,10 @@ def _node_classes() -> list[type]:
     from gesturebot.hardware.nodecore import LoopTicker
 
     for info in pkgutil.iter_modules(hw.__path__):
-        importlib.import_module(f"gesturebot.hardware.{info.name}")
+        try:
+            importlib.import_module(f"gesturebot.hardware.{info.name}")
+        except ImportError:  # the ROS 2 modules without cyclonedds: no node there to check
+            continue
     found, todo = [], [LoopTicker]
     while todo:
         for sub in todo.pop().__subclasses__():
@@ -839,7 +842,13 @@ def test_no_attribute_of_a_node_hides_a_method_of_the_node_or_its_bases():
     runs, and the ROS 2 node's stall watch died at start: no node may assign an attribute
     named as a method (or property) of its class or of a base."""
     nodes = _node_classes()
-    assert {c.__name__ for c in nodes} >= {"RosNode", "Ros2Node"}
+    try:
+        import cyclonedds  # noqa: F401
+
+        expected = {"RosNode", "Ros2Node"}
+    except ImportError:
+        expected = {"RosNode"}
+    assert {c.__name__ for c in nodes} >= expected
     for cls in nodes:
         classes = [c for c in cls.__mro__ if c is not object]
         methods = {

@@ -106,9 +106,10 @@ def test_bench_ray_starts_a_two_node_cluster_on_loopback_only(scenario_file):
     assert not outside_loopback(watch.seen), "\n".join(outside_loopback(watch.seen))
 
 
-def test_a_ray_cluster_given_by_address_is_joined_as_ray_would(monkeypatch):
-    """``--ray ADDRESS`` is the user's explicit choice: loopback_ray's mode is not set
-    for it, and the environment is as it was after a local run."""
+def test_the_loopback_mode_is_undone_after_a_local_cluster(monkeypatch):
+    """After a local cluster, Ray's mode and the environment are as they were, so that a
+    later ``--ray ADDRESS`` in the same process (the user's explicit choice) joins a real
+    cluster as Ray would."""
     ray = pytest.importorskip("ray")
     from ray._private import ray_constants
 
@@ -125,7 +126,7 @@ def test_a_ray_cluster_given_by_address_is_joined_as_ray_would(monkeypatch):
 
 
 def test_the_ros_master_listens_on_loopback_only():
-    """``RosCore`` (the tests' and ``bench-ros``' master): rosmaster and rosout."""
+    """``RosCore`` (the tests' and ``bench-ros``' master: ``rosmaster --core``)."""
     from gesturebot.hardware.ros1 import missing_ros
 
     why = missing_ros()

@@ -115,7 +115,13 @@ def _damaged(tmp_path) -> list[tuple[Path, int, str]]:
     case("text", b"backflip is a gesture, this is a note about it\n", 0, "not a binary")
     wrong = bytearray(good)
     wrong[1 + 4 + 8 : 1 + 4 + 12] = struct.pack("<i", 75)
-    case("components", bytes(wrong), 0, "63 components")
+    case("components", bytes(wrong), 1 + 4 + 8, "75 components a frame")
+    late_nan = bytearray(good)  # the 8th value of the second kept frame
+    at = head + 3 * 63 * 4 + 7 * 4
+    late_nan[at : at + 4] = struct.pack("<f", float("inf"))
+    case("inf", bytes(late_nan), at, "NaN or infinite")
+    empty = bytes([4]) + b"kick" + struct.pack("<iiii", 1, 0, 63, 0)
+    case("empty", empty, 0, "0 frame(s): a take needs two")
     return out
 
 
@@ -126,6 +132,27 @@ def test_damaged_takes_are_refused_in_one_line_with_the_byte_offset(tmp_path):
         text = str(err.value)
         assert text.startswith(f"{path}:{offset}: ") and why in text, (path.name, text)
         assert "\n" not in text
+
+
+def test_a_folder_names_every_damaged_take_and_reads_the_rest(tmp_path):
+    """In a folder, a take damaged anywhere after its name (its counts included) is named
+    in the problems, never passed over in silence nor a crash; the whole ones are read."""
+    root = tmp_path / "takes"
+    (root / "p" / "kick").mkdir(parents=True)
+    write_kinect_v2_binary(root / "p" / "kick" / "ex_0_moderate", take(20), name="kick")
+    for path, _, _ in _damaged(tmp_path):
+        if path.name != "text":  # a note is no take: left alone
+            (root / "p" / "kick" / path.name).write_bytes(path.read_bytes())
+    takes, problems = load_takes(root)
+    assert [t.source for t in takes] == ["p/kick/ex_0_moderate"]
+    damaged = {p.split(":")[0].rsplit("/", 1)[-1] for p in problems}
+    assert damaged == {p.name for p, _, _ in _damaged(tmp_path)} - {"text"}, problems
+
+
+def test_the_writer_refuses_a_name_its_reader_would_refuse(tmp_path):
+    for name in ("", "x" * 1025, "two\nlines"):
+        with pytest.raises(ValueError, match="printable"):
+            write_kinect_v2_binary(tmp_path / "t", take(5), name=name)
 
 
 def test_the_drawn_stream_order_is_the_readmes_recipe():

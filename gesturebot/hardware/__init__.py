@@ -5,7 +5,8 @@
   needs rospy and the message packages (Debian's ``ros-core`` etc.; docs/hardware.md);
 * :mod:`gesturebot.hardware.replay` — ``gesturebot replay BAG``: a recorded bag through the
   same loop without ROS (``rosbags``);
-* :mod:`gesturebot.hardware.master` — a private ``roscore`` on loopback (tests, benchmarks).
+* :mod:`gesturebot.hardware.master` — a private ROS master (``rosmaster --core``) on
+  loopback (tests, benchmarks).
 * :mod:`gesturebot.hardware.settings` — the recogniser's settings on every adapter's command
   line (``--config recommended``, ``--band``, ``--rule``, …), checked against a library's own.
 

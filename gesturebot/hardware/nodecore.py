@@ -56,6 +56,10 @@ class LoopTicker:
         self.slow_ticks = 0  # ticks that took over 0.1 s
         self.stalls = 0  # ticks the watch had to stop the base for
         self._tick_lock = threading.Lock()
+        # the watch's check-and-set of _stalled and the tick's read-and-clear of it, with
+        # its end of _ticking, happen under this one: a stall seen as the tick ends is
+        # either this tick's (cancelled now) or none (never left set for the next tick)
+        self._stall_lock = threading.Lock()
         self._ticking = False
         self._tick_started = 0.0
         self._last_tick = self._now()
@@ -101,11 +105,13 @@ class LoopTicker:
                 frames = [f for f in frames if f.stamp >= self._discard_until]
             events = self.loop.step(now, frames)
             end = self._now()
-            if self._stalled:  # the watch stopped the base: the behaviour ends here
+            with self._stall_lock:
+                stalled, self._stalled = self._stalled, False
+                self._ticking = False
+            if stalled:  # the watch stopped the base: the behaviour ends here
                 why = f"the loop stalled for {end - now:.2f} s"
                 events += self.loop.cancel(end, why)  # unless the tick ended it already
                 self._warn(f"gesturebot: {why}; the watch stopped the base")
-                self._stalled = False
             if self._asked:  # the loop waited for an answer: skeletons from then are stale
                 self._asked = False
                 self._discard_until = self.loop.tracker_time(end)
@@ -124,11 +130,14 @@ class LoopTicker:
         now, non-zero ones refused (``_stalled``) until that tick has cancelled the
         behaviour. Never raises."""
         try:
-            busy = self._ticking and not self._in_ask and not self._stalled
-            late = self._now() - self._tick_started > self.config.stall_timeout
-            if busy and late and (self.driver.moving or self.loop.busy):
-                self._stalled = True
-                self.stalls += 1
+            with self._stall_lock:
+                busy = self._ticking and not self._in_ask and not self._stalled
+                late = self._now() - self._tick_started > self.config.stall_timeout
+                stop = busy and late and (self.driver.moving or self.loop.busy)
+                if stop:
+                    self._stalled = True
+                    self.stalls += 1
+            if stop:
                 self._zero()
         except Exception as exc:
             self._warn(f"gesturebot: watch: {type(exc).__name__}: {exc}")

@@ -50,7 +50,8 @@ demonstrations only (so learning one example costs one template's scores, not th
 library's); :data:`POSITIVES` per template.
 
 numpy only (the batch DTW over fixed-length sequences is a few hundred vector steps; the
-synthetic data are made in batches, every dimension at once).
+synthetic positives are made in batches and every synthetic take is resampled with every
+dimension at once).
 """
 
 from __future__ import annotations

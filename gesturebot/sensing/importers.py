@@ -428,10 +428,9 @@ def _varint(data: bytes, at: int) -> tuple[int, int] | None:
     return None
 
 
-def _binary_layout(data: bytes) -> tuple[str, int, int, int] | None:
-    """(name, speed, frames, offset of the positions) when ``data`` starts as a binary
-    Kinect v2 take does (a short UTF-8 name, then the counts with 63 components); else
-    None. Only the head is judged; :func:`read_kinect_v2_binary` checks the rest."""
+def _binary_head(data: bytes) -> tuple[str, int] | None:
+    """(name, offset after it) when ``data`` starts with a short printable UTF-8 name and
+    has room for the three counts after it, as a binary Kinect v2 take does; else None."""
     got = _varint(data, 0)
     if got is None or not 0 < got[0] <= _BIN_MAX_NAME or got[1] + got[0] + 12 > len(data):
         return None
@@ -440,21 +439,34 @@ def _binary_layout(data: bytes) -> tuple[str, int, int, int] | None:
         name = data[at : at + n].decode("utf-8")
     except UnicodeDecodeError:
         return None
-    if not name.isprintable():
+    return (name, at + n) if name.isprintable() else None
+
+
+def _binary_layout(data: bytes) -> tuple[str, int, int, int] | None:
+    """(name, speed, frames, offset of the positions) when ``data`` starts as a binary
+    Kinect v2 take does (a short UTF-8 name, then the counts with 63 components); else
+    None. Only the head is judged; :func:`read_kinect_v2_binary` checks the rest."""
+    head = _binary_head(data)
+    if head is None:
         return None
-    speed, frames, components = np.frombuffer(data, "<i4", 3, at + n).tolist()
+    name, at = head
+    speed, frames, components = np.frombuffer(data, "<i4", 3, at).tolist()
     if components != _BIN_COMPONENTS or frames < 0:
         return None
-    return name, speed, frames, at + n + 12
+    return name, speed, frames, at + 12
 
 
-def is_kinect_v2_binary(path: str | Path) -> bool:
-    """Whether ``path``'s content is a binary Kinect v2 take (whatever its name says)."""
+def is_kinect_v2_binary(path: str | Path, *, damaged: bool = False) -> bool:
+    """Whether ``path``'s content is a binary Kinect v2 take (whatever its name says).
+    ``damaged``: also when only its head (a printable name and room for the counts) is
+    one's, so that a take damaged after its name is read, and refused, not passed over."""
     try:
         with open(path, "rb") as fh:
             head = fh.read(1 + 5 + _BIN_MAX_NAME + 12)
     except OSError:
         return False
+    if damaged:
+        return _binary_head(head) is not None
     return _binary_layout(head) is not None
 
 
@@ -470,14 +482,27 @@ def read_kinect_v2_binary(path: str | Path) -> list[SkeletonFrame]:
         data = Path(path).read_bytes()
     except OSError as exc:
         raise SkeletonImportError(path, 0, f"cannot read: {exc}") from exc
-    layout = _binary_layout(data)
-    if layout is None:
+    head = _binary_head(data)
+    if head is None:
         raise SkeletonImportError(
             path,
             0,
-            "not a binary Kinect v2 take (a name, then int32 "
-            f"speed, frames and {_BIN_COMPONENTS} components)",
+            "not a binary Kinect v2 take (a length-prefixed name, then int32 speed, "
+            f"frames and {_BIN_COMPONENTS} components)",
         )
+    _, at0 = head
+    _, frames, components = np.frombuffer(data, "<i4", 3, at0).tolist()
+    if components != _BIN_COMPONENTS:
+        raise SkeletonImportError(
+            path,
+            at0 + 8,
+            f"{components} components a frame: a binary Kinect v2 take has "
+            f"{_BIN_COMPONENTS} (21 joints × x y z)",
+        )
+    if frames < 0:
+        raise SkeletonImportError(path, at0 + 4, f"{frames} frames")
+    layout = _binary_layout(data)
+    assert layout is not None
     _, _, count, at = layout
     size = count * _BIN_COMPONENTS * 4
     if at + size + 4 > len(data):
@@ -486,7 +511,8 @@ def read_kinect_v2_binary(path: str | Path) -> list[SkeletonFrame]:
             len(data),
             f"truncated: {count} frames need {size + 4} more bytes from offset {at}",
         )
-    values = np.frombuffer(data, "<f4", count * _BIN_COMPONENTS, at).reshape(count, -1, 3)
+    joints = len(KINECT_V2_BINARY_JOINTS)
+    values = np.frombuffer(data, "<f4", count * _BIN_COMPONENTS, at).reshape(count, joints, 3)
     stamps_at = at + size
     (stamps,) = np.frombuffer(data, "<i4", 1, stamps_at).tolist()
     if stamps != count:
@@ -503,11 +529,13 @@ def read_kinect_v2_binary(path: str | Path) -> list[SkeletonFrame]:
     times = np.frombuffer(data, "<f4", count, stamps_at + 4).astype(np.float64)
     out: list[tuple[int, SkeletonFrame]] = []
     t0 = None
-    for k in np.flatnonzero(np.any(values.reshape(count, -1) != 0.0, axis=1)).tolist():
+    flat = values.reshape(count, _BIN_COMPONENTS)
+    for k in np.flatnonzero(np.any(flat != 0.0, axis=1)).tolist():
         offset = at + k * _BIN_COMPONENTS * 4
         p = values[k].astype(np.float64)
         if not (np.all(np.isfinite(p)) and math.isfinite(times[k])):
-            where = offset if not np.all(np.isfinite(p)) else stamps_at + 4 + 4 * k
+            bad = ~np.isfinite(flat[k])
+            where = offset + 4 * int(np.argmax(bad)) if bad.any() else stamps_at + 4 + 4 * k
             raise SkeletonImportError(path, where, f"frame {k}: NaN or infinite value")
         t0 = times[k] if t0 is None else t0
         out.append(
@@ -554,6 +582,10 @@ def write_kinect_v2_binary(
             rows.append(np.zeros(_BIN_COMPONENTS))
             stamps.append(start + f.stamp + e * step)
     encoded = name.encode("utf-8")
+    if not (0 < len(encoded) <= _BIN_MAX_NAME and name.isprintable()):
+        raise ValueError(
+            f"a take's name must be 1–{_BIN_MAX_NAME} printable UTF-8 bytes, got {name!r}"
+        )
     head, n = bytearray(), len(encoded)
     while True:
         head.append((n & 0x7F) | (0x80 if n > 0x7F else 0))

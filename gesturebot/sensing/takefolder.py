@@ -97,6 +97,8 @@ def read_skeletons(path: str | Path) -> list[SkeletonFrame]:
     if path.is_file() and is_kinect_v2_binary(path):  # known by its content, whatever its name
         return read_kinect_v2_binary(path)
     reader = READERS.get(path.suffix.lower())
+    if reader is None and path.is_file() and is_kinect_v2_binary(path, damaged=True):
+        return read_kinect_v2_binary(path)  # one damaged after its name: refused, with where
     if reader is None:
         raise SkeletonImportError(path, 0, f"no reader for {path.suffix!r} files; known: "
                                            f".jsonl, {', '.join(READERS)}, and binary "
@@ -147,7 +149,7 @@ def load_takes(folder: str | Path) -> tuple[list[LabelledTake], list[str]]:
                                           f"{rel}@{seg.start:.3f}–{seg.end:.3f}"))  # fmt: skip
             continue
         known = path.suffix.lower() in READERS or path.is_dir()
-        if not known and not is_kinect_v2_binary(path):
+        if not known and not is_kinect_v2_binary(path, damaged=True):
             continue
         if len(rel.parts) < 3:
             problems.append(f"{path}:0: cannot tell the person and gesture: put it at "

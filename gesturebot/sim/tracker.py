@@ -160,7 +160,12 @@ class TrackerErrors:
     ``swap_distance`` are reported swapped at a rate of ``swap_hazard`` per second, for
     ``swap_duration``. ``crossed_legs``: when the knees or the feet cross (the left one to
     the right of the right one, across the hips' line), the knees and feet are lost: held
-    where they were last reported, confidence 0. All zero / False (the default): none.
+    where they were last reported, confidence 0. ``smoothing``: the time constant (s) of
+    the tracker's own first-order low pass on the joints it sees (0: none). ``joint_noise``
+    (:class:`JointNoise`, None: none): a noise on every joint reported, correlated,
+    growing with motion and depth. All zero / False / None (the default): none. With
+    ``joint_noise`` set, run the depth noise off (``TrackerConfig.noise``; scenario
+    ``tracker.noise: false``), or both noises are on the joints.
     """
 
     jitter: float = 0.0
@@ -262,6 +267,9 @@ class UserState:
     since: float = 0.0  # when the current state began (s)
     unseen_since: float | None = None  # tracked but out of view since (s)
     last: np.ndarray | None = None  # last reported positions (15, 3)
+    # the last positions before the body-tracker errors (15, 3): where hidden joints are
+    # estimated from (the errors' smoothing and noise are not carried into their offsets)
+    last_estimate: np.ndarray | None = None
     last_seen: np.ndarray = field(default_factory=lambda: np.full(15, -np.inf))
     seen: np.ndarray = field(default_factory=lambda: np.zeros(15, dtype=bool))
     # body-tracker errors (TrackerErrors): the jitter's state (15, 3) in units of σ, the
@@ -469,7 +477,7 @@ class SkeletonTracker:
                 self._owners[user.user_id] = user.humanoid
                 self._next_id += 1
                 user.unseen_since = None
-                user.last = None
+                user.last = user.last_estimate = None
                 user.last_seen[:] = -np.inf
             return
         if user.state == TRACKED:
@@ -489,7 +497,7 @@ class SkeletonTracker:
         user.state, user.since = ABSENT, now
         user.user_id = None
         user.unseen_since = None
-        user.last = None
+        user.last = user.last_estimate = None
 
     def _error_draws(self) -> dict:
         """One fixed set of draws per person and capture for the body-tracker errors."""
@@ -510,7 +518,8 @@ class SkeletonTracker:
             user.jitter = a * user.jitter + math.sqrt(1.0 - a * a) * d["jitter"]
             depth = np.maximum(truth[:, 0], 0.0)[:, None]
             out[seen] += (e.jitter * depth * user.jitter)[seen]
-        speeds = (np.zeros(15) if user.previous is None
+        fresh = user.previous is None
+        speeds = (np.zeros(15) if fresh
                   else np.linalg.norm(truth - user.previous, axis=1) / period)  # fmt: skip
         user.previous = truth.copy()
         if e.smoothing > 0:  # the tracker's own low pass on the joints it sees
@@ -524,6 +533,11 @@ class SkeletonTracker:
             n = e.joint_noise
             gain = n.per_joint("smoothness")[:, None]
             f = user.noise_filter
+            if fresh:  # a new tracking: the filter starts in its steady state
+                for _ in range(30):
+                    w = self._err_rng.standard_normal((15, 3))
+                    f[0] += gain * (w - f[0])
+                    f[1] += gain * (f[0] - f[1])
             f[0] += gain * (d["joint"] - f[0])
             f[1] += gain * (f[0] - f[1])
             sigma = (n.per_joint("still") + n.per_joint("body") * float(np.mean(speeds))
@@ -570,7 +584,7 @@ class SkeletonTracker:
         measured[:, 1:] += lateral
         out = np.empty((15, 3))
         conf = np.empty(15)
-        last = user.last
+        last = user.last_estimate
         if seen[_TORSO]:
             torso = measured[_TORSO]
         elif last is not None:
@@ -586,6 +600,7 @@ class SkeletonTracker:
         user.last_seen[seen] = now
         recent = now - user.last_seen[hidden] <= cfg.estimate_timeout
         conf[hidden] = np.where(recent, CONFIDENCE_ESTIMATED, CONFIDENCE_LOST)
+        user.last_estimate = out.copy()
         if errors is not None:
             self._apply_errors(user, truth, seen, out, conf, now, errors)
         user.last = out.copy()
