@@ -501,9 +501,7 @@ def read_kinect_v2_binary(path: str | Path) -> list[SkeletonFrame]:
         )
     if frames < 0:
         raise SkeletonImportError(path, at0 + 4, f"{frames} frames")
-    layout = _binary_layout(data)
-    assert layout is not None
-    _, _, count, at = layout
+    count, at = frames, at0 + 12
     size = count * _BIN_COMPONENTS * 4
     if at + size + 4 > len(data):
         raise SkeletonImportError(

@@ -50,6 +50,7 @@ bit-identical output and changing one effect does not reshuffle the others' nois
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
@@ -138,6 +139,18 @@ class JointNoise:
             for j in joints:
                 out[JOINT_INDEX[j]] = getattr(self, name)[k]
         return out
+
+
+@functools.lru_cache(maxsize=8)
+def _noise_arrays(noise: JointNoise) -> tuple[np.ndarray, ...]:
+    """(gain (15, 1), still, body, own (15,) in m, the cascade's σ (15, 1)) of ``noise``,
+    computed once per model rather than at every capture."""
+    gain = noise.per_joint("smoothness")[:, None]
+    out = (gain, *(noise.per_joint(k) / 1000.0 for k in ("still", "body", "own")),
+           _cascade_std(gain))  # fmt: skip
+    for a in out:
+        a.flags.writeable = False
+    return out
 
 
 def _cascade_std(gain: np.ndarray) -> np.ndarray:
@@ -531,7 +544,7 @@ class SkeletonTracker:
             out[seen] = user.smoothed[seen]
         if e.joint_noise is not None:
             n = e.joint_noise
-            gain = n.per_joint("smoothness")[:, None]
+            gain, still, body, own, scale = _noise_arrays(n)
             f = user.noise_filter
             if fresh:  # a new tracking: the filter starts in its steady state
                 for _ in range(30):
@@ -540,11 +553,10 @@ class SkeletonTracker:
                     f[1] += gain * (f[0] - f[1])
             f[0] += gain * (d["joint"] - f[0])
             f[1] += gain * (f[0] - f[1])
-            sigma = (n.per_joint("still") + n.per_joint("body") * float(np.mean(speeds))
-                     + n.per_joint("own") * speeds) / 1000.0  # fmt: skip
+            sigma = still + body * float(np.mean(speeds)) + own * speeds
             depth = np.maximum(truth[:, 0], 0.0) / n.reference_m
             # on every joint reported: an estimated (hidden) one jitters as a seen one does
-            out += f[1] / _cascade_std(gain) * (sigma * depth)[:, None]
+            out += f[1] / scale * (sigma * depth)[:, None]
         for k, j in enumerate(_ENDS):
             if j in user.snaps and user.snaps[j][1] <= now:
                 del user.snaps[j]
