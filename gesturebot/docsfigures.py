@@ -189,7 +189,7 @@ JOBS: dict[str, Job] = {
                  ("docs/img/world.png",), _world),
     "gestures": Job("the paper's four gestures and their hand paths",
                     ("docs/img/gestures.png", "docs/img/trajectories.png"), _gestures),
-    "body_gestures": Job("the fourteen whole-body gestures", _body_files(), _body_gestures),
+    "body_gestures": Job("the whole-body gestures", _body_files(), _body_gestures),
     "study": Job("the main job at seeds 0-2: Fig. 4, Table II, the README's table",
                  _STUDY_FILES, _study, (("README.md", "study"),)),
     "rejection": Job("the mixed novices' trade-off of rejection: J and the cue oracle",

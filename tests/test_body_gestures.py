@@ -412,7 +412,9 @@ def test_the_tracker_follows_a_whole_body_gesture_from_rest_to_rest():
         take = watch(world, human, tracker, perf)
     assert take.features is not None  # followed through the segment by one id
     knee = np.array([f.positions[JOINT_INDEX["left_knee"]] for f in take.frames])
-    assert np.ptp(knee[:, 2]) > 0.3  # seen by the sensor: the knee comes up
+    # seen by the sensor: the knee comes up (about 0.3 m; the tracker's 0.1 s smoothing
+    # takes a little off the top)
+    assert np.ptp(knee[:, 2]) > 0.25
 
 
 def test_the_strips_are_written(tmp_path):

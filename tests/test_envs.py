@@ -167,8 +167,10 @@ def test_the_scripted_agent_follows_the_whole_reference_turn_back_included():
     """The loop turns back to face its user after a behaviour; an agent that stops when its
     behaviour ends leaves the reference waiting for that turn until the behaviour's
     timeout, penalised step after step. The scripted agent makes the turn: every command
-    it follows completes, and what it does differs little from the reference."""
-    env = gym.make(BOT, config={"commands": 2})
+    it follows completes, and what it does differs little from the reference. (An expert
+    gives the commands: a novice holds the attention pose too briefly now and then, and
+    a command the robot never heard is the user's miss, not the agent's.)"""
+    env = gym.make(BOT, config={"commands": 2, "preset": "expert"})
     agent = ScriptedAgent(GESTURES)
     obs, _ = env.reset(seed=0)
     terms, done = {}, False

@@ -1,5 +1,5 @@
-"""The simulated body tracker against real sensors: the fitted Kinect v2 tracker
-(``tracker.noise: false``, ``tracker.errors: kinect_v2``) gives the joint statistics of
+"""The simulated body tracker against real sensors: the default tracker (fitted to real
+Kinect v2 takes; with ``tracker.errors: kinect_v2``, its failures) gives the joint statistics of
 the real Kinect v2 takes (docs/real.md), measured by the same code
 (:mod:`gesturebot.experiments.sensorstats`).
 
@@ -33,25 +33,34 @@ REAL = {
 #: One person's longest take of a gesture over their shortest: median, largest.
 REAL_DURATIONS = (1.223, 1.831)
 
-#: whole_body.yaml's fourteen gestures, by experts at the real people's distance
+#: The dev set's stream (drawn order, seed 0, without learning: every configuration
+#: keeps what it was taught), true positives and commands taken for another, % of 340:
+#: ``gesturebot evaluate ../shared/realdata/kinect-v2-takes --order drawn --protocol stream``
+REAL_STREAM = {"paper": (87.9, 12.1), "recommended": (99.7, 0.3), "jackknife": (99.7, 0.3)}
+
+#: whole_body.yaml's sixteen gestures, by experts at the real people's distance
 SCENARIO = """
 name: fidelity
 seed: 0
 users: {preset: expert, count: 3, distance: 2.8}
 world: {behaviours: false, render: false}
-tracker: {noise: false, errors: kinect_v2}
+tracker: {errors: kinect_v2}
 protocol:
   teach: [kick, kick_left, punch, punch_left, spinkick, jump, spin, dance, duck, side_step,
-          jumping_jacks, two_handed_push, punch_combo, march]
+          jumping_jacks, two_handed_push, punch_combo, march, front_kick, front_kick_left]
   commands_each: 4
 """
 
 
 @pytest.fixture(scope="module")
-def simulated(tmp_path_factory):
+def takes(tmp_path_factory):
     path = tmp_path_factory.mktemp("fidelity") / "fidelity.yaml"
     path.write_text(SCENARIO)
-    takes = simulated_takes(load_scenario(path), ["expert"], [0])
+    return simulated_takes(load_scenario(path), ["expert"], [0])
+
+
+@pytest.fixture(scope="module")
+def simulated(takes):
     return take_statistics(takes)
 
 
@@ -72,6 +81,23 @@ def test_the_simulated_people_vary_their_takes_as_real_people_do(simulated):
     assert d["median"] == pytest.approx(REAL_DURATIONS[0], rel=0.3), d
     assert d["max"] == pytest.approx(REAL_DURATIONS[1], rel=0.3), d
     assert 2.6 <= simulated["torso_distance_m"]["median"] <= 3.1
+
+
+@pytest.mark.parametrize("name", list(REAL_STREAM))
+def test_the_simulated_experts_are_as_hard_as_the_real_people_for_each_configuration(takes, name):
+    """On the stream without learning (drawn order), each configuration's true positives
+    and commands taken for another are within 3 points of its figures on the dev set: the
+    paper's method, which sees only the hands, takes real and simulated kicks that differ
+    in the legs alone for one another; ``recommended`` and the peer do not."""
+    from gesturebot.experiments.evaluate import Config, run_protocol, summarise
+    from gesturebot.recognition import configuration
+
+    trials = run_protocol("stream", Config(name, configuration(name)), takes, 0, False, {}, "drawn")
+    s = summarise(trials)
+    tp, wrong = REAL_STREAM[name]
+    assert s["commands"] == 3 * 16 * 4
+    assert abs(100 * s["tp_rate"] - tp) <= 3.0, (name, s["tp"], s["fp"])
+    assert abs(100 * s["fp_rate"] - wrong) <= 3.0, (name, s["tp"], s["fp"])
 
 
 def test_the_joint_noise_is_checked_and_its_scale_is_exact():

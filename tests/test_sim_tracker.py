@@ -168,27 +168,26 @@ def test_an_ideal_tracker_reports_the_true_joints_in_the_sensor_frame():
         assert frames[-1].positions[TORSO, 1] > 0.7
 
 
-def test_tracked_joints_match_the_truth_within_the_noise_model():
+def test_tracked_joints_carry_the_trackers_noise_not_the_cameras_per_pixel_noise():
+    """A still person's joints are reported within the body tracker's joint noise (its
+    still σ × depth / reference, per joint), a tiny fraction of the depth camera's
+    per-pixel σ at that depth (a tracker fits each joint to thousands of pixels)."""
     world, robot, human, tracker = scene(seed=4, x=2.6)
-    noise = tracker.config.noise
+    cfg = tracker.config
+    still = cfg.joint_noise.per_joint("still") / 1000.0 * 2.587 / cfg.joint_noise.reference_m
     with world:
         human.set_angles({"right_shoulder_abduction": 0.8, "left_elbow_flexion": 0.7})
-        world.run(2.0)
+        world.run(4.0)
         frames = tracker.poll()
-        assert frames, "the user should be tracked after the calibration delay"
-        errors = []
-        for f in frames:  # the person stands still: truth is the same for every frame
-            truth = sensor_truth(robot, human)
-            seen = f.confidence == CONFIDENCE_TRACKED
-            x = truth[seen, 0]
-            radial = f.positions[seen] - truth[seen]
-            axial_bound = 5 * noise.axial_sigma(x) + 1e-9
-            lateral_bound = 5 * noise.lateral_sigma(x) + 5 * noise.axial_sigma(x) * 0.5
-            assert (np.abs(radial[:, 0]) <= axial_bound).all()
-            assert (np.abs(radial[:, 1:]) <= lateral_bound[:, None]).all()
-            errors.append(radial[:, 0])
-        spread = np.concatenate(errors).std()
-        assert 0.3 * noise.axial_sigma(2.6) < spread < 2.0 * noise.axial_sigma(2.6)
+        assert len(frames) > 30, "the user should be tracked after the calibration delay"
+        truth = sensor_truth(robot, human)
+        seen = np.all([f.confidence == CONFIDENCE_TRACKED for f in frames], axis=0)
+        assert seen.sum() >= 10
+        errors = np.array([f.positions - truth for f in frames[10:]])[:, seen]  # (T, J, 3)
+        spread = errors.std(axis=(0, 2))
+        assert np.all(spread > 0.4 * still[seen]) and np.all(spread < 2.5 * still[seen])
+        assert np.all(np.abs(errors).max(axis=(0, 2)) < 6 * still[seen])
+        assert spread.max() < 0.1 * cfg.noise.axial_sigma(2.6)  # the camera's: 10.4 mm
 
 
 def test_an_occluder_between_camera_and_hand_drops_the_hands_confidence():
@@ -440,7 +439,14 @@ QUIET = DepthNoise(enabled=False)  # the depth noise off: only the errors under 
 
 
 def _errors_scene(errors, x=3.0, seed=4):
-    cfg = TrackerConfig(calibration_delay=0.2, occlusion=False, noise=QUIET, errors=errors)
+    cfg = TrackerConfig(
+        calibration_delay=0.2,
+        occlusion=False,
+        noise=QUIET,
+        joint_noise=None,
+        smoothing=0.0,
+        errors=errors,
+    )
     return scene(seed=seed, config=cfg, render=False, x=x)
 
 

@@ -73,15 +73,20 @@ SCHEMA: dict[str, dict[str, tuple]] = {
     },
     "tracker": {
         "calibration_delay": (float, 3.0, lambda v: v >= 0, "s"),
-        "noise": (bool, True, None, "Kinect depth noise"),
+        "noise": (
+            bool,
+            True,
+            None,
+            "the sensor's noise: a Kinect v2 body tracker's on the joints (fitted to real "
+            "takes: smoothing, joint noise growing with motion and distance), the depth "
+            "camera's per pixel in the depth images; false: ideal joints",
+        ),
         "rotation_loss": (bool, True, None, "lose users while turning fast"),
         "errors": (
             str,
             "none",
             lambda v: v in ("none", "kinect_v2"),
-            "body-tracker errors: none, or kinect_v2 (fitted to real Kinect v2 takes: "
-            "smoothing, joint noise growing with motion and distance, crossed legs lost; "
-            "with tracker.noise false)",
+            "body-tracker errors: none, or kinect_v2 (a Kinect v2 tracker's: crossed legs lost)",
         ),
     },
     "recognizer": {

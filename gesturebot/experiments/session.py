@@ -101,6 +101,8 @@ class UserSession:
             occlusion=w["render"],
             errors=TRACKER_ERRORS[t["errors"]](),
         )
+        if not t["noise"]:  # ideal joints: no tracker noise, no smoothing
+            config = replace(config, joint_noise=None, smoothing=0.0)
         camera = CameraSpec(width=w["camera_width"], height=w["camera_height"])
         # occlusion (world.render) is ray casts: no image is drawn unless a log asks for one
         self.tracker = self.world.add_tracker(self.robot, config, camera, render=False)

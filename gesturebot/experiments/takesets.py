@@ -40,7 +40,8 @@ from .outcomes import outcome
 __all__ = ["Act", "SessionTake", "population_choice", "population_scenario", "record_session",
            "replay_session", "scripted_session"]  # fmt: skip
 
-_CACHE_VERSION = 5  # 5: whole sessions through the one loop (takes cut by the detectors)
+_CACHE_VERSION = 6  # 6: the tracker fitted to real sensors (2026-12-25); 5: whole sessions through
+# the one loop (takes cut by the detectors)
 
 
 @dataclass(frozen=True)

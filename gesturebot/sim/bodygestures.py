@@ -330,6 +330,23 @@ _PUSHED = _both(shoulder_flexion=1.5, shoulder_abduction=0.15, elbow_flexion=0.1
 _CROUCH = _both(hip_flexion=1.3, knee_flexion=2.1, shoulder_flexion=2.0, shoulder_abduction=0.3,
                 elbow_flexion=2.2) | {"neck_pitch": 0.6}  # fmt: skip
 
+# the arms held in a symmetric guard: a kick with either leg looks the same to the hands
+_GUARD_ARMS = _both(shoulder_flexion=0.6, shoulder_abduction=0.3, elbow_flexion=2.3)
+
+
+def _front_kick(side: str) -> Composed:
+    chamber = _GUARD_ARMS | _side(side, hip_flexion=1.2, knee_flexion=1.7)
+    out = _GUARD_ARMS | _side(side, hip_flexion=1.4, knee_flexion=0.15)
+    return _keys(
+        _GUARD_ARMS,
+        chamber,
+        out,
+        chamber,
+        _GUARD_ARMS,
+        text=f"arms in guard, the {side} knee up, the {side} leg kicked out forward and back",
+    )
+
+
 _kick = _clip("kick", "kick", 0.0, 1.5, "the right leg kicks out to the side and back, "
               "arms in guard (the clip's turning kick, in the hips' frame)",
               ("right_foot",))  # fmt: skip
@@ -379,6 +396,12 @@ _LIST = [
                                      _jab("left"), _GUARD, _jab("right"), _GUARD,
                                      text="guard, then left, right, left, right punches"),
                 2.4, "left-right punches from a guard, twice", ("left_hand", "right_hand")),
+    # real people's kicks differ in the legs alone (the real takes' four kicks are the
+    # paper's method's confusions, docs/real.md): two kicks with the same arms
+    BodyGesture("front_kick", _front_kick("right"), 1.6,
+                "a front kick of the right leg, arms held in guard", ("right_foot",)),
+    BodyGesture("front_kick_left", _front_kick("left"), 1.6,
+                "a front kick of the left leg, arms held in guard", ("left_foot",)),
     BodyGesture("march", _keys(_knee_up("left"), {}, _knee_up("right"), {}, _knee_up("left"),
                                {}, _knee_up("right"),
                                text="knees up 75° alternately, arms swinging opposite, 4 steps"),

@@ -22,30 +22,32 @@ Per capture (30 Hz by default) and per person in the world:
    camera turns faster than ``rotation_threshold`` each tracked user is lost at a rate of
    ``rotation_hazard`` per second per rad/s above it (the paper's robot lost its user
    while turning and needed a few seconds to recalibrate).
-5. **Joints.** A seen joint is reported at its true position plus the Kinect's depth noise
-   (axial σ growing with the square of the depth, lateral σ growing with depth),
-   confidence 1. A joint not seen is *estimated*: it keeps its last reported offset from
-   the torso (or, never seen, sits at the torso), with confidence 0.5 for up to
-   ``estimate_timeout`` seconds and 0 after.
+5. **Joints.** A seen joint is reported where a body tracker fitted to real Kinect v2
+   takes (docs/real.md) reports it: its true position through the tracker's own
+   smoothing (a first-order low pass of ``smoothing`` s), plus the tracker's joint noise
+   (:class:`JointNoise`: temporally correlated, growing with the body's and the joint's
+   speed and with depth), confidence 1. The depth camera's per-pixel noise
+   (``noise``, :class:`~gesturebot.sim.camera.DepthNoise`) is in the depth images only:
+   a tracker fits each joint to thousands of pixels. A joint not seen is *estimated*: it
+   keeps its last offset from the torso (or, never seen, sits at the torso), with the
+   joint noise, confidence 0.5 for up to ``estimate_timeout`` seconds and 0 after.
 
 6. **Body-tracker errors** (:class:`TrackerErrors`, off by default; ``TrackerErrors.kinect_v2()``
-   for a Kinect v2 body tracker's, fitted to real takes: docs/real.md): the tracker's own
-   smoothing of the joints it sees; a joint noise (:class:`JointNoise`) temporally
-   correlated, growing with the body's and the joint's speed and with depth, on every joint
-   reported; optionally a first-order jitter, a hand or foot moving fast now and then
-   *snapping* away for a moment, two hands (or feet) close together now and then
-   *swapped*; crossed legs lost (knees and feet held where they were, confidence 0). These
-   draws come from a generator of their own, so switching them on leaves every other draw
-   as it was.
+   for a Kinect v2 body tracker's failures): crossed legs lost (knees and feet held where
+   they were, confidence 0); optionally a first-order jitter, a hand or foot moving fast
+   now and then *snapping* away for a moment, two hands (or feet) close together now and
+   then *swapped*. These draws, and the joint noise's, come from a generator of their
+   own, so switching them on or off leaves every other draw as it was.
 
 Depth images (``render=True``, or :meth:`SkeletonTracker.render_image` on demand) are for
 whoever looks at them — the environments' observations, pictures, rerun logs: they change
 nothing the tracker reports, and their noise comes from a generator of their own.
 
 Every effect has a parameter; :meth:`TrackerConfig.ideal` switches them all off.
-Randomness comes from the World's seeded generators, and noise is drawn for every joint
-of every person at every capture whether or not it is used, so the same seed gives
-bit-identical output and changing one effect does not reshuffle the others' noise.
+Randomness comes from the World's seeded generators, and the joint noise and the errors
+are drawn for every person at every capture whether or not they are used, so the same
+seed gives bit-identical output and changing one effect does not reshuffle the others'
+noise.
 """
 
 from __future__ import annotations
@@ -116,7 +118,7 @@ class JointNoise:
     real Kinect v2 takes (docs/real.md) with :data:`TrackerErrors.smoothing` 0.1 s."""
 
     still: tuple[float, ...] = (0.7, 0.5, 0.5, 0.95, 0.6)
-    body: tuple[float, ...] = (1.0, 2.0, 11.0, 15.0, 13.0)
+    body: tuple[float, ...] = (1.0, 2.0, 11.0, 15.0, 16.0)
     own: tuple[float, ...] = (45.0, 60.0, 0.0, 0.0, 0.0)
     smoothness: tuple[float, ...] = (0.45, 0.45, 0.95, 0.9, 1.0)
     reference_m: float = 2.87
@@ -162,7 +164,7 @@ def _cascade_std(gain: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True, slots=True)
 class TrackerErrors:
-    """What a body tracker gets wrong beyond the depth noise (metres, seconds, m/s).
+    """What a body tracker gets wrong beyond its noise (metres, seconds, m/s).
 
     ``jitter``: σ of each seen joint's jitter per metre of depth (a joint at 3.9 m jitters
     by 3.9 · ``jitter``), correlated over ``jitter_time`` (a first-order process, as a
@@ -173,12 +175,9 @@ class TrackerErrors:
     ``swap_distance`` are reported swapped at a rate of ``swap_hazard`` per second, for
     ``swap_duration``. ``crossed_legs``: when the knees or the feet cross (the left one to
     the right of the right one, across the hips' line), the knees and feet are lost: held
-    where they were last reported, confidence 0. ``smoothing``: the time constant (s) of
-    the tracker's own first-order low pass on the joints it sees (0: none). ``joint_noise``
-    (:class:`JointNoise`, None: none): a noise on every joint reported, correlated,
-    growing with motion and depth. All zero / False / None (the default): none. With
-    ``joint_noise`` set, run the depth noise off (``TrackerConfig.noise``; scenario
-    ``tracker.noise: false``), or both noises are on the joints.
+    where they were last reported, confidence 0. All zero / False (the default): none.
+    The tracker's noise on the joints and its smoothing are not errors:
+    :attr:`TrackerConfig.joint_noise`, :attr:`TrackerConfig.smoothing`.
     """
 
     jitter: float = 0.0
@@ -191,12 +190,18 @@ class TrackerErrors:
     swap_hazard: float = 0.0
     swap_duration: float = 0.3
     crossed_legs: bool = False
-    joint_noise: JointNoise | None = None
-    smoothing: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("jitter", "snap_speed", "snap_hazard", "snap_size", "snap_duration",
-                     "swap_distance", "swap_hazard", "swap_duration", "smoothing"):  # fmt: skip
+        for name in (
+            "jitter",
+            "snap_speed",
+            "snap_hazard",
+            "snap_size",
+            "snap_duration",
+            "swap_distance",
+            "swap_hazard",
+            "swap_duration",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"TrackerErrors.{name} must be ≥ 0, got {value!r}")
@@ -206,22 +211,16 @@ class TrackerErrors:
 
     @property
     def enabled(self) -> bool:
-        return bool(self.jitter or self.snap_hazard or self.swap_hazard or self.crossed_legs
-                    or self.joint_noise is not None or self.smoothing)  # fmt: skip
+        return bool(self.jitter or self.snap_hazard or self.swap_hazard or self.crossed_legs)
 
     @classmethod
     def kinect_v2(cls, **changes) -> TrackerErrors:
-        """A Kinect v2 body tracker, fitted to real people's takes (docs/real.md): the
-        tracker's own smoothing (a first-order low pass of 0.1 s on every joint it
-        reports) and its joint noise (:class:`JointNoise`'s defaults: still joints to
-        half a millimetre, hands and feet to 1–2 cm while the body moves, correlated as a
-        real tracker's), and crossed legs lost. Run it with ``tracker.noise: false``:
-        the depth camera's per-pixel noise belongs to the depth images, a tracker fits
-        each joint to thousands of pixels. Snapping and swapped hands or feet are off
-        (the real takes give no measure of them): ``kinect_v2(snap_hazard=1.5,
-        swap_hazard=2.0)`` turns them on with the other defaults of this class."""
-        base = cls(jitter=0.0, snap_hazard=0.0, swap_hazard=0.0, crossed_legs=True,
-                   joint_noise=JointNoise(), smoothing=0.1)  # fmt: skip
+        """A Kinect v2 body tracker's failures: crossed legs lost. Snapping and swapped
+        hands or feet are off (the real takes give no measure of them):
+        ``kinect_v2(snap_hazard=1.5, swap_hazard=2.0)`` turns them on with the other
+        defaults of this class. (Its noise and smoothing, fitted to real takes, are the
+        tracker's own: :class:`TrackerConfig`.)"""
+        base = cls(jitter=0.0, snap_hazard=0.0, swap_hazard=0.0, crossed_legs=True)
         return replace(base, **changes)
 
 
@@ -231,10 +230,17 @@ TRACKER_ERRORS = {"none": TrackerErrors, "kinect_v2": TrackerErrors.kinect_v2}
 
 @dataclass(frozen=True, slots=True)
 class TrackerConfig:
-    """Parameters of the emulated openni_tracker (seconds, metres, rad/s)."""
+    """Parameters of the emulated openni_tracker (seconds, metres, rad/s).
+
+    ``noise``: the depth camera's per-pixel noise, in the depth images only.
+    ``joint_noise`` (None: none) and ``smoothing`` (s, 0: none): the body tracker's noise
+    on every joint it reports and its first-order low pass on the joints it sees, fitted
+    to real Kinect v2 takes (docs/real.md). ``errors``: its failures (none by default)."""
 
     rate_hz: float = 30.0
     noise: DepthNoise = field(default_factory=DepthNoise)
+    joint_noise: JointNoise | None = field(default_factory=JointNoise)
+    smoothing: float = 0.1
     field_of_view: bool = True  # False: every joint is in view, whatever the camera sees
     occlusion: bool = True  # by ray casts against the scene's shapes
     occlusion_tolerance: float = 0.10
@@ -250,8 +256,16 @@ class TrackerConfig:
     def __post_init__(self) -> None:
         if not (math.isfinite(self.rate_hz) and 0 < self.rate_hz <= 120):
             raise ValueError(f"rate_hz must be in (0, 120], got {self.rate_hz!r}")
-        for name in ("occlusion_tolerance", "calibration_delay", "lose_after",
-                     "estimate_timeout", "rotation_threshold", "rotation_hazard"):  # fmt: skip
+        names = (
+            "occlusion_tolerance",
+            "calibration_delay",
+            "lose_after",
+            "estimate_timeout",
+            "rotation_threshold",
+            "rotation_hazard",
+            "smoothing",
+        )
+        for name in names:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"TrackerConfig.{name} must be ≥ 0, got {value!r}")
@@ -260,9 +274,10 @@ class TrackerConfig:
 
     @classmethod
     def ideal(cls, **changes) -> TrackerConfig:
-        """An ideal sensor: no noise, no occlusion, no field-of-view limit, no calibration
-        delay, no loss while turning."""
-        base = cls(noise=DepthNoise(enabled=False), field_of_view=False, occlusion=False,
+        """An ideal sensor: no noise, no smoothing, no occlusion, no field-of-view limit, no
+        calibration delay, no loss while turning."""
+        base = cls(noise=DepthNoise(enabled=False), joint_noise=None, smoothing=0.0,
+                   field_of_view=False, occlusion=False,
                    calibration_delay=0.0, lose_after=0.0, rotation_loss=False)  # fmt: skip
         return replace(base, **changes)
 
@@ -372,16 +387,15 @@ class SkeletonTracker:
                                     * self._period)  # fmt: skip
         for user in self._users.values():
             # one fixed draw per person and capture, used or not (see the module docstring)
-            noise = self._rng.standard_normal((15, 3))
             loss_draw = self._rng.random()
             truth = (user.humanoid.joint_positions() - cam_pos) @ cam_rot  # sensor frame
             seen = self._seen(user.humanoid, truth)
             user.seen = seen
             in_view = int(seen.sum()) >= cfg.min_joints_seen
             self._advance(user, in_view, now, loss_draw < p_loss)
-            errors = self._error_draws() if cfg.errors.enabled else None
+            draws = self._error_draws()
             if user.state == TRACKED:
-                self._frames.append(self._report(user, truth, seen, noise, now, errors))
+                self._frames.append(self._report(user, truth, seen, now, draws))
             else:  # the errors' state starts afresh with the next tracking
                 user.previous = user.smoothed = None
                 user.noise_filter[:] = 0.0
@@ -513,19 +527,24 @@ class SkeletonTracker:
         user.last = user.last_estimate = None
 
     def _error_draws(self) -> dict:
-        """One fixed set of draws per person and capture for the body-tracker errors."""
+        """One fixed set of draws per person and capture for the joint noise and the
+        body-tracker errors, used or not."""
         r = self._err_rng
-        d = {"jitter": r.standard_normal((15, 3)), "snap": r.random(4),
-             "ball": r.standard_normal((4, 3)), "radius": r.random(4),
-             "swap": r.random(2)}  # fmt: skip
-        if self.config.errors.joint_noise is not None:  # drawn after the others: they stay
-            d["joint"] = r.standard_normal((15, 3))
-        return d
+        return {
+            "jitter": r.standard_normal((15, 3)),
+            "snap": r.random(4),
+            "ball": r.standard_normal((4, 3)),
+            "radius": r.random(4),
+            "swap": r.random(2),
+            "joint": r.standard_normal((15, 3)),
+        }
 
     def _apply_errors(self, user: UserState, truth: np.ndarray, seen: np.ndarray,
                       out: np.ndarray, conf: np.ndarray, now: float, d: dict) -> None:  # fmt: skip
-        """The body-tracker errors (:class:`TrackerErrors`) on one report, in place."""
-        e, period = self.config.errors, self._period
+        """The tracker's smoothing and joint noise (:class:`TrackerConfig`) and its errors
+        (:class:`TrackerErrors`) on one report, in place."""
+        cfg, period = self.config, self._period
+        e = cfg.errors
         if e.jitter > 0:
             a = math.exp(-period / e.jitter_time)
             user.jitter = a * user.jitter + math.sqrt(1.0 - a * a) * d["jitter"]
@@ -535,15 +554,15 @@ class SkeletonTracker:
         speeds = (np.zeros(15) if fresh
                   else np.linalg.norm(truth - user.previous, axis=1) / period)  # fmt: skip
         user.previous = truth.copy()
-        if e.smoothing > 0:  # the tracker's own low pass on the joints it sees
-            a = 1.0 - math.exp(-period / e.smoothing)
+        if cfg.smoothing > 0:  # the tracker's own low pass on the joints it sees
+            a = 1.0 - math.exp(-period / cfg.smoothing)
             if user.smoothed is None:
                 user.smoothed = out.copy()
             user.smoothed[seen] += a * (out[seen] - user.smoothed[seen])
             user.smoothed[~seen] = out[~seen]
             out[seen] = user.smoothed[seen]
-        if e.joint_noise is not None:
-            n = e.joint_noise
+        if cfg.joint_noise is not None:
+            n = cfg.joint_noise
             gain, still, body, own, scale = _noise_arrays(n)
             f = user.noise_filter
             if fresh:  # a new tracking: the filter starts in its steady state
@@ -586,34 +605,31 @@ class SkeletonTracker:
                     out[j] = user.last[j]
                     conf[j] = CONFIDENCE_LOST
 
-    def _report(self, user: UserState, truth: np.ndarray, seen: np.ndarray, noise: np.ndarray,
-                now: float, errors: dict | None = None) -> SkeletonFrame:  # fmt: skip
+    def _report(
+        self, user: UserState, truth: np.ndarray, seen: np.ndarray, now: float, draws: dict
+    ) -> SkeletonFrame:
         cfg = self.config
-        x = np.maximum(truth[:, 0], 1e-3)
-        axial = cfg.noise.axial_sigma(x) * noise[:, 0]
-        lateral = cfg.noise.lateral_sigma(x)[:, None] * noise[:, 1:]
-        measured = truth * ((x + axial) / x)[:, None]  # along the ray: depth changes
-        measured[:, 1:] += lateral
         out = np.empty((15, 3))
         conf = np.empty(15)
         last = user.last_estimate
         if seen[_TORSO]:
-            torso = measured[_TORSO]
+            torso = truth[_TORSO]
         elif last is not None:
             torso = last[_TORSO]
         else:
             torso = truth[_TORSO]  # first frame with the torso hidden: NiTE's body model
-        # seen joints as measured; the others estimated from the torso (where they were
-        # relative to it, or at it), ESTIMATED for a while, then LOST
+        # seen joints where they are (the smoothing and noise come after); the others
+        # estimated from the torso (where they were relative to it, or at it), ESTIMATED
+        # for a while, then LOST
         hidden = ~seen
-        out[seen] = measured[seen]
+        out[seen] = truth[seen]
         out[hidden] = torso + (last[hidden] - last[_TORSO]) if last is not None else torso
         conf[seen] = CONFIDENCE_TRACKED
         user.last_seen[seen] = now
         recent = now - user.last_seen[hidden] <= cfg.estimate_timeout
         conf[hidden] = np.where(recent, CONFIDENCE_ESTIMATED, CONFIDENCE_LOST)
         user.last_estimate = out.copy()
-        if errors is not None:
-            self._apply_errors(user, truth, seen, out, conf, now, errors)
+        if cfg.errors.enabled or cfg.joint_noise is not None or cfg.smoothing > 0:
+            self._apply_errors(user, truth, seen, out, conf, now, draws)
         user.last = out.copy()
         return SkeletonFrame(now, int(user.user_id), out, conf)
