@@ -169,3 +169,70 @@ def test_an_example_whose_frames_change_under_the_same_id_is_prepared_again():
             found = index.search(a[:, cols])
             nearest = min(found, key=lambda g: found[g][0] / found[g][3])
             assert nearest == ("g" if version == 0 else "h")
+
+
+# -- the peer's check (rule parameter peer) ------------------------------------------------
+
+
+def test_with_the_peers_check_every_input_the_peer_accepts_is_answered_as_the_peer_answers():
+    """``paper_jackknife:peer=1`` holds the peer (Jackknife trained as published, on the
+    same 42 columns) beside the fused ranking: each probe the peer alone accepts is
+    accepted with the peer's answer; every other acceptance is a gesture both matchers put
+    first, with its paper J below the bound."""
+    from gesturebot.recognition.jackknife import FusedScore
+
+    rng = np.random.default_rng(4)
+    checked = Recognizer(**RULE, rule_params={"peer": True}, max_examples=1)
+    peer = Recognizer(features="jackknife", rule="jackknife", max_examples=1)
+    demos = {"a": body(30, 0, 0), "b": body(34, 1, 1), "c": body(28, 2, 2), "d": body(32, 0, 1)}
+    for label, x in demos.items():
+        checked.teach(label, x)
+        peer.teach(label, x[:, PAPER_COLUMNS:])
+
+    def probe(noise: float, hands: float = 1.0) -> np.ndarray:
+        x = body(30, 0, 0).copy()
+        x[:, :PAPER_COLUMNS] *= hands
+        x[:, PAPER_COLUMNS:] += rng.normal(0.0, noise, x[:, PAPER_COLUMNS:].shape)
+        return x
+
+    outcomes = []
+    for x in (probe(0.02), probe(0.02, hands=4.0), probe(0.08), probe(0.08, hands=4.0)):
+        mine, theirs = checked.classify(x), peer.classify(x[:, PAPER_COLUMNS:])
+        if theirs.accepted:
+            assert (mine.accepted, mine.label) == (True, theirs.label)
+            outcomes.append("peer")
+        elif mine.accepted:
+            assert mine.label == theirs.candidate and mine.cost < 1.0
+            outcomes.append("both first")
+        else:
+            assert mine.cost >= 1.0 or mine.candidate != theirs.candidate
+            outcomes.append("rejected")
+    # the peer's answer stands even where the hands are far (Jackknife sees directions);
+    # with the body too noisy for the peer, the hands decide, as the paper's rule would
+    assert outcomes == ["peer", "peer", "both first", "rejected"]
+    rule = checked.settings()["rule_params"]
+    assert rule["peer"] is True
+    decision = checked._rule.decide(
+        {"a": 0.5, "b": 0.9}, {"a": FusedScore(1.0, 5.0, 2.0), "b": FusedScore(1.2, 1.0, 0.5)}
+    )
+    assert (decision.candidate, decision.accepted) == ("b", True)  # the peer's answer
+    decision = checked._rule.decide(
+        {"a": 0.5, "b": 0.9}, {"a": FusedScore(1.0, 5.0, 2.0), "b": FusedScore(1.2, 1.0, 1.5)}
+    )
+    assert not decision.accepted and "peer's nearest is 'b'" in decision.reason
+
+
+def test_the_peers_check_persists_and_is_written_on_a_command_line(tmp_path):
+    from gesturebot.recognition.configs import config_from_text
+
+    _, settings = config_from_text("recommended:rule=paper_jackknife:peer=1")
+    assert settings["rule"] == "paper_jackknife" and settings["rule_params"]["peer"] is True
+    assert settings["count_correction"] == 0.2  # the rest of recommended kept
+    with pytest.raises(ValueError, match="peer must be true or false"):
+        Recognizer(**RULE, rule_params={"peer": "yes"})
+    rec = Recognizer(**RULE, rule_params={"peer": True})
+    rec.teach("a", body(30, 0, 0))
+    with GestureLibrary.open(tmp_path / "lib.gbl") as lib:
+        lib.save(rec)
+        again = lib.load()
+    assert again.settings() == rec.settings() and again.settings()["rule_params"]["peer"]

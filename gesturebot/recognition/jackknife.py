@@ -509,6 +509,26 @@ PAPER_COLUMNS = 6
 _SCORE_FLOOR = 1e-6
 
 
+@dataclass(frozen=True, slots=True)
+class FusedScore:
+    """What :class:`PaperJackknifeRule` decides with for one gesture, beside its paper J:
+    ``ratio``, its rank over its J (≥ 1); with the peer's check, the peer's best score for
+    the gesture (``peer_score``, its own matcher and features) and that score over the
+    template's trained threshold (``peer_j``: below 1, the peer accepts); NaN without."""
+
+    ratio: float
+    peer_score: float = math.nan
+    peer_j: float = math.nan
+
+
+@dataclass
+class _Columns:
+    """A stored example seen through the peer's columns (its ``id``, ``sequence`` (N, D))."""
+
+    id: int
+    sequence: np.ndarray
+
+
 @dataclass
 class FusedIndex:
     """One recogniser's templates for :class:`PaperJackknifeRule`, in step with its memory.
@@ -516,7 +536,9 @@ class FusedIndex:
     Per stored example: the paper's threshold (eq. 3, on its first :data:`PAPER_COLUMNS`
     columns) and its Jackknife preparation (on the rest). ``band`` is the recogniser's
     Sakoe-Chiba R as the kernels take it (-1: none), ``slope`` and ``offset`` its threshold
-    line; ``points`` and ``direction_band`` Jackknife's.
+    line; ``points`` and ``direction_band`` Jackknife's. ``peer`` (None: none): the peer's
+    own index (:class:`JackknifeIndex`, trained as published) over the same columns, for
+    the rule's peer check.
     """
 
     band: int
@@ -530,6 +552,7 @@ class FusedIndex:
     _crcs: dict[int, int] = field(default_factory=dict)
     _version: int = -1
     _stack: tuple | None = None
+    peer: JackknifeIndex | None = None
 
     def sync(self, memory: Mapping[str, Sequence[Any]], version: int) -> None:
         """Bring the templates up to date with ``memory`` (label → examples, each with
@@ -537,6 +560,16 @@ class FusedIndex:
         if version == self._version:
             return
         from .thresholds import threshold
+
+        if self.peer is not None:
+            view = {
+                label: [
+                    _Columns(e.id, _split(e.sequence, "a stored example")[:, PAPER_COLUMNS:])
+                    for e in exs
+                ]
+                for label, exs in memory.items()
+            }
+            self.peer.sync(view, version)
 
         for e in _drop_stale(memory, self._prepared, self._thresholds, self._crcs):
             if e.id not in self._prepared:
@@ -550,12 +583,13 @@ class FusedIndex:
         self._stack = _stacked(memory, self._prepared)
         self._version = version
 
-    def search(self, sequence: np.ndarray) -> dict[str, tuple[float, int, Any, float, float]]:
+    def search(self, sequence: np.ndarray) -> dict[str, tuple[float, int, Any, float, FusedScore]]:
         """Per gesture, for ``sequence`` (N, 6 + D) (after :meth:`sync`): its example of
         least paper J (the paper's DTW distance to it, its index among the gesture's
-        examples, the example, its paper threshold) and the gesture's Jackknife ratio: the
-        least J × ratio over its examples (:class:`PaperJackknifeRule`) over that least J
-        (≥ 1), so that J × it ranks the gesture."""
+        examples, the example, its paper threshold) and its :class:`FusedScore`: the
+        Jackknife ratio — the least J × ratio over its examples (:class:`PaperJackknifeRule`)
+        over that least J (≥ 1), so that J × it ranks the gesture — and, with ``peer``, the
+        peer's score and J."""
         from .dtw import dtw_kernel
 
         rows, vec, ab, ex = self._stack if self._stack is not None else ([], None, None, None)
@@ -573,10 +607,16 @@ class FusedIndex:
             if label not in nearest or d / thr < nearest[label][0] / nearest[label][3]:
                 nearest[label] = (d, k, e, thr)
             ranked[label] = min(ranked.get(label, math.inf), d / thr * float(r))
+        peer = self.peer.search(x[:, PAPER_COLUMNS:]) if self.peer is not None else {}
         out = {}
         for label, (d, k, e, thr) in nearest.items():
             j = d / thr
-            out[label] = (d, k, e, thr, ranked[label] / j if j > 0 else 1.0)
+            ratio = ranked[label] / j if j > 0 else 1.0
+            if label in peer:
+                score, _, _, limit = peer[label]
+                out[label] = (d, k, e, thr, FusedScore(ratio, score, score / limit))
+            else:
+                out[label] = (d, k, e, thr, FusedScore(ratio))
         return out
 
 
@@ -610,11 +650,19 @@ class PaperJackknifeRule:
     Jackknife's resampling and band. (The recogniser's own per-example thresholds, eq. 3
     over all 48 columns, decide nothing under this rule; ``Recognition.threshold`` is the
     six columns' one.)
+
+    ``peer`` (False: the rule above): the peer's check on top. The peer (Jackknife trained
+    as published: :class:`JackknifeRule`, on the same columns, its own thresholds) decides
+    first: when it accepts its nearest gesture, that is the answer; otherwise the gesture
+    chosen above is accepted only if it is also the peer's nearest and its paper J is below
+    ``bound``. So every input the peer accepts is accepted as the peer answers it, and
+    beyond them only what both matchers put first and the paper's rule accepts.
     """
 
     bound: float = 1.0
     points: int = POINTS
     direction_band: int = BAND
+    peer: bool = False
     name: str = "paper_jackknife"
     #: The recogniser hands this rule its own index's matches (see Recognizer.classify).
     needs_scores: bool = True
@@ -625,25 +673,53 @@ class PaperJackknifeRule:
         if (isinstance(self.direction_band, bool) or not isinstance(self.direction_band, int)
                 or self.direction_band < 0):  # fmt: skip
             raise ValueError(f"direction_band must be an integer ≥ 0, got {self.direction_band!r}")
+        if not isinstance(self.peer, bool):
+            raise ValueError(f"peer must be true or false, got {self.peer!r}")
 
     def make_index(self, band: int = -1, slope: float = 0.47, offset: float = 11.0) -> FusedIndex:
         """A fresh index for one recogniser of Sakoe-Chiba ``band`` (kernel form, -1: none)
         and threshold line ``slope``, ``offset``."""
-        return FusedIndex(int(band), float(slope), float(offset), int(self.points),
-                          int(self.direction_band))  # fmt: skip
+        return FusedIndex(
+            int(band),
+            float(slope),
+            float(offset),
+            int(self.points),
+            int(self.direction_band),
+            peer=JackknifeIndex() if self.peer else None,
+        )
 
     def decide(self, costs: Mapping[str, float],
                scores: Mapping[str, float] | None = None) -> Decision:  # fmt: skip
         if not costs:
             return Decision(None, False, "no gesture is known yet")
-        ratio = scores if scores is not None else {}
+        fused = scores if scores is not None else {}
 
         def rank(g: str) -> float:
-            v = costs[g] * ratio.get(g, 1.0)
+            f = fused.get(g)
+            v = costs[g] * (f.ratio if isinstance(f, FusedScore) else (f or 1.0))
             return math.inf if math.isnan(v) else v
 
         label = min(costs, key=rank)
         j = costs[label]
+        peer = {
+            g: f
+            for g, f in fused.items()
+            if isinstance(f, FusedScore) and not math.isnan(f.peer_score)
+        }
+        if self.peer and peer:
+            nearest = min(peer, key=lambda g: peer[g].peer_score)
+            if peer[nearest].peer_j < 1.0:
+                why = f"the peer accepts {nearest!r} (its J = {peer[nearest].peer_j:.3f})"
+                return Decision(nearest, True, why)
+            if nearest == label and j < self.bound:
+                why = f"{label!r} first for both matchers, J = {j:.3f} below {self.bound:g}"
+                return Decision(label, True, why)
+            if nearest != label:
+                why = f"the peer's nearest is {nearest!r}"
+            else:
+                why = f"J = {j:.3f} not below {self.bound:g}"
+            text = f"nearest by paper J × Jackknife ratio: {label!r}; the peer rejects it: {why}"
+            return Decision(label, False, text)
         if j < self.bound:
             return Decision(label, True, f"nearest by paper J × Jackknife ratio: {label!r}, "
                                          f"J = {j:.3f} below {self.bound:g}")  # fmt: skip
@@ -651,4 +727,7 @@ class PaperJackknifeRule:
                                       f"J = {j:.3f} not below {self.bound:g}")  # fmt: skip
 
     def params(self) -> dict[str, Any]:
-        return {"bound": self.bound, "points": self.points, "direction_band": self.direction_band}
+        out = {"bound": self.bound, "points": self.points, "direction_band": self.direction_band}
+        if self.peer:  # a rule without the check keeps the settings it always had
+            out["peer"] = True
+        return out

@@ -251,6 +251,8 @@ def _paper_jackknife(**params: Any) -> AcceptanceRule:
         v = params.get(key)
         if isinstance(v, float) and v.is_integer():
             params[key] = int(v)
+    if params.get("peer") in (0, 1, 0.0, 1.0) and not isinstance(params.get("peer"), bool):
+        params["peer"] = bool(params["peer"])  # peer=1 on a command line
     return PaperJackknifeRule(**params)
 
 
