@@ -688,25 +688,23 @@ class PaperJackknifeRule:
             peer=JackknifeIndex() if self.peer else None,
         )
 
-    def decide(self, costs: Mapping[str, float],
-               scores: Mapping[str, float] | None = None) -> Decision:  # fmt: skip
+    def decide(
+        self, costs: Mapping[str, float], scores: Mapping[str, FusedScore] | None = None
+    ) -> Decision:
+        """``costs``: each gesture's paper J; ``scores``: its :class:`FusedScore` (what
+        :meth:`FusedIndex.search` gives; without, the gestures rank by J alone)."""
         if not costs:
             return Decision(None, False, "no gesture is known yet")
         fused = scores if scores is not None else {}
 
         def rank(g: str) -> float:
-            f = fused.get(g)
-            v = costs[g] * (f.ratio if isinstance(f, FusedScore) else (f or 1.0))
+            v = costs[g] * fused[g].ratio if g in fused else costs[g]
             return math.inf if math.isnan(v) else v
 
         label = min(costs, key=rank)
         j = costs[label]
-        peer = {
-            g: f
-            for g, f in fused.items()
-            if isinstance(f, FusedScore) and not math.isnan(f.peer_score)
-        }
-        if self.peer and peer:
+        peer = {g: f for g, f in fused.items() if not math.isnan(f.peer_score)} if self.peer else {}
+        if peer:
             nearest = min(peer, key=lambda g: peer[g].peer_score)
             if peer[nearest].peer_j < 1.0:
                 why = f"the peer accepts {nearest!r} (its J = {peer[nearest].peer_j:.3f})"

@@ -539,7 +539,7 @@ class SkeletonTracker:
             "joint": r.standard_normal((15, 3)),
         }
 
-    def _apply_errors(self, user: UserState, truth: np.ndarray, seen: np.ndarray,
+    def _apply_tracker_model(self, user: UserState, truth: np.ndarray, seen: np.ndarray,
                       out: np.ndarray, conf: np.ndarray, now: float, d: dict) -> None:  # fmt: skip
         """The tracker's smoothing and joint noise (:class:`TrackerConfig`) and its errors
         (:class:`TrackerErrors`) on one report, in place."""
@@ -630,6 +630,6 @@ class SkeletonTracker:
         conf[hidden] = np.where(recent, CONFIDENCE_ESTIMATED, CONFIDENCE_LOST)
         user.last_estimate = out.copy()
         if cfg.errors.enabled or cfg.joint_noise is not None or cfg.smoothing > 0:
-            self._apply_errors(user, truth, seen, out, conf, now, draws)
+            self._apply_tracker_model(user, truth, seen, out, conf, now, draws)
         user.last = out.copy()
         return SkeletonFrame(now, int(user.user_id), out, conf)
